@@ -1,0 +1,66 @@
+// bayesid — input/output records and their readers.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace bayesid {
+
+/// A (MIMO) input/output record sampled at a constant rate: N rows, nu inputs, ny outputs.
+struct Dataset {
+  std::string source;  ///< file path or generator spec, for messages and results
+  std::vector<std::string> input_names;
+  std::vector<std::string> output_names;
+  Eigen::MatrixXd u;  ///< N × nu
+  Eigen::MatrixXd y;  ///< N × ny
+  double ts = 1.0;    ///< sampling period (informational)
+
+  [[nodiscard]] Eigen::Index samples() const noexcept { return u.rows(); }
+  [[nodiscard]] Eigen::Index inputs() const noexcept { return u.cols(); }
+  [[nodiscard]] Eigen::Index outputs() const noexcept { return y.cols(); }
+  /// Rows [first, first + count) as a new record.
+  [[nodiscard]] Dataset slice(Eigen::Index first, Eigen::Index count) const;
+  /// The record restricted to one output column.
+  [[nodiscard]] Dataset output(Eigen::Index index) const;
+};
+
+/// A numeric table read from a file: named columns, every cell finite.
+struct Table {
+  std::string source;
+  std::vector<std::string> names;
+  Eigen::MatrixXd values;  ///< rows × columns
+  bool had_header = false;
+  /// The index of column `name`; throws DataError naming the file and the columns it has.
+  [[nodiscard]] Eigen::Index column(const std::string& name) const;
+};
+
+struct ReadOptions {
+  /// Names for the columns of a file without a header (`--columns t,u,y`). Empty:
+  /// the file must have a header line.
+  std::vector<std::string> columns;
+};
+
+/// Read a numeric table. Accepts a CSV file with a header line (comma-separated) or a
+/// whitespace/comma-separated file without one (then `options.columns` names the
+/// columns). Lines starting with '#' and blank lines are skipped. Throws DataError
+/// (file, line, column) for an empty file, ragged rows, non-numeric cells, NaN/Inf,
+/// duplicate or missing column names.
+[[nodiscard]] Table read_table(const std::filesystem::path& file, const ReadOptions& options = {});
+/// The same, for text already in memory (`source` names it in messages).
+[[nodiscard]] Table parse_table(std::string_view text, const std::string& source, const ReadOptions& options = {});
+
+/// Pick input and output columns by name (defaults: "u" and "y").
+[[nodiscard]] Dataset select(const Table& table, const std::vector<std::string>& inputs = {"u"},
+                             const std::vector<std::string>& outputs = {"y"});
+
+/// Write a table as CSV with a header, atomically (temporary file, then rename).
+void write_csv(const std::filesystem::path& file, const std::vector<std::string>& names,
+               const Eigen::MatrixXd& values);
+
+/// Split "a,b,c" into names; empty items are an error (UsageError).
+[[nodiscard]] std::vector<std::string> split_names(const std::string& text);
+
+}  // namespace bayesid

@@ -1,0 +1,217 @@
+// bayesid — the interfaces a plugin implements, one per component kind.
+//
+// Each interface has an out-of-line destructor in libbayesid.so (its key function),
+// so vtables and type_info live in the framework and cross plugin boundaries safely.
+#pragma once
+
+#include <Eigen/Core>
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "bayesid/core.hpp"
+#include "bayesid/dataset.hpp"
+#include "bayesid/schema.hpp"
+
+namespace bayesid {
+
+// ---------------------------------------------------------------- kernel
+
+/// A prior covariance for an impulse response of length n: K(η) ∈ R^{n×n}.
+class Kernel {
+ public:
+  virtual ~Kernel();
+  /// The hyperparameters η, in order, with their boxes and starting values.
+  [[nodiscard]] virtual std::vector<Hyper> hyperparameters() const = 0;
+  /// K(η) for lags 1..n (entry (i, j) is the covariance of g(i+1), g(j+1)).
+  virtual void matrix(Eigen::Index n, const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const = 0;
+  /// ∂K/∂η_j for every hyperparameter (dK is resized to hyperparameters().size()).
+  virtual void gradient(Eigen::Index n, const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK) const = 0;
+};
+
+// ---------------------------------------------------------------- model
+
+/// A model structure: how data become a linear regression Y = Φθ + E, the prior
+/// on θ, and what θ means (impulse responses, predictions, simulations).
+class Model {
+ public:
+  virtual ~Model();
+  /// dim θ for this record.
+  [[nodiscard]] virtual Eigen::Index dim(const Dataset& data) const = 0;
+  /// The fewest rows this model can be estimated from.
+  [[nodiscard]] virtual Eigen::Index min_samples(const Dataset& data) const = 0;
+  /// The materialised regression for output column `output`.
+  [[nodiscard]] virtual Regression regression(const Dataset& data, Eigen::Index output) const = 0;
+  /// Sufficient statistics for output `output`. The default forms Φ and multiplies;
+  /// structured models (FIR, ARX) override it with their fast path.
+  [[nodiscard]] virtual Stats statistics(const Dataset& data, Eigen::Index output) const;
+  /// The prior on θ.
+  [[nodiscard]] virtual Prior prior(const Dataset& data) const = 0;
+  /// One-step-ahead predictions of output `output` over `data` (length N).
+  [[nodiscard]] virtual Eigen::VectorXd predict(const Eigen::VectorXd& theta, const Dataset& data,
+                                                Eigen::Index output) const = 0;
+  /// Simulated output (inputs only, zero initial state) of output `output` (length N).
+  [[nodiscard]] virtual Eigen::VectorXd simulate(const Eigen::VectorXd& theta, const Dataset& data,
+                                                 Eigen::Index output) const = 0;
+  /// Impulse response from each input to the output, lags 1..length (length × nu).
+  [[nodiscard]] virtual Eigen::MatrixXd impulse_response(const Eigen::VectorXd& theta, const Dataset& data,
+                                                         Eigen::Index length) const = 0;
+  /// The natural impulse-response length of this model (FIR: n).
+  [[nodiscard]] virtual Eigen::Index impulse_length() const = 0;
+  /// Model-specific result fields (ARX: w^y, w^u, h, ...). Default: nothing.
+  virtual void report(const Eigen::VectorXd& theta, const Dataset& data, nlohmann::json& out) const;
+};
+
+// ---------------------------------------------------------------- optimizer
+
+/// A smooth objective over a box, with optional gradient.
+struct Objective {
+  Eigen::Index dim = 0;
+  /// f(x); when `gradient` is non-null it must be filled with ∇f(x).
+  std::function<double(const Eigen::VectorXd& x, Eigen::VectorXd* gradient)> evaluate;
+  Eigen::VectorXd lower;  ///< may hold -inf
+  Eigen::VectorXd upper;  ///< may hold +inf
+};
+
+struct OptimizeResult {
+  Eigen::VectorXd x;
+  double value = 0.0;
+  int iterations = 0;
+  int evaluations = 0;
+  bool converged = false;
+  std::string message;
+};
+
+class Optimizer {
+ public:
+  virtual ~Optimizer();
+  [[nodiscard]] virtual OptimizeResult minimize(const Objective& objective, const Eigen::VectorXd& x0) const = 0;
+};
+
+// ---------------------------------------------------------------- sampler
+
+/// An unnormalised log density over a box (draws outside have density 0).
+struct Target {
+  Eigen::Index dim = 0;
+  std::function<double(const Eigen::VectorXd& x)> log_density;
+  Eigen::VectorXd lower;
+  Eigen::VectorXd upper;
+};
+
+struct Chain {
+  Eigen::MatrixXd draws;  ///< draws × dim, after burn-in and thinning
+  double acceptance = 0.0;
+};
+
+class Sampler {
+ public:
+  virtual ~Sampler();
+  [[nodiscard]] virtual Chain sample(const Target& target, const Eigen::VectorXd& x0, std::mt19937_64& rng) const = 0;
+};
+
+// ---------------------------------------------------------------- stage
+
+/// What the stages of one pipeline run share: the data, the model, the lazily built
+/// regression and statistics, the current hyperparameters and estimate, and the
+/// result being assembled. One workspace per output channel.
+class Workspace {
+ public:
+  Workspace(const Dataset& data, Eigen::Index output, std::uint64_t seed);
+
+  [[nodiscard]] const Dataset& data() const noexcept { return *data_; }
+  [[nodiscard]] Eigen::Index output() const noexcept { return output_; }
+  [[nodiscard]] std::uint64_t seed() const noexcept { return seed_; }
+  /// The run's random engine, seeded from seed(); stages draw from it in order.
+  [[nodiscard]] std::mt19937_64& rng() noexcept { return rng_; }
+
+  void set_model(std::shared_ptr<const Model> model);
+  [[nodiscard]] bool has_model() const noexcept { return static_cast<bool>(model_); }
+  /// Throws std::logic_error when no model was set (the pipeline builder prevents it).
+  [[nodiscard]] const Model& model() const;
+  [[nodiscard]] std::shared_ptr<const Model> model_ptr() const { return model_; }
+
+  /// Φ and Y, built on first use.
+  [[nodiscard]] const Regression& regression();
+  /// R, r, yy, N, built on first use (timed as "statistics").
+  [[nodiscard]] const Stats& stats();
+  /// The prior of the model for this data, built on first use.
+  [[nodiscard]] const Prior& prior();
+
+  /// Hyperparameters η (names in the prior's order) and σ², once a stage set them.
+  std::optional<Eigen::VectorXd> eta;
+  std::optional<double> sigma2;
+  /// The current estimate of θ and (when known) its covariance.
+  std::optional<Eigen::VectorXd> theta;
+  std::optional<Eigen::MatrixXd> covariance;
+  /// The true impulse response (length × nu) when the caller knows it (--truth).
+  std::optional<Eigen::MatrixXd> truth;
+
+  /// Result fields stages contribute ("g", "hyperparameters", ...).
+  nlohmann::json result = nlohmann::json::object();
+  /// Diagnostics: "warnings" (array of strings) and per-stage objects.
+  nlohmann::json diagnostics = nlohmann::json::object();
+  /// Seconds per phase ("statistics", "tuning", ...).
+  nlohmann::json timing = nlohmann::json::object();
+
+  void warn(const std::string& message);
+  /// Add `seconds` to timing[phase].
+  void add_time(const std::string& phase, double seconds);
+
+ private:
+  const Dataset* data_;
+  Eigen::Index output_;
+  std::uint64_t seed_;
+  std::mt19937_64 rng_;
+  std::shared_ptr<const Model> model_;
+  std::optional<Regression> regression_;
+  std::optional<Stats> stats_;
+  std::optional<Prior> prior_;
+};
+
+/// A pipeline step: reads and updates the workspace.
+class Stage {
+ public:
+  virtual ~Stage();
+  virtual void run(Workspace& workspace) const = 0;
+};
+
+// ---------------------------------------------------------------- dataset
+
+/// One generated record, with its true impulse response when the generator knows it.
+struct GeneratedData {
+  Dataset data;
+  Eigen::MatrixXd truth;  ///< length × nu true impulse response g(1..length); may be empty
+};
+
+/// A data source that is not a file: a simulator or a data bank.
+class DatasetGenerator {
+ public:
+  virtual ~DatasetGenerator();
+  [[nodiscard]] virtual std::size_t count() const = 0;
+  /// Record `index` (0-based); reproducible from the generator's seed and the index alone.
+  [[nodiscard]] virtual GeneratedData generate(std::size_t index) const = 0;
+};
+
+// ---------------------------------------------------------------- kind traits
+
+template <class T>
+struct kind_of;
+template <> struct kind_of<Kernel> { static constexpr Kind value = Kind::kernel; };
+template <> struct kind_of<Model> { static constexpr Kind value = Kind::model; };
+template <> struct kind_of<Optimizer> { static constexpr Kind value = Kind::optimizer; };
+template <> struct kind_of<Sampler> { static constexpr Kind value = Kind::sampler; };
+template <> struct kind_of<Stage> { static constexpr Kind value = Kind::stage; };
+template <> struct kind_of<DatasetGenerator> { static constexpr Kind value = Kind::dataset; };
+
+/// Wall-clock seconds since `start`.
+[[nodiscard]] inline double seconds_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+}  // namespace bayesid

@@ -1,0 +1,64 @@
+// bayesid — pipelines: an ordered chain of models and stages built from a spec.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "bayesid/config.hpp"
+#include "bayesid/dataset.hpp"
+#include "bayesid/interfaces.hpp"
+
+namespace bayesid {
+
+class Registry;
+
+/// Options of one run.
+struct RunOptions {
+  std::uint64_t seed = 0;
+  /// True impulse response (length × nu) for fit metrics; may be empty.
+  Eigen::MatrixXd truth;
+};
+
+class Pipeline {
+ public:
+  struct Element {
+    std::shared_ptr<const Config> config;
+    std::shared_ptr<const Model> model;  ///< set for a model element
+    std::shared_ptr<const Stage> stage;  ///< set for a stage element
+  };
+
+  /// Parse, bind and check a spec: names, types, ranges, and that each element's
+  /// needs (e.g. a model before `ls`) are provided by the elements before it.
+  /// Throws SpecError.
+  [[nodiscard]] static Pipeline build(std::string_view spec, Registry& registry);
+
+  /// The canonical spec: every parameter named, defaults filled in. Parses back to
+  /// an identical pipeline.
+  [[nodiscard]] std::string canonical() const;
+  /// The canonical spec on the first line, then each element with its parameters.
+  [[nodiscard]] std::string explain() const;
+  [[nodiscard]] const std::vector<Element>& elements() const noexcept { return elements_; }
+
+  /// Run the chain over `data`, once per output channel. The result records the
+  /// canonical spec, the seed and the library version; with one output the stage
+  /// fields are at the top level, with several they are in "outputs" (one object each).
+  [[nodiscard]] nlohmann::json run(const Dataset& data, const RunOptions& options = {}) const;
+
+ private:
+  std::vector<Element> elements_;
+};
+
+/// Write JSON to `file` whole or not at all (temporary in the same folder, then rename).
+void write_json_atomically(const std::filesystem::path& file, const nlohmann::json& json);
+/// Write text the same way.
+void write_file_atomically(const std::filesystem::path& file, const std::string& text);
+
+/// "0.1.0"
+[[nodiscard]] const char* version() noexcept;
+
+}  // namespace bayesid

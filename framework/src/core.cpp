@@ -1,0 +1,126 @@
+#include "bayesid/core.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <stdexcept>
+
+#include "bayesid/error.hpp"
+#include "bayesid/interfaces.hpp"
+
+namespace bayesid {
+
+Stats::Stats(Eigen::Index dim) : R(Eigen::MatrixXd::Zero(dim, dim)), r(Eigen::VectorXd::Zero(dim)) {}
+
+namespace {
+void check_block(const Stats& s, const Eigen::Ref<const Eigen::MatrixXd>& phi, const Eigen::Ref<const Eigen::VectorXd>& y,
+                 double weight) {
+  if (phi.cols() != s.dim() || phi.rows() != y.size())
+    throw std::invalid_argument(fmt::format("bayesid::Stats: block is {}x{} with {} outputs, statistics have dim {}",
+                                            phi.rows(), phi.cols(), y.size(), s.dim()));
+  if (!(weight > 0) || !std::isfinite(weight))
+    throw std::invalid_argument("bayesid::Stats: weights must be positive and finite");
+}
+}  // namespace
+
+void Stats::add(const Eigen::Ref<const Eigen::MatrixXd>& phi, const Eigen::Ref<const Eigen::VectorXd>& y, double weight) {
+  check_block(*this, phi, y, weight);
+  R.selfadjointView<Eigen::Lower>().rankUpdate(phi.transpose(), weight);
+  R.triangularView<Eigen::StrictlyUpper>() = R.transpose();
+  r.noalias() += weight * phi.transpose() * y;
+  yy += weight * y.squaredNorm();
+  n += static_cast<double>(y.size());
+  logdet_w += static_cast<double>(y.size()) * std::log(weight);
+}
+
+void Stats::remove(const Eigen::Ref<const Eigen::MatrixXd>& phi, const Eigen::Ref<const Eigen::VectorXd>& y,
+                   double weight) {
+  check_block(*this, phi, y, weight);
+  R.selfadjointView<Eigen::Lower>().rankUpdate(phi.transpose(), -weight);
+  R.triangularView<Eigen::StrictlyUpper>() = R.transpose();
+  r.noalias() -= weight * phi.transpose() * y;
+  yy -= weight * y.squaredNorm();
+  n -= static_cast<double>(y.size());
+  logdet_w -= static_cast<double>(y.size()) * std::log(weight);
+}
+
+void Stats::scale(double gamma) {
+  if (!(gamma > 0) || !std::isfinite(gamma)) throw std::invalid_argument("bayesid::Stats::scale: gamma must be positive");
+  R *= gamma;
+  r *= gamma;
+  yy *= gamma;
+  logdet_w += n * std::log(gamma);
+}
+
+Stats Stats::from_regression(const Regression& regression) {
+  Stats s(regression.phi.cols());
+  s.R.selfadjointView<Eigen::Lower>().rankUpdate(regression.phi.transpose());
+  s.R.triangularView<Eigen::StrictlyUpper>() = s.R.transpose();
+  s.r.noalias() = regression.phi.transpose() * regression.y;
+  s.yy = regression.y.squaredNorm();
+  s.n = static_cast<double>(regression.y.size());
+  return s;
+}
+
+void Prior::add_block(std::shared_ptr<const Kernel> kernel, Eigen::Index size, std::string prefix) {
+  if (!kernel) throw std::invalid_argument("bayesid::Prior::add_block: null kernel");
+  Group g;
+  g.prefix = std::move(prefix);
+  g.first = hyper_count_;
+  g.count = static_cast<Eigen::Index>(kernel->hyperparameters().size());
+  g.kernel = kernel;
+  groups_.push_back(g);
+  blocks_.push_back(Block{std::move(kernel), dim_, size, static_cast<int>(groups_.size() - 1)});
+  dim_ += size;
+  hyper_count_ += g.count;
+}
+
+void Prior::add_shared_block(std::size_t block_index, Eigen::Index size) {
+  const Block& source = blocks_.at(block_index);
+  blocks_.push_back(Block{source.kernel, dim_, size, source.group});
+  dim_ += size;
+}
+
+std::vector<Hyper> Prior::hyperparameters() const {
+  std::vector<Hyper> out;
+  for (const auto& g : groups_)
+    for (auto h : g.kernel->hyperparameters()) {
+      h.name = g.prefix + h.name;
+      out.push_back(std::move(h));
+    }
+  return out;
+}
+
+Eigen::VectorXd Prior::initial() const {
+  const auto hs = hyperparameters();
+  Eigen::VectorXd eta(static_cast<Eigen::Index>(hs.size()));
+  for (std::size_t i = 0; i < hs.size(); ++i) eta(static_cast<Eigen::Index>(i)) = hs[i].initial;
+  return eta;
+}
+
+void Prior::matrix(const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const {
+  if (eta.size() != hyper_count_)
+    throw std::invalid_argument(fmt::format("bayesid::Prior: {} hyperparameters given, {} expected", eta.size(), hyper_count_));
+  K.setZero(dim_, dim_);
+  Eigen::MatrixXd block;
+  for (const auto& b : blocks_) {
+    const Group& g = groups_[static_cast<std::size_t>(b.group)];
+    b.kernel->matrix(b.size, eta.segment(g.first, g.count), block);
+    K.block(b.offset, b.offset, b.size, b.size) = block;
+  }
+}
+
+void Prior::gradient(const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK) const {
+  if (eta.size() != hyper_count_)
+    throw std::invalid_argument(fmt::format("bayesid::Prior: {} hyperparameters given, {} expected", eta.size(), hyper_count_));
+  dK.assign(static_cast<std::size_t>(hyper_count_), Eigen::MatrixXd::Zero(dim_, dim_));
+  std::vector<Eigen::MatrixXd> local;
+  for (const auto& b : blocks_) {
+    const Group& g = groups_[static_cast<std::size_t>(b.group)];
+    b.kernel->gradient(b.size, eta.segment(g.first, g.count), local);
+    for (Eigen::Index j = 0; j < g.count; ++j)
+      dK[static_cast<std::size_t>(g.first + j)].block(b.offset, b.offset, b.size, b.size) = local[static_cast<std::size_t>(j)];
+  }
+}
+
+}  // namespace bayesid

@@ -1,0 +1,76 @@
+#include "bayesid/error.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+
+namespace bayesid {
+
+Error::Error(const std::string& message) : std::runtime_error(message) {}
+Error::~Error() = default;
+ExitCode Error::exit_code() const noexcept { return ExitCode::internal; }
+const char* Error::kind() const noexcept { return "error"; }
+std::string Error::report() const { return fmt::format("{} error: {}", kind(), what()); }
+
+UsageError::~UsageError() = default;
+ExitCode UsageError::exit_code() const noexcept { return ExitCode::usage; }
+const char* UsageError::kind() const noexcept { return "usage"; }
+
+namespace {
+std::string spec_what(const std::string& message, const std::string& spec, std::size_t position) {
+  return fmt::format("{} (at offset {} of '{}')", message, position, spec);
+}
+}  // namespace
+
+SpecError::SpecError(std::string message, std::string spec, std::size_t position, std::size_t length)
+    : Error(spec_what(message, spec, position)),
+      message_(std::move(message)),
+      spec_(std::move(spec)),
+      position_(std::min(position, spec_.size())),
+      length_(std::max<std::size_t>(length, 1)) {}
+SpecError::~SpecError() = default;
+ExitCode SpecError::exit_code() const noexcept { return ExitCode::usage; }
+const char* SpecError::kind() const noexcept { return "spec"; }
+
+std::string SpecError::report() const {
+  // A spec is one line; tabs and newlines in it are shown as spaces so the caret lines up.
+  std::string shown = spec_;
+  std::replace_if(shown.begin(), shown.end(), [](char c) { return c == '\n' || c == '\t' || c == '\r'; }, ' ');
+  const std::size_t width = std::min(length_, std::max<std::size_t>(1, shown.size() - std::min(position_, shown.size())));
+  return fmt::format("spec error: {}\n  {}\n  {}{}", message_, shown, std::string(position_, ' '),
+                     std::string(width, '^'));
+}
+
+namespace {
+std::string data_what(const std::string& message, const std::string& file, std::size_t row, std::size_t column) {
+  std::string where = file.empty() ? std::string("<data>") : file;
+  if (row > 0) where += fmt::format(":{}", row);
+  if (row > 0 && column > 0) where += fmt::format(":{}", column);
+  return fmt::format("{}: {}", where, message);
+}
+}  // namespace
+
+DataError::DataError(std::string message, std::string file, std::size_t row, std::size_t column)
+    : Error(data_what(message, file, row, column)),
+      message_(std::move(message)),
+      file_(std::move(file)),
+      row_(row),
+      column_(column) {}
+DataError::~DataError() = default;
+ExitCode DataError::exit_code() const noexcept { return ExitCode::data; }
+const char* DataError::kind() const noexcept { return "data"; }
+std::string DataError::report() const { return fmt::format("data error: {}", what()); }
+
+PluginError::PluginError(std::string message, std::string file)
+    : Error(file.empty() ? message : fmt::format("{}: {}", file, message)), file_(std::move(file)) {}
+PluginError::~PluginError() = default;
+ExitCode PluginError::exit_code() const noexcept { return ExitCode::plugin; }
+const char* PluginError::kind() const noexcept { return "plugin"; }
+
+NumericalError::NumericalError(std::string message, std::string context)
+    : Error(context.empty() ? message : fmt::format("{}: {}", context, message)), context_(std::move(context)) {}
+NumericalError::~NumericalError() = default;
+ExitCode NumericalError::exit_code() const noexcept { return ExitCode::numerical; }
+const char* NumericalError::kind() const noexcept { return "numerical"; }
+
+}  // namespace bayesid

@@ -1,0 +1,72 @@
+// Key functions of the plugin interfaces (so their vtables live in libbayesid.so)
+// and the workspace stages share.
+#include "bayesid/interfaces.hpp"
+
+#include <stdexcept>
+
+namespace bayesid {
+
+Kernel::~Kernel() = default;
+Model::~Model() = default;
+Optimizer::~Optimizer() = default;
+Sampler::~Sampler() = default;
+Stage::~Stage() = default;
+DatasetGenerator::~DatasetGenerator() = default;
+
+Stats Model::statistics(const Dataset& data, Eigen::Index output) const {
+  return Stats::from_regression(regression(data, output));
+}
+
+void Model::report(const Eigen::VectorXd&, const Dataset&, nlohmann::json&) const {}
+
+Workspace::Workspace(const Dataset& data, Eigen::Index output, std::uint64_t seed)
+    : data_(&data), output_(output), seed_(seed), rng_(seed) {
+  diagnostics["warnings"] = nlohmann::json::array();
+}
+
+void Workspace::set_model(std::shared_ptr<const Model> model) {
+  model_ = std::move(model);
+  regression_.reset();
+  stats_.reset();
+  prior_.reset();
+  eta.reset();
+  sigma2.reset();
+  theta.reset();
+  covariance.reset();
+}
+
+const Model& Workspace::model() const {
+  if (!model_) throw std::logic_error("bayesid::Workspace: no model in this pipeline");
+  return *model_;
+}
+
+const Regression& Workspace::regression() {
+  if (!regression_) {
+    const auto start = std::chrono::steady_clock::now();
+    regression_ = model().regression(data(), output_);
+    add_time("regressors", seconds_since(start));
+  }
+  return *regression_;
+}
+
+const Stats& Workspace::stats() {
+  if (!stats_) {
+    const auto start = std::chrono::steady_clock::now();
+    stats_ = model().statistics(data(), output_);
+    add_time("statistics", seconds_since(start));
+  }
+  return *stats_;
+}
+
+const Prior& Workspace::prior() {
+  if (!prior_) prior_ = model().prior(data());
+  return *prior_;
+}
+
+void Workspace::warn(const std::string& message) { diagnostics["warnings"].push_back(message); }
+
+void Workspace::add_time(const std::string& phase, double seconds) {
+  timing[phase] = timing.value(phase, 0.0) + seconds;
+}
+
+}  // namespace bayesid

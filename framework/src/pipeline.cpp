@@ -1,0 +1,205 @@
+#include "bayesid/pipeline.hpp"
+
+#include <fmt/format.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <fstream>
+#include <set>
+
+#include "bayesid/error.hpp"
+#include "bayesid/registry.hpp"
+#include "bayesid/spec.hpp"
+#include "text.hpp"
+
+#ifndef BAYESID_VERSION
+#define BAYESID_VERSION "0.0.0"
+#endif
+
+namespace bayesid {
+
+const char* version() noexcept { return BAYESID_VERSION; }
+
+namespace {
+
+std::string need_hint(const Registry& registry, const std::string& capability) {
+  std::vector<std::string> providers;
+  for (const auto* e : registry.entries())
+    if (std::find(e->schema.provides.begin(), e->schema.provides.end(), capability) != e->schema.provides.end())
+      providers.push_back(e->schema.name);
+  if (capability == "model") return " (start the pipeline with a model, e.g. 'fir(n=50) | ...')";
+  if (providers.empty()) return {};
+  return fmt::format(" (put {} before it)", text::quoted_list(providers, " or "));
+}
+
+// Results must never carry NaN or Inf silently (nlohmann would print null).
+void check_finite(const nlohmann::json& j, const std::string& where) {
+  if (j.is_number_float()) {
+    if (!std::isfinite(j.get<double>())) throw NumericalError(fmt::format("non-finite value in result field '{}'", where));
+  } else if (j.is_object()) {
+    for (const auto& [k, v] : j.items()) check_finite(v, where.empty() ? k : where + "." + k);
+  } else if (j.is_array()) {
+    for (std::size_t i = 0; i < j.size(); ++i) check_finite(j[i], fmt::format("{}[{}]", where, i));
+  }
+}
+
+nlohmann::json vector_json(const Eigen::VectorXd& v) { return std::vector<double>(v.data(), v.data() + v.size()); }
+
+// Per-input columns: an array for one input, an object keyed by input name for several.
+nlohmann::json columns_json(const Eigen::MatrixXd& m, const Dataset& data) {
+  if (m.cols() == 1) return vector_json(m.col(0));
+  nlohmann::json out = nlohmann::json::object();
+  for (Eigen::Index i = 0; i < m.cols(); ++i) out[data.input_names[static_cast<std::size_t>(i)]] = vector_json(m.col(i));
+  return out;
+}
+
+// What every estimate reports, whichever stage produced it (one place, not one per stage).
+void publish_estimate(Workspace& ws, nlohmann::json& out) {
+  const Model& model = ws.model();
+  const Eigen::VectorXd& theta = *ws.theta;
+  out["theta"] = vector_json(theta);
+  if (ws.covariance) out["theta_std"] = vector_json(ws.covariance->diagonal().cwiseMax(0.0).cwiseSqrt());
+  out["g"] = columns_json(model.impulse_response(theta, ws.data(), model.impulse_length()), ws.data());
+  if (ws.sigma2) out["sigma2"] = *ws.sigma2;
+  if (ws.eta) {
+    const auto hypers = ws.prior().hyperparameters();
+    nlohmann::json h = nlohmann::json::object();
+    for (std::size_t i = 0; i < hypers.size() && static_cast<Eigen::Index>(i) < ws.eta->size(); ++i)
+      h[hypers[i].name] = (*ws.eta)(static_cast<Eigen::Index>(i));
+    out["hyperparameters"] = std::move(h);
+  }
+  if (ws.truth) {
+    // Impulse-response fit, thesis eq. (3.27): 100 (1 − ‖g − ĝ‖ / ‖g‖), per input.
+    const Eigen::MatrixXd& g = *ws.truth;
+    if (g.cols() != ws.data().inputs())
+      throw DataError(fmt::format("the true impulse response has {} column(s) but the data have {} input(s)", g.cols(),
+                                  ws.data().inputs()));
+    const Eigen::MatrixXd ghat = model.impulse_response(theta, ws.data(), g.rows());
+    Eigen::VectorXd fit(g.cols());
+    for (Eigen::Index i = 0; i < g.cols(); ++i) {
+      const double norm = g.col(i).norm();
+      if (!(norm > 0)) throw DataError("the true impulse response is identically zero: its fit is undefined");
+      fit(i) = 100.0 * (1.0 - (g.col(i) - ghat.col(i)).norm() / norm);
+    }
+    out["fit"] = fit.size() == 1 ? nlohmann::json(fit(0)) : vector_json(fit);
+  }
+  model.report(theta, ws.data(), out);
+}
+
+}  // namespace
+
+Pipeline Pipeline::build(std::string_view spec_text, Registry& registry) {
+  auto spec = std::make_shared<const std::string>(spec_text);
+  const ast::Pipeline parsed = ast::parse_pipeline(*spec);
+  Pipeline pipeline;
+  std::set<std::string> provided;
+  for (const auto& call : parsed.elements) {
+    Element element;
+    element.config = registry.bind(call, {Kind::model, Kind::stage}, spec);
+    const Schema& schema = *element.config->schema;
+    for (const auto& need : schema.needs)
+      if (!provided.count(need))
+        throw SpecError(fmt::format("'{}' needs {} before it{}", schema.name,
+                                    need == "model" ? "a model" : need, need_hint(registry, need)),
+                        *spec, call.position, call.name.size());
+    if (schema.kind == Kind::model) {
+      element.model = registry.create<Model>(*element.config);
+      provided.insert("model");
+    } else {
+      element.stage = registry.create<Stage>(*element.config);
+    }
+    for (const auto& p : schema.provides) provided.insert(p);
+    pipeline.elements_.push_back(std::move(element));
+  }
+  return pipeline;
+}
+
+std::string Pipeline::canonical() const {
+  std::vector<std::string> parts;
+  for (const auto& e : elements_) parts.push_back(e.config->canonical());
+  return text::join(parts, " | ");
+}
+
+std::string Pipeline::explain() const {
+  std::string out = canonical() + "\n";
+  std::size_t index = 0;
+  for (const auto& e : elements_) {
+    const Config& c = *e.config;
+    out += fmt::format("{}. {} {} — {}\n", ++index, to_string(c.kind()), c.name(), c.schema->summary);
+    for (const auto& [name, value] : c.params)
+      out += fmt::format("     {} = {}{}\n", name, value.canonical(), value.where.from_default ? "  (default)" : "");
+    for (const auto& [name, value] : c.extras) out += fmt::format("     {} = {}\n", name, value.canonical());
+  }
+  return out;
+}
+
+nlohmann::json Pipeline::run(const Dataset& data, const RunOptions& options) const {
+  if (data.samples() == 0) throw DataError("the record has no samples", data.source);
+  const auto start = std::chrono::steady_clock::now();
+  nlohmann::json result;
+  result["bayesid"] = {{"version", version()}};
+  result["spec"] = canonical();
+  result["seed"] = options.seed;
+  result["data"] = {{"source", data.source},
+                    {"samples", data.samples()},
+                    {"inputs", data.input_names},
+                    {"outputs", data.output_names}};
+  nlohmann::json outputs = nlohmann::json::array();
+  for (Eigen::Index k = 0; k < data.outputs(); ++k) {
+    const auto channel_start = std::chrono::steady_clock::now();
+    Workspace ws(data, k, options.seed);
+    if (k == 0 && options.truth.size() > 0) ws.truth = options.truth;
+    for (const auto& e : elements_) {
+      const auto stage_start = std::chrono::steady_clock::now();
+      if (e.model)
+        ws.set_model(e.model);
+      else
+        e.stage->run(ws);
+      ws.add_time("stage." + e.config->name(), seconds_since(stage_start));
+    }
+    nlohmann::json channel = ws.result;
+    if (ws.has_model() && ws.theta) publish_estimate(ws, channel);
+    ws.add_time("total", seconds_since(channel_start));
+    channel["timing"] = ws.timing;
+    channel["diagnostics"] = ws.diagnostics;
+    check_finite(channel, "");
+    if (data.outputs() > 1) channel["output"] = data.output_names[static_cast<std::size_t>(k)];
+    outputs.push_back(std::move(channel));
+  }
+  if (outputs.size() == 1) {
+    for (auto& [key, value] : outputs[0].items()) result[key] = value;
+  } else {
+    result["outputs"] = std::move(outputs);
+    result["timing"] = {{"total", seconds_since(start)}};
+  }
+  return result;
+}
+
+void write_file_atomically(const std::filesystem::path& file, const std::string& text) {
+  namespace fs = std::filesystem;
+  const fs::path target = fs::absolute(file);
+  const fs::path temp = target.parent_path() / fmt::format(".{}.tmp.{}", target.filename().string(), ::getpid());
+  {
+    std::ofstream out(temp, std::ios::binary | std::ios::trunc);
+    if (!out) throw DataError("cannot write the file (does its folder exist and is it writable?)", file.string());
+    out << text;
+    out.flush();
+    if (!out) {
+      std::error_code ec;
+      fs::remove(temp, ec);
+      throw DataError("cannot write the file (disk full?)", file.string());
+    }
+  }
+  std::error_code ec;
+  fs::rename(temp, target, ec);
+  if (ec) {
+    fs::remove(temp, ec);
+    throw DataError(fmt::format("cannot move the finished file into place: {}", ec.message()), file.string());
+  }
+}
+
+void write_json_atomically(const std::filesystem::path& file, const nlohmann::json& json) {
+  write_file_atomically(file, json.dump(2) + "\n");
+}
+
+}  // namespace bayesid

@@ -1,0 +1,1 @@
+bayesid_add_test(test_smoke SOURCES test_smoke.cpp)
