@@ -10,6 +10,7 @@ add_library(bayesid SHARED
   src/core.cpp
   src/interfaces.cpp
   src/pipeline.cpp
+  src/io.cpp
   src/text.cpp
 )
 add_library(bayesid::bayesid ALIAS bayesid)

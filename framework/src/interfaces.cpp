@@ -7,6 +7,7 @@
 namespace bayesid {
 
 Kernel::~Kernel() = default;
+bool Kernel::tridiagonal_inverse(Eigen::Index, const Eigen::VectorXd&, TridiagonalInverse&) const { return false; }
 Model::~Model() = default;
 Optimizer::~Optimizer() = default;
 Sampler::~Sampler() = default;

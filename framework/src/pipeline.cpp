@@ -1,10 +1,8 @@
 #include "bayesid/pipeline.hpp"
 
 #include <fmt/format.h>
-#include <unistd.h>
 
 #include <cmath>
-#include <fstream>
 #include <set>
 
 #include "bayesid/error.hpp"
@@ -173,33 +171,6 @@ nlohmann::json Pipeline::run(const Dataset& data, const RunOptions& options) con
     result["timing"] = {{"total", seconds_since(start)}};
   }
   return result;
-}
-
-void write_file_atomically(const std::filesystem::path& file, const std::string& text) {
-  namespace fs = std::filesystem;
-  const fs::path target = fs::absolute(file);
-  const fs::path temp = target.parent_path() / fmt::format(".{}.tmp.{}", target.filename().string(), ::getpid());
-  {
-    std::ofstream out(temp, std::ios::binary | std::ios::trunc);
-    if (!out) throw DataError("cannot write the file (does its folder exist and is it writable?)", file.string());
-    out << text;
-    out.flush();
-    if (!out) {
-      std::error_code ec;
-      fs::remove(temp, ec);
-      throw DataError("cannot write the file (disk full?)", file.string());
-    }
-  }
-  std::error_code ec;
-  fs::rename(temp, target, ec);
-  if (ec) {
-    fs::remove(temp, ec);
-    throw DataError(fmt::format("cannot move the finished file into place: {}", ec.message()), file.string());
-  }
-}
-
-void write_json_atomically(const std::filesystem::path& file, const nlohmann::json& json) {
-  write_file_atomically(file, json.dump(2) + "\n");
 }
 
 }  // namespace bayesid

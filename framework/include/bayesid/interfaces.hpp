@@ -23,6 +23,17 @@ namespace bayesid {
 
 // ---------------------------------------------------------------- kernel
 
+/// K(η)⁻¹ when it is tridiagonal in closed form (TC, DC, diag: DESIGN.md §9), with
+/// log det K and the derivatives of all three with respect to each hyperparameter.
+struct TridiagonalInverse {
+  Eigen::VectorXd diag;  ///< n: (K⁻¹)_{ii}
+  Eigen::VectorXd sub;   ///< n−1: (K⁻¹)_{i+1,i}
+  double logdet = 0.0;   ///< log det K
+  std::vector<Eigen::VectorXd> ddiag;  ///< ∂diag/∂η_j, one per hyperparameter
+  std::vector<Eigen::VectorXd> dsub;   ///< ∂sub/∂η_j
+  Eigen::VectorXd dlogdet;             ///< ∂ log det K / ∂η_j
+};
+
 /// A prior covariance for an impulse response of length n: K(η) ∈ R^{n×n}.
 class Kernel {
  public:
@@ -33,6 +44,10 @@ class Kernel {
   virtual void matrix(Eigen::Index n, const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const = 0;
   /// ∂K/∂η_j for every hyperparameter (dK is resized to hyperparameters().size()).
   virtual void gradient(Eigen::Index n, const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK) const = 0;
+  /// Optional structure: fill `out` and return true when K(η)⁻¹ is tridiagonal in
+  /// closed form and K(η) is nonsingular at this η. The default returns false; the
+  /// core then takes the generic (dense Cholesky) path, which every kernel has.
+  virtual bool tridiagonal_inverse(Eigen::Index n, const Eigen::VectorXd& eta, TridiagonalInverse& out) const;
 };
 
 // ---------------------------------------------------------------- model
