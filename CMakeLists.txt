@@ -29,6 +29,9 @@ add_library(bayesid_warnings INTERFACE)
 target_compile_options(bayesid_warnings INTERFACE
   -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wold-style-cast -Wcast-align
   -Woverloaded-virtual -Wimplicit-fallthrough
+  # GCC 12 reports false -Wrestrict positives inside std::string concatenation at -O3
+  # (GCC PR 105329); the warning stays on but cannot fail the build.
+  $<$<CXX_COMPILER_ID:GNU>:-Wno-error=restrict>
   $<$<BOOL:${BAYESID_WERROR}>:-Werror>)
 
 include(BayesidPlugin)  # bayesid_add_plugin(), also installed for third parties

@@ -8,6 +8,8 @@ add_library(bayesid SHARED
   src/registry.cpp
   src/dataset.cpp
   src/core.cpp
+  src/lagged.cpp
+  src/evidence.cpp
   src/interfaces.cpp
   src/pipeline.cpp
   src/io.cpp

@@ -69,6 +69,13 @@ void Prior::add_block(std::shared_ptr<const Kernel> kernel, Eigen::Index size, s
   g.first = hyper_count_;
   g.count = static_cast<Eigen::Index>(kernel->hyperparameters().size());
   g.kernel = kernel;
+  const auto hs = kernel->hyperparameters();
+  lower_.conservativeResize(hyper_count_ + g.count);
+  upper_.conservativeResize(hyper_count_ + g.count);
+  for (Eigen::Index j = 0; j < g.count; ++j) {
+    lower_(hyper_count_ + j) = hs[static_cast<std::size_t>(j)].lower;
+    upper_(hyper_count_ + j) = hs[static_cast<std::size_t>(j)].upper;
+  }
   groups_.push_back(g);
   blocks_.push_back(Block{std::move(kernel), dim_, size, static_cast<int>(groups_.size() - 1)});
   dim_ += size;
@@ -108,6 +115,40 @@ void Prior::matrix(const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const {
     b.kernel->matrix(b.size, eta.segment(g.first, g.count), block);
     K.block(b.offset, b.offset, b.size, b.size) = block;
   }
+}
+
+bool Prior::tridiagonal_inverse(const Eigen::VectorXd& eta, TridiagonalInverse& out) const {
+  if (eta.size() != hyper_count_)
+    throw std::invalid_argument(fmt::format("bayesid::Prior: {} hyperparameters given, {} expected", eta.size(), hyper_count_));
+  const Eigen::Index c = dim_, h = hyper_count_, cs = std::max<Eigen::Index>(c - 1, 0);
+  out.diag.setZero(c);
+  out.sub.setZero(cs);
+  out.logdet = 0;
+  out.ddiag.assign(static_cast<std::size_t>(h), Eigen::VectorXd::Zero(c));
+  out.dsub.assign(static_cast<std::size_t>(h), Eigen::VectorXd::Zero(cs));
+  out.dlogdet.setZero(h);
+  TridiagonalInverse local;
+  for (const auto& b : blocks_) {
+    const Group& g = groups_[static_cast<std::size_t>(b.group)];
+    if (!b.kernel->tridiagonal_inverse(b.size, eta.segment(g.first, g.count), local)) return false;
+    out.diag.segment(b.offset, b.size) = local.diag;
+    if (b.size > 1) out.sub.segment(b.offset, b.size - 1) = local.sub;
+    out.logdet += local.logdet;
+    for (Eigen::Index j = 0; j < g.count; ++j) {
+      const auto k = static_cast<std::size_t>(g.first + j), lj = static_cast<std::size_t>(j);
+      out.ddiag[k].segment(b.offset, b.size) += local.ddiag[lj];
+      if (b.size > 1) out.dsub[k].segment(b.offset, b.size - 1) += local.dsub[lj];
+      out.dlogdet(static_cast<Eigen::Index>(k)) += local.dlogdet(j);
+    }
+  }
+  return true;
+}
+
+bool Prior::contains(const Eigen::VectorXd& eta) const {
+  if (eta.size() != hyper_count_) return false;
+  for (Eigen::Index i = 0; i < hyper_count_; ++i)
+    if (!(eta(i) >= lower_(i) && eta(i) <= upper_(i))) return false;
+  return true;
 }
 
 void Prior::gradient(const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK) const {

@@ -14,6 +14,7 @@
 namespace bayesid {
 
 class Kernel;
+struct TridiagonalInverse;
 
 /// A materialised linear regression Y = Φ θ + E (rows a model uses).
 struct Regression {
@@ -48,6 +49,22 @@ struct Stats {
   [[nodiscard]] static Stats from_regression(const Regression& regression);
 };
 
+/// A signal entering a regressor through lags 1..lags: columns s(t − k).
+struct LaggedSignal {
+  Eigen::VectorXd values;  ///< s(0..N−1)
+  Eigen::Index lags = 0;
+};
+
+/// Regressors made of lagged signals (FIR: the inputs; ARX: the output and the
+/// inputs): row t = first..N−1 of Φ is [s_1(t−1..t−n_1), s_2(t−1..t−n_2), ...],
+/// with s(τ) = 0 for τ < 0 (zero initial conditions), and Y = y(first..N−1).
+[[nodiscard]] Regression lagged_regression(const std::vector<LaggedSignal>& signals, const Eigen::VectorXd& y,
+                                           Eigen::Index first);
+/// The statistics of the same regression from the shift structure of Φ:
+/// R(i+1, j+1) = R(i, j) + boundary terms, so O(N·c + c²) instead of O(N·c²).
+[[nodiscard]] Stats lagged_statistics(const std::vector<LaggedSignal>& signals, const Eigen::VectorXd& y,
+                                      Eigen::Index first);
+
 /// One hyperparameter of a kernel (or of a prior): its name, box and a starting value.
 struct Hyper {
   std::string name;
@@ -57,6 +74,9 @@ struct Hyper {
   /// A scale parameter (λ, c): optimisers and multi-start grids work on log(x).
   bool scale = false;
   std::string doc;
+  /// Optional starting values for the multi-start grid of `ml` (for a scale
+  /// parameter: multiples of a data-driven scale). Empty: the stage chooses.
+  std::vector<double> grid = {};
 };
 
 /// Block-diagonal prior covariance built from kernels: θ is cut into blocks, each
@@ -91,6 +111,11 @@ class Prior {
 
   /// K(η): c × c, block diagonal.
   void matrix(const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const;
+  /// K(η)⁻¹ as a tridiagonal matrix (with derivatives) when every block's kernel has
+  /// one at this η; blocks are uncoupled (zeros between them). False otherwise.
+  bool tridiagonal_inverse(const Eigen::VectorXd& eta, TridiagonalInverse& out) const;
+  /// Whether every hyperparameter lies in its box.
+  [[nodiscard]] bool contains(const Eigen::VectorXd& eta) const;
   /// ∂K/∂η_j for every j (dK.size() == hyper_count()).
   void gradient(const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK) const;
 
@@ -99,6 +124,77 @@ class Prior {
   std::vector<Group> groups_;
   Eigen::Index dim_ = 0;
   Eigen::Index hyper_count_ = 0;
+  Eigen::VectorXd lower_, upper_;  // the boxes of η, cached for contains()
 };
+
+/// −2 log p(Y | η, σ²) and its gradient (DESIGN.md §2, thesis eq. 2.46 / 4.12–4.13).
+///
+///   value = N log 2π + log det Σ_Y + YᵀΣ_Y⁻¹Y,   Σ_Y = ΦKΦᵀ + σ²W⁻¹,
+///
+/// i.e. the full constant N log 2π is included (and log det Σ_Y contains −log det W).
+/// Computed from c×c factorisations only.
+struct Evidence {
+  double value = 0.0;
+  Eigen::VectorXd d_eta;  ///< ∂value/∂η (when requested)
+  double d_sigma2 = 0.0;  ///< ∂value/∂σ² (when requested)
+  bool fast_path = false; ///< K⁻¹ tridiagonal in closed form was used
+  bool clamped = false;   ///< K was numerically singular: tiny or negative pivots set to 0
+};
+
+/// The posterior of θ (thesis eq. 2.52–2.53, 2.59): mean (R + σ²K⁻¹)⁻¹ r and
+/// covariance σ²(R + σ²K⁻¹)⁻¹ = (R/σ² + K⁻¹)⁻¹.
+struct Posterior {
+  Eigen::VectorXd mean;
+  Eigen::MatrixXd covariance;  ///< empty unless requested
+};
+
+/// Evaluates the marginal likelihood of one Stats/Prior pair many times (an
+/// optimiser's inner loop) with preallocated c×c buffers. Not thread-safe.
+///
+/// Fast path (every kernel has a closed-form tridiagonal K⁻¹ = T and K is not
+/// singular): one Cholesky M = σ²T + R = LLᵀ,
+///   value = N log 2π − log det W + (N−c) log σ² + log det K + log det M + (yy − rᵀM⁻¹r)/σ²,
+///   ∂/∂η_j = ∂ log det K + σ² tr(M⁻¹ ∂T) + αᵀ ∂T α,   α = M⁻¹r,
+///   ∂/∂σ² = (N−c)/σ² + tr(M⁻¹T) + αᵀTα/σ² − (yy − rᵀα)/σ⁴,
+/// where only the tridiagonal band of M⁻¹ is needed (from L⁻¹).
+/// Generic path (any kernel, singular K included): K = L̃L̃ᵀ from a pivoted LDLᵀ
+/// (negative/tiny pivots clamped to 0), S = σ²I + L̃ᵀRL̃ = CCᵀ (thesis eq. 4.13):
+///   value = N log 2π − log det W + (N−c) log σ² + log det S + (yy − ‖C⁻¹L̃ᵀr‖²)/σ²,
+/// gradient from Q = ΦᵀΣ⁻¹Φ and b = ΦᵀΣ⁻¹Y expressed in c-space (docs/algorithms.md).
+class MarginalLikelihood {
+ public:
+  MarginalLikelihood(const Stats& stats, const Prior& prior);
+  ~MarginalLikelihood();
+  MarginalLikelihood(const MarginalLikelihood&) = delete;
+  MarginalLikelihood& operator=(const MarginalLikelihood&) = delete;
+
+  /// Throws NumericalError for σ² ≤ 0, non-finite or out-of-box η, or a failed factorisation.
+  Evidence evaluate(const Eigen::VectorXd& eta, double sigma2, bool gradient = true);
+  Posterior posterior(const Eigen::VectorXd& eta, double sigma2, bool covariance = true);
+  /// Use only the generic path (for tests of the fast path against it).
+  void force_generic(bool on) noexcept { force_generic_ = on; }
+
+  [[nodiscard]] const Stats& stats() const noexcept { return *stats_; }
+  [[nodiscard]] const Prior& prior() const noexcept { return *prior_; }
+
+ private:
+  struct Buffers;
+  bool fast(const Eigen::VectorXd& eta, double sigma2, bool gradient, Evidence& out);
+  void generic(const Eigen::VectorXd& eta, double sigma2, bool gradient, Evidence& out);
+  void check(const Eigen::VectorXd& eta, double sigma2) const;
+
+  const Stats* stats_;
+  const Prior* prior_;
+  std::unique_ptr<Buffers> buffers_;
+  bool force_generic_ = false;
+};
+
+/// The naive definition, eq. (2.46) with an N×N Σ_Y, for tests on small N only.
+[[nodiscard]] double naive_evidence(const Regression& regression, const Eigen::MatrixXd& K, double sigma2);
+
+/// The low-bias least-squares noise variance: ‖Y − Φθ_LS‖² / (N − rank R), from the
+/// statistics via a rank-revealing factorisation of R. Throws NumericalError when
+/// N ≤ rank (no residual degrees of freedom). `rank` receives the numerical rank.
+[[nodiscard]] double ls_noise_variance(const Stats& stats, Eigen::Index* rank = nullptr);
 
 }  // namespace bayesid

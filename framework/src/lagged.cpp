@@ -1,0 +1,99 @@
+// Regressors built from lagged signals and their statistics from the shift
+// structure (DESIGN.md §9): R_ab(k+1, l+1) = R_ab(k, l) + x_a(first−1, k) x_b(first−1, l)
+//                                                     − x_a(N−1, k) x_b(N−1, l),
+// where x_m(t, k) = s_m(t − k) (0 before the record). Only the first row and column of
+// every block are dot products over the data: O(N·c + c²) in all.
+#include <fmt/format.h>
+
+#include <stdexcept>
+
+#include "bayesid/core.hpp"
+
+namespace bayesid {
+
+using Eigen::Index;
+
+namespace {
+
+void check(const std::vector<LaggedSignal>& signals, const Eigen::VectorXd& y, Index first) {
+  if (signals.empty()) throw std::invalid_argument("bayesid::lagged: no signals");
+  for (const auto& s : signals) {
+    if (s.values.size() != y.size()) throw std::invalid_argument("bayesid::lagged: signals of different lengths");
+    if (s.lags < 1) throw std::invalid_argument("bayesid::lagged: a signal needs at least one lag");
+  }
+  if (first < 0 || first >= y.size())
+    throw std::invalid_argument(fmt::format("bayesid::lagged: first row {} outside [0, {})", first, y.size()));
+}
+
+// Σ_{t=first}^{N−1} s_a(t−k) s_b(t−l), with zero before the record (k, l ≥ 1).
+double lagged_dot(const Eigen::VectorXd& a, Index k, const Eigen::VectorXd& b, Index l, Index first) {
+  const Index N = a.size();
+  const Index t0 = std::max(first, std::max(k, l));
+  if (t0 >= N) return 0.0;
+  const Index len = N - t0;
+  return a.segment(t0 - k, len).dot(b.segment(t0 - l, len));
+}
+
+// x(t, k) = s(t − k), zero for t − k < 0 or t < 0.
+double x_at(const Eigen::VectorXd& s, Index t, Index k) { return (t - k >= 0) ? s(t - k) : 0.0; }
+
+}  // namespace
+
+Regression lagged_regression(const std::vector<LaggedSignal>& signals, const Eigen::VectorXd& y, Index first) {
+  check(signals, y, first);
+  const Index N = y.size(), rows = N - first;
+  Index c = 0;
+  for (const auto& s : signals) c += s.lags;
+  Regression reg;
+  reg.phi.setZero(rows, c);
+  reg.y = y.tail(rows);
+  Index col = 0;
+  for (const auto& s : signals)
+    for (Index k = 1; k <= s.lags; ++k, ++col) {
+      // rows t = max(first, k)..N−1 hold s(t − k)
+      const Index t0 = std::max(first, k);
+      if (t0 < N) reg.phi.col(col).segment(t0 - first, N - t0) = s.values.segment(t0 - k, N - t0);
+    }
+  return reg;
+}
+
+Stats lagged_statistics(const std::vector<LaggedSignal>& signals, const Eigen::VectorXd& y, Index first) {
+  check(signals, y, first);
+  const Index N = y.size();
+  Index c = 0;
+  std::vector<Index> offset;
+  for (const auto& s : signals) {
+    offset.push_back(c);
+    c += s.lags;
+  }
+  Stats st(c);
+  st.n = static_cast<double>(N - first);
+  st.yy = y.tail(N - first).squaredNorm();
+  for (std::size_t a = 0; a < signals.size(); ++a) {
+    const auto& sa = signals[a];
+    for (Index k = 1; k <= sa.lags; ++k) {
+      const Index t0 = std::max(first, k);
+      st.r(offset[a] + k - 1) = t0 < N ? sa.values.segment(t0 - k, N - t0).dot(y.segment(t0, N - t0)) : 0.0;
+    }
+    for (std::size_t b = a; b < signals.size(); ++b) {
+      const auto& sb = signals[b];
+      auto block = st.R.block(offset[a], offset[b], sa.lags, sb.lags);
+      // First row and first column by dot products over the data.
+      for (Index l = 1; l <= sb.lags; ++l) block(0, l - 1) = lagged_dot(sa.values, 1, sb.values, l, first);
+      if (a != b)  // (a diagonal block's first column is its first row, by symmetry)
+        for (Index k = 2; k <= sa.lags; ++k) block(k - 1, 0) = lagged_dot(sa.values, k, sb.values, 1, first);
+      // The rest by the shift recurrence, diagonal by diagonal.
+      for (Index k = 1; k < sa.lags; ++k)
+        for (Index l = 1; l < sb.lags; ++l) {
+          if (a == b && l < k) continue;  // symmetric diagonal block: upper triangle only
+          block(k, l) = block(k - 1, l - 1) + x_at(sa.values, first - 1, k) * x_at(sb.values, first - 1, l) -
+                        x_at(sa.values, N - 1, k) * x_at(sb.values, N - 1, l);
+        }
+      if (a == b) block.triangularView<Eigen::StrictlyLower>() = block.transpose();
+      else st.R.block(offset[b], offset[a], sb.lags, sa.lags) = block.transpose();
+    }
+  }
+  return st;
+}
+
+}  // namespace bayesid

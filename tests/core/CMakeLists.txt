@@ -1,0 +1,1 @@
+bayesid_add_test(test_core SOURCES test_stats.cpp test_evidence.cpp test_kernels_fixture.cpp)
