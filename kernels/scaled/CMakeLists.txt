@@ -1,0 +1,1 @@
+bayesid_add_plugin(kernel_scaled SOURCES scaled.cpp)
