@@ -1,0 +1,1 @@
+bayesid_add_test(test_kernels SOURCES test_kernels.cpp)
