@@ -1,0 +1,1 @@
+bayesid_add_plugin(optimizer_ceres SOURCES ceres.cpp LIBRARIES Ceres::ceres)

@@ -1,0 +1,1 @@
+bayesid_add_test(test_optimizers SOURCES test_optimizers.cpp)
