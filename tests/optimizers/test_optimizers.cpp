@@ -1,11 +1,13 @@
 // The `ceres` and `ipopt` optimizer plugins, loaded through the registry, on problems
 // with known minimisers (closed forms), and the box transform behind `ceres`.
+#include <Eigen/Cholesky>
 #include <bayesid/error.hpp>
 #include <bayesid/interfaces.hpp>
 #include <bayesid/registry.hpp>
 #include <cmath>
 #include <cstdlib>
 #include <limits>
+#include <random>
 #include <stdexcept>
 
 #include "../../optimizers/ceres/box_transform.hpp"
@@ -372,6 +374,78 @@ TEST_CASE("ceres and ipopt reach the same optimum value on the same smooth probl
     // Relative to max(1, |f|): the Rosenbrock optimum is 0.
     CHECK(std::abs(a - b) <= 1e-8 * std::max({1.0, std::abs(a), std::abs(b)}));
   }
+}
+
+TEST_CASE("a real -2 log marginal likelihood: FIR with the TC kernel over (lambda, beta, sigma^2)") {
+  // y = Φ g + e, g(k) = 0.8^k (k = 1..n), e ~ N(0, 0.1²); Σ(η) = Φ K(λ, β) Φᵀ + σ² I and
+  // f(η) = log det Σ + yᵀ Σ⁻¹ y (thesis eq. 4.50 up to N log 2π), by dense Cholesky of Σ:
+  // ∂f/∂η_j = tr(Σ⁻¹ ∂Σ/∂η_j) − αᵀ (∂Σ/∂η_j) α with α = Σ⁻¹ y.
+  auto& registry = bayesid::Registry::instance();
+  const auto kernel = registry.create<bayesid::Kernel>(*registry.bind_text("tc", bayesid::Kind::kernel));
+  const Eigen::Index n = 10, rows = 80;
+  std::mt19937_64 rng(20240611);
+  std::normal_distribution<double> normal;
+  VectorXd u(rows + n);
+  for (auto& v : u) v = normal(rng);
+  Eigen::MatrixXd phi(rows, n);
+  for (Eigen::Index t = 0; t < rows; ++t)
+    for (Eigen::Index k = 0; k < n; ++k) phi(t, k) = u(t + n - 1 - k);
+  VectorXd g(n);
+  for (Eigen::Index k = 0; k < n; ++k) g(k) = std::pow(0.8, static_cast<double>(k + 1));
+  VectorXd y = phi * g;
+  for (auto& v : y) v += 0.1 * normal(rng);
+
+  const auto f = [&](const VectorXd& eta, VectorXd* grad) {
+    Eigen::MatrixXd K;
+    kernel->matrix(n, eta.head(2), K);
+    const Eigen::MatrixXd sigma = phi * K * phi.transpose() + eta(2) * Eigen::MatrixXd::Identity(rows, rows);
+    const Eigen::LLT<Eigen::MatrixXd> llt(sigma);
+    if (llt.info() != Eigen::Success) throw bayesid::NumericalError("Σ is not positive definite", "test");
+    const Eigen::MatrixXd L = llt.matrixL();
+    const VectorXd alpha = llt.solve(y);
+    if (grad) {
+      std::vector<Eigen::MatrixXd> dK;
+      kernel->gradient(n, eta.head(2), dK);
+      const Eigen::MatrixXd inverse = llt.solve(Eigen::MatrixXd::Identity(rows, rows));
+      grad->resize(3);
+      for (int j = 0; j < 2; ++j) {
+        const Eigen::MatrixXd dS = phi * dK[static_cast<std::size_t>(j)] * phi.transpose();
+        (*grad)(j) = (inverse.cwiseProduct(dS)).sum() - alpha.dot(dS * alpha);
+      }
+      (*grad)(2) = inverse.trace() - alpha.squaredNorm();
+    }
+    return 2 * L.diagonal().array().log().sum() + y.dot(alpha);
+  };
+  const Objective o = box(3, f, vec({0.0, 0.0, 0.0}), vec({inf, 1.0, inf}));
+
+  // The test's own gradient against central differences.
+  const VectorXd probe = vec({0.7, 0.6, 0.05});
+  VectorXd analytic;
+  f(probe, &analytic);
+  const VectorXd fd = bayesid::test::finite_difference([&](const VectorXd& e) { return f(e, nullptr); }, probe);
+  for (Eigen::Index i = 0; i < 3; ++i) CHECK(analytic(i) == doctest::Approx(fd(i)).epsilon(1e-6));
+
+  std::vector<OptimizeResult> results;
+  for (const std::string& name : both) {
+    CAPTURE(name);
+    const OptimizeResult r = make(name)->minimize(o, vec({1.0, 0.5, 1.0}));
+    report("TC marginal likelihood", name, r);
+    check_result(o, r);
+    CHECK(r.converged);
+    CHECK(r.value < 0);  // −2 log p is negative here: the sign-safe tolerance matters
+    // An interior optimum: the gradient vanishes (relative to the scale of f).
+    VectorXd gr;
+    f(r.x, &gr);
+    CHECK((gr.cwiseProduct(r.x)).lpNorm<Eigen::Infinity>() < 1e-5 * std::abs(r.value));
+    // No point of a coarse grid, nor the truth (λ, β) = (1, 0.8), σ² = 0.01, is better.
+    CHECK(r.value <= f(vec({1.0, 0.8, 0.01}), nullptr));
+    for (const double l : {0.1, 1.0, 10.0})
+      for (const double b : {0.5, 0.7, 0.8, 0.9, 0.99})
+        for (const double s2 : {0.003, 0.01, 0.03}) CHECK(r.value <= f(vec({l, b, s2}), nullptr));
+    results.push_back(r);
+  }
+  CHECK(std::abs(results[0].value - results[1].value) <= 1e-8 * std::abs(results[0].value));
+  CHECK((results[0].x - results[1].x).cwiseQuotient(results[1].x).lpNorm<Eigen::Infinity>() < 1e-3);
 }
 
 TEST_CASE("NaN and NumericalError on part of the box are failed evaluations, not failures") {
