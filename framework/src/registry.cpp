@@ -7,6 +7,7 @@
 #include <boost/dll/runtime_symbol_info.hpp>
 #include <boost/dll/shared_library.hpp>
 #include <cstdlib>
+#include <dlfcn.h>
 #include <mutex>
 #include <set>
 
@@ -20,6 +21,12 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// Text from a plugin or the loader goes into a one-line error report: no line breaks.
+std::string one_line(std::string text) {
+  std::replace_if(text.begin(), text.end(), [](char c) { return c == '\n' || c == '\r' || c == '\t'; }, ' ');
+  return text;
+}
+
 // Loaded libraries stay loaded for the life of the process (as LLVM and g2o do):
 // a process-wide cache keyed by canonical path, never emptied.
 std::shared_ptr<boost::dll::shared_library> open_library(const fs::path& file) {
@@ -29,13 +36,28 @@ std::shared_ptr<boost::dll::shared_library> open_library(const fs::path& file) {
   static auto& cache = *new std::map<fs::path, std::shared_ptr<boost::dll::shared_library>>();
   std::lock_guard lock(mutex);
   if (auto it = cache.find(file); it != cache.end()) return it->second;
+  // Ask the dynamic loader first, with the flags Boost.DLL uses: its own message
+  // ("undefined symbol: f", "libx.so: cannot open shared object file", "invalid ELF
+  // header") is what the user needs, while Boost.DLL's wraps it and appends an
+  // unrelated errno text ("Bad file descriptor").
+  ::dlerror();
+  void* probe = ::dlopen(file.c_str(), RTLD_NOW | RTLD_LOCAL);
+  if (!probe) {
+    const char* raw = ::dlerror();
+    std::string message = raw ? raw : "the dynamic loader refused it";
+    const std::string prefix = file.string() + ": ";
+    if (message.rfind(prefix, 0) == 0) message.erase(0, prefix.size());
+    throw PluginError(fmt::format("cannot load: {}", one_line(message)), file.string());
+  }
   std::shared_ptr<boost::dll::shared_library> lib;
   try {
     lib = std::make_shared<boost::dll::shared_library>(boost::dll::fs::path(file.string()),
                                                        boost::dll::load_mode::rtld_now);
   } catch (const std::exception& e) {
-    throw PluginError(fmt::format("cannot load: {}", e.what()), file.string());
+    ::dlclose(probe);
+    throw PluginError(fmt::format("cannot load: {}", one_line(e.what())), file.string());
   }
+  ::dlclose(probe);  // Boost.DLL holds its own reference now
   cache.emplace(file, lib);
   return lib;
 }
@@ -137,7 +159,7 @@ void Registry::load_file(const fs::path& given) {
   try {
     info = lib->get_alias<PluginEntry>(plugin_entry_symbol)();
   } catch (const std::exception& e) {
-    throw PluginError(fmt::format("its entry point failed: {}", e.what()), name);
+    throw PluginError(fmt::format("its entry point failed: {}", one_line(e.what())), name);
   }
   if (!info) throw PluginError("its entry point returned no plugin descriptor", name);
   if (info->api_version != plugin_api_version)
@@ -157,10 +179,10 @@ void Registry::load_file(const fs::path& given) {
     info->register_components(*this);
   } catch (const PluginError& e) {
     rollback();
-    throw PluginError(e.what(), name);
+    throw PluginError(one_line(e.what()), name);
   } catch (const std::exception& e) {
     rollback();
-    throw PluginError(fmt::format("registration failed: {}", e.what()), name);
+    throw PluginError(fmt::format("registration failed: {}", one_line(e.what())), name);
   } catch (...) {
     rollback();
     throw PluginError("registration failed with an unknown exception", name);
