@@ -49,9 +49,17 @@ endif()
 
 # --- install: the SDK (headers, library, CMake package), CLI and plugins -------------
 include(CMakePackageConfigHelpers)
+# The plugin API version, read from the one place it is defined (registry.hpp).
+file(STRINGS framework/include/bayesid/registry.hpp api_line REGEX "plugin_api_version = [0-9]+;")
+string(REGEX MATCH "plugin_api_version = ([0-9]+)" api_match "${api_line}")
+set(BAYESID_PLUGIN_API_VERSION "${CMAKE_MATCH_1}")
+if(NOT BAYESID_PLUGIN_API_VERSION MATCHES "^[0-9]+$")
+  message(FATAL_ERROR "cannot read plugin_api_version from framework/include/bayesid/registry.hpp")
+endif()
 install(EXPORT bayesidTargets NAMESPACE bayesid:: DESTINATION "${CMAKE_INSTALL_LIBDIR}/cmake/bayesid")
 configure_package_config_file(cmake/bayesidConfig.cmake.in "${PROJECT_BINARY_DIR}/bayesidConfig.cmake"
-  INSTALL_DESTINATION "${CMAKE_INSTALL_LIBDIR}/cmake/bayesid")
+  INSTALL_DESTINATION "${CMAKE_INSTALL_LIBDIR}/cmake/bayesid"
+  PATH_VARS BAYESID_PLUGIN_DIR)
 write_basic_package_version_file("${PROJECT_BINARY_DIR}/bayesidConfigVersion.cmake" COMPATIBILITY SameMinorVersion)
 install(FILES "${PROJECT_BINARY_DIR}/bayesidConfig.cmake" "${PROJECT_BINARY_DIR}/bayesidConfigVersion.cmake"
   cmake/BayesidPlugin.cmake DESTINATION "${CMAKE_INSTALL_LIBDIR}/cmake/bayesid")
