@@ -1,6 +1,9 @@
 # The test suite: doctest executables, one test case = one CTest test.
 include(doctest)
 
+# Where the fixture plugins of tests/fixtures land, one folder per case.
+set(BAYESID_FIXTURE_DIR "${CMAKE_CURRENT_BINARY_DIR}/fixtures")
+
 # Shared main() and helpers (running the CLI, temporary folders, data paths).
 add_library(bayesid_test_support STATIC support/main.cpp support/support.cpp)
 target_include_directories(bayesid_test_support PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/support")
@@ -10,7 +13,7 @@ target_compile_definitions(bayesid_test_support PUBLIC
   BAYESID_BINARY_DIR="${PROJECT_BINARY_DIR}"
   BAYESID_CLI="$<TARGET_FILE:bayesid_cli>"
   BAYESID_PLUGIN_BUILD_DIR="${BAYESID_BUILD_PLUGIN_DIR}"
-  BAYESID_FIXTURE_DIR="${CMAKE_CURRENT_BINARY_DIR}/fixtures"
+  BAYESID_FIXTURE_DIR="${BAYESID_FIXTURE_DIR}"
   BAYESID_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 
 # bayesid_add_test(<name> SOURCES <src>... [LIBRARIES <lib>...] [DEPENDS <target>...] [LABELS <label>...])

@@ -1,1 +1,2 @@
 bayesid_add_test(test_smoke SOURCES test_smoke.cpp)
+bayesid_add_test(test_registry SOURCES test_registry.cpp DEPENDS bayesid_fixture_plugins)
