@@ -1,0 +1,1 @@
+bayesid_add_test(test_cli SOURCES test_cli.cpp DEPENDS bayesid_fixture_plugins)
