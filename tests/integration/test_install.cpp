@@ -1,0 +1,196 @@
+// The SDK as a third party sees it: `cmake --install` into a temporary prefix, then
+// examples/plugin-template configured and built against that prefix with Ninja, then
+// the plugin used through both the build-tree and the installed `bayesid` — the LLVM
+// way: the same spec fails before the plugin's folder is on BAYESID_PLUGIN_PATH and
+// works after.
+#include <fmt/format.h>
+
+#include <bayesid/interfaces.hpp>
+#include <bayesid/registry.hpp>
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "support.hpp"
+
+namespace fs = std::filesystem;
+using bayesid::test::CliResult;
+using bayesid::test::run_program;
+
+namespace {
+
+bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
+
+std::string first_line(const std::string& text) { return text.substr(0, text.find('\n')); }
+
+/// Run a command that must succeed; its output is shown when it does not.
+CliResult must_run(const std::string& program, const std::vector<std::string>& args) {
+  const CliResult r = run_program(program, args);
+  std::string command = program;
+  for (const auto& a : args) command += " " + a;
+  INFO("command: " << command);
+  INFO("stdout: " << r.out);
+  INFO("stderr: " << r.err);
+  REQUIRE(r.code == 0);
+  return r;
+}
+
+/// A FIR data file y(t) = Σ_{k=1..5} 0.6^k u(t−k) + 0.05 e(t).
+fs::path write_data(const fs::path& file) {
+  std::mt19937_64 rng(21);
+  std::normal_distribution<double> normal;
+  const int n = 300;
+  std::vector<double> u(n);
+  for (auto& x : u) x = normal(rng);
+  std::string text = "u,y\n";
+  for (int t = 0; t < n; ++t) {
+    double y = 0.05 * normal(rng);
+    for (int k = 1; k <= 5 && k <= t; ++k) y += std::pow(0.6, k) * u[static_cast<std::size_t>(t - k)];
+    text += fmt::format("{:.17g},{:.17g}\n", u[static_cast<std::size_t>(t)], y);
+  }
+  bayesid::test::write_file(file, text);
+  return file;
+}
+
+}  // namespace
+
+TEST_CASE("the plugin template builds against the installed SDK and is found on BAYESID_PLUGIN_PATH") {
+  const fs::path tmp = bayesid::test::temp_dir("integration");
+  const fs::path prefix = tmp / "prefix";
+  const fs::path template_build = tmp / "template-build";
+  const std::string cmake = BAYESID_CMAKE;
+
+  // 1. Install the build tree into the temporary prefix.
+  must_run(cmake, {"--install", bayesid::test::binary_dir().string(), "--prefix", prefix.string()});
+  const fs::path libdir = prefix / BAYESID_INSTALL_LIBDIR;
+  const fs::path installed_cli = prefix / BAYESID_INSTALL_BINDIR / "bayesid";
+  const fs::path installed_plugins = libdir / "bayesid" / "plugins";
+  REQUIRE(fs::exists(installed_cli));
+  CHECK(fs::exists(prefix / "include" / "bayesid" / "plugin.hpp"));
+  CHECK(fs::exists(libdir / "cmake" / "bayesid" / "bayesidConfig.cmake"));
+  CHECK(fs::exists(libdir / "cmake" / "bayesid" / "BayesidPlugin.cmake"));
+  CHECK(fs::exists(installed_plugins / "bayesid_kernel_tc.so"));
+  for (const auto& e : fs::directory_iterator(installed_plugins))
+    CHECK_MESSAGE(!contains(e.path().filename().string(), "fixture"), "a test fixture was installed: " << e.path());
+
+  // 2. Configure and build the out-of-tree template against it, with warnings as errors.
+  std::vector<std::string> configure = {"-S", (bayesid::test::source_dir() / "examples" / "plugin-template").string(),
+                                        "-B", template_build.string(), "-G", "Ninja",
+                                        "-DCMAKE_MAKE_PROGRAM=" BAYESID_NINJA,
+                                        "-DCMAKE_CXX_COMPILER=" BAYESID_CXX_COMPILER,
+                                        "-DCMAKE_BUILD_TYPE=Release",
+                                        "-DCMAKE_PREFIX_PATH=" + prefix.string(),
+                                        "-DCMAKE_CXX_FLAGS=-Wall -Wextra -Wpedantic -Wshadow -Wold-style-cast -Werror"};
+  if (std::string(BAYESID_CXX_LAUNCHER).size()) configure.push_back("-DCMAKE_CXX_COMPILER_LAUNCHER=" BAYESID_CXX_LAUNCHER);
+  must_run(cmake, configure);
+  // It found the SDK in the prefix, nowhere else.
+  const std::string cache = bayesid::test::read_file(template_build / "CMakeCache.txt");
+  CHECK(contains(cache, "bayesid_DIR:PATH=" + (libdir / "cmake" / "bayesid").string()));
+  must_run(cmake, {"--build", template_build.string()});
+  const fs::path plugin = template_build / "bayesid_kernel_template_exp.so";
+  REQUIRE(fs::exists(plugin));
+
+  // 3. The same spec with both CLIs: unknown before the folder is on the path, fine after.
+  const std::string spec = "fir(n=10, kernel=template_exp) | ls";
+  const std::string canonical =
+      "fir(n=10, kernel=template_exp(ell0=5.0, ell_max=1000.0), ic=zero) | ls(tol=0.0)";
+  const fs::path data = write_data(tmp / "data.csv");
+  const std::map<std::string, std::string> with = {{"BAYESID_PLUGIN_PATH", template_build.string()}};
+  for (const std::string& cli : {std::string(BAYESID_CLI), installed_cli.string()}) {
+    CAPTURE(cli);
+    const auto before = run_program(cli, {"explain", spec});
+    CHECK(before.code == 2);
+    CHECK(contains(before.err, "unknown kernel 'template_exp'"));
+    const auto fit_before = run_program(cli, {"fit", "--spec", spec, "--data", data.string()});
+    CHECK(fit_before.code == 2);
+    CHECK(contains(fit_before.err, "unknown kernel 'template_exp'"));
+    CHECK(!contains(run_program(cli, {"plugins", "--kind", "kernel"}).out, "template_exp"));
+
+    const auto after = run_program(cli, {"explain", spec}, with);
+    INFO(after.err);
+    CHECK(after.code == 0);
+    CHECK(first_line(after.out) == canonical);
+    const auto fit_after = run_program(cli, {"fit", "--spec", spec, "--data", data.string()}, with);
+    INFO(fit_after.err);
+    REQUIRE(fit_after.code == 0);
+    const auto result = nlohmann::json::parse(fit_after.out);
+    CHECK(result["spec"] == canonical);
+    // ls estimates g(1) = 0.6 (noise std 0.05 over 300 samples: standard error ≈ 0.003).
+    CHECK(std::abs(result["g"][0].get<double>() - 0.6) < 0.03);
+
+    const auto listed = run_program(cli, {"plugins", "--kind", "kernel"}, with);
+    CHECK(listed.code == 0);
+    CHECK(contains(listed.out, "\ntemplate_exp — exponential kernel"));
+    CHECK(contains(listed.out, "from bayesid_kernel_template_exp.so"));
+    CHECK(contains(listed.out, "\ntc — "));
+
+    // The factory's own check (Config::fail) points a caret at the offending value.
+    const std::string bad = "fir(n=10, kernel=template_exp(ell0=50, ell_max=20)) | ls";
+    const auto refused = run_program(cli, {"explain", bad}, with);
+    CHECK(refused.code == 2);
+    CHECK(contains(refused.err, "ell0 = 50 must not exceed ell_max = 20\n  " + bad + "\n  " +
+                                    std::string(bad.find("50"), ' ') + "^^\n"));
+  }
+
+  // 4. The installed CLI uses the installed plugins (found beside the installed libbayesid).
+  const auto json = nlohmann::json::parse(must_run(installed_cli.string(), {"plugins", "--json"}).out);
+  bool saw_tc = false;
+  for (const auto& e : json) {
+    CHECK_MESSAGE(fs::equivalent(fs::path(e["file"].get<std::string>()).parent_path(), installed_plugins), e["file"]);
+    saw_tc = saw_tc || e["name"] == "tc";
+  }
+  CHECK(saw_tc);
+
+  // 5. The template's own CTest tests (the same LLVM-style check, through bayesid::cli).
+  must_run(BAYESID_CTEST, {"--test-dir", template_build.string(), "--output-on-failure"});
+
+  // 6. The kernel itself, loaded in this process: K and its analytic gradient against
+  //    the closed form and central finite differences.
+  {
+    bayesid::Registry registry;
+    registry.load_file(plugin);
+    const auto kernel = registry.create<bayesid::Kernel>(*registry.bind_text("template_exp", bayesid::Kind::kernel));
+    const auto hypers = kernel->hyperparameters();
+    REQUIRE(hypers.size() == 2);
+    CHECK(hypers[0].name == "lambda");
+    CHECK(hypers[1].name == "ell");
+    CHECK(hypers[1].initial == 5.0);
+    const Eigen::Index n = 7;
+    Eigen::VectorXd eta(2);
+    eta << 1.7, 2.3;
+    Eigen::MatrixXd K;
+    kernel->matrix(n, eta, K);
+    for (Eigen::Index i = 0; i < n; ++i)
+      for (Eigen::Index j = 0; j < n; ++j)
+        CHECK(K(i, j) == doctest::Approx(1.7 * std::exp(-std::abs(static_cast<double>(i - j)) / 2.3)));
+    std::vector<Eigen::MatrixXd> dK;
+    kernel->gradient(n, eta, dK);
+    REQUIRE(dK.size() == 2);
+    for (Eigen::Index i = 0; i < n; ++i)
+      for (Eigen::Index j = 0; j < n; ++j) {
+        const auto entry = [&](const Eigen::VectorXd& x) {
+          Eigen::MatrixXd M;
+          kernel->matrix(n, x, M);
+          return M(i, j);
+        };
+        const Eigen::VectorXd fd = bayesid::test::finite_difference(entry, eta);
+        CHECK(dK[0](i, j) == doctest::Approx(fd(0)).epsilon(1e-6));
+        CHECK(dK[1](i, j) == doctest::Approx(fd(1)).epsilon(1e-6));
+      }
+  }
+
+  // 7. Installed into bayesid's own prefix, the plugin is found without BAYESID_PLUGIN_PATH.
+  must_run(cmake, {"--install", template_build.string(), "--prefix", prefix.string()});
+  CHECK(fs::exists(installed_plugins / "bayesid_kernel_template_exp.so"));
+  const auto found = run_program(installed_cli.string(), {"explain", spec});
+  INFO(found.err);
+  CHECK(found.code == 0);
+  CHECK(first_line(found.out) == canonical);
+  // The build-tree CLI looks in the build tree's plugin folder only.
+  CHECK(run_program(BAYESID_CLI, {"explain", spec}).code == 2);
+
+  fs::remove_all(tmp);
+}
