@@ -185,7 +185,19 @@ int fit_command(const po::variables_map& vm) {
                               split_names(vm["output"].as<std::string>()));
   RunOptions options;
   options.seed = vm["seed"].as<std::uint64_t>();
-  if (vm.count("truth")) options.truth = read_truth(vm["truth"].as<std::string>());
+  if (vm.count("truth")) {
+    // Check the truth against the data before the run, naming the truth file.
+    const std::string truth_file = vm["truth"].as<std::string>();
+    options.truth = read_truth(truth_file);
+    if (options.truth.cols() != data.inputs())
+      throw DataError(fmt::format("the true impulse response has {} column{} but the data have {} input{}",
+                                  options.truth.cols(), options.truth.cols() == 1 ? "" : "s", data.inputs(),
+                                  data.inputs() == 1 ? "" : "s"),
+                      truth_file);
+    for (Eigen::Index i = 0; i < options.truth.cols(); ++i)
+      if (!(options.truth.col(i).norm() > 0))
+        throw DataError("the true impulse response is identically zero: its fit is undefined", truth_file);
+  }
   const nlohmann::json result = pipeline.run(data, options);
   if (vm.count("out")) {
     write_json_atomically(vm["out"].as<std::string>(), result);

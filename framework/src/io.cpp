@@ -27,8 +27,9 @@ void write_file_atomically(const std::filesystem::path& file, const std::string&
   std::error_code ec;
   fs::rename(temp, target, ec);
   if (ec) {
+    const std::string reason = ec.message();  // before remove() reuses ec
     fs::remove(temp, ec);
-    throw DataError(fmt::format("cannot move the finished file into place: {}", ec.message()), file.string());
+    throw DataError(fmt::format("cannot move the finished file into place: {}", reason), file.string());
   }
 }
 

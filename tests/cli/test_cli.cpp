@@ -415,12 +415,58 @@ TEST_CASE("fit --out writes the result file whole, and a failed run leaves an ol
   // No temporary file is left beside it.
   CHECK(files_in(dir) == std::vector<fs::path>{"data.csv", "ragged.csv", "result.json", "short.csv"});
 
+  // --out naming an existing folder: a data error with the real reason.
+  const fs::path folder = dir / "a-folder";
+  fs::create_directories(folder);
+  const std::string onto_folder = one_line_error(
+      run_cli({"fit", "--spec", "fir(n=10)|ls", "--data", data.string(), "--out", folder.string()}), 3);
+  CHECK(contains(onto_folder, folder.string()));
+  CHECK(contains(onto_folder, "cannot move the finished file into place: Is a directory"));
+  CHECK(fs::is_directory(folder));
+  CHECK(files_in(dir) == std::vector<fs::path>{"a-folder", "data.csv", "ragged.csv", "result.json", "short.csv"});
+
   // A folder that does not exist: a data error naming the file, nothing written.
   const fs::path nowhere = dir / "missing-folder" / "r.json";
   CHECK(contains(one_line_error(run_cli({"fit", "--spec", "fir(n=10)|ls", "--data", data.string(), "--out",
                                          nowhere.string()}),
                                 3),
                  nowhere.string()));
+}
+
+TEST_CASE("fit --truth adds the impulse-response fit of thesis eq. (3.27)") {
+  const fs::path dir = temp_dir("cli-truth");
+  const FirSystem sys = make_system(16);
+  const fs::path data = write_csv(dir / "data.csv", sys);
+  std::string truth = "g\n";
+  for (Eigen::Index k = 0; k < sys.g.size(); ++k) truth += num(sys.g(k)) + "\n";
+  write_file(dir / "truth.csv", truth);
+
+  const auto r = run_cli({"fit", "--spec", "fir(n=10)|ls", "--data", data.string(), "--truth", (dir / "truth.csv").string()});
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const auto j = nlohmann::json::parse(r.out);
+  // fit = 100 (1 − ‖g − ĝ‖ / ‖g‖), recomputed from the reported ĝ.
+  const auto g = j["g"].get<std::vector<double>>();
+  REQUIRE(g.size() == 10);
+  double err2 = 0;
+  for (std::size_t k = 0; k < g.size(); ++k) err2 += std::pow(g[k] - sys.g(static_cast<Eigen::Index>(k)), 2);
+  CHECK(j["fit"].get<double>() == doctest::Approx(100.0 * (1.0 - std::sqrt(err2) / sys.g.norm())));
+  // With standard errors σ/√N per coefficient, ‖g − ĝ‖ ≈ √10·0.004 ≈ 0.013 against ‖g‖ ≈ 0.9:
+  // the fit is near 98 %; 90 % is a wide margin.
+  CHECK(j["fit"].get<double>() > 90.0);
+
+  // A truth with the wrong number of columns, or all zero: a data error naming the truth
+  // file, before anything runs.
+  write_file(dir / "two.csv", "a,b\n1,2\n3,4\n");
+  CHECK(contains(one_line_error(run_cli({"fit", "--spec", "fir(n=10)|ls", "--data", data.string(), "--truth",
+                                         (dir / "two.csv").string()}),
+                                3),
+                 (dir / "two.csv").string() + ": the true impulse response has 2 columns but the data have 1 input"));
+  write_file(dir / "zero.csv", "g\n0\n0\n");
+  CHECK(contains(one_line_error(run_cli({"fit", "--spec", "fir(n=10)|ls", "--data", data.string(), "--truth",
+                                         (dir / "zero.csv").string()}),
+                                3),
+                 (dir / "zero.csv").string() + ": the true impulse response is identically zero"));
 }
 
 TEST_CASE("fit --columns reads a file without a header") {
