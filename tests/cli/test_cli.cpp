@@ -150,7 +150,7 @@ TEST_CASE("--version prints the version and the plugin API") {
   }
 }
 
-TEST_CASE("help lists the commands and the exit codes; help fit describes fit") {
+TEST_CASE("help lists the commands and the exit codes, and help fit describes fit") {
   const auto r = run_cli({"help"});
   CHECK(r.code == 0);
   CHECK(r.err.empty());
@@ -222,7 +222,7 @@ TEST_CASE("plugins lists tc, fir and ls with each parameter's type, default, ran
   CHECK(contains(r.out, "hyperparameter beta     [0, 1]"));
 }
 
-TEST_CASE("plugins --kind kernel lists only kernels; an unknown kind is a usage error") {
+TEST_CASE("plugins --kind kernel lists only kernels, and an unknown kind is a usage error") {
   const auto r = run_cli({"plugins", "--kind", "kernel"});
   REQUIRE(r.code == 0);
   CHECK(contains(r.out, "== kernels =="));
