@@ -95,7 +95,7 @@ TEST_CASE("evidence equals the naive N×N formula (2.46), on both paths") {
   }
 }
 
-TEST_CASE("the AR(1) test kernel takes the fast path; both paths agree on value and gradient") {
+TEST_CASE("the AR(1) test kernel takes the fast path and both paths agree on value and gradient") {
   Problem p = fir_problem(80, 12, test::ar1_kernel(), 4);
   MarginalLikelihood ml(p.stats, p.prior);
   const VectorXd eta = Eigen::Vector2d(1.3, 0.8);

@@ -30,7 +30,7 @@ void check_close(const Stats& a, const Stats& b, double tol) {
 
 }  // namespace
 
-TEST_CASE("lagged statistics equal the plain product ΦᵀΦ (FIR, MISO, ARX; zero and dropped initial rows)") {
+TEST_CASE("lagged statistics equal the plain product ΦᵀΦ (FIR, MISO, ARX, zero and dropped initial rows)") {
   std::mt19937_64 rng(11);
   struct Case {
     std::vector<Index> lags;

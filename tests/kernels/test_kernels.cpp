@@ -364,7 +364,7 @@ TEST_CASE("ss: matrix matches the stable-spline formula, is symmetric and PSD, a
       check_matrix(*k, ss_formula, n, eta);
 }
 
-TEST_CASE("ss: gradient matches central differences; no tridiagonal inverse") {
+TEST_CASE("ss: gradient matches central differences, and it has no tridiagonal inverse") {
   const auto k = make("ss");
   for (Index n : sizes)
     for (const auto& eta : {vec({1, 0.9}), vec({0.3, 0.5}), vec({2.5, 0.999}), vec({1e-3, 0.01})})
