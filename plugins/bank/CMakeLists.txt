@@ -1,0 +1,1 @@
+bayesid_add_plugin(dataset_bank SOURCES bank.cpp system.cpp)

@@ -1,0 +1,128 @@
+// The `bank` dataset generator: a data bank of random strictly proper SISO systems,
+// each simulated with a band-limited Gaussian (or white) input and white noise at a
+// fixed SNR, in the spirit of the D1–D4 banks of Chen, Andersen, Ljung, Chiuso &
+// Pillonetto (2014) used in thesis §3.5 and §4.4 (the defaults are D4). How a record
+// is drawn is documented precisely in system.hpp.
+#include <fmt/format.h>
+
+#include <bayesid/plugin.hpp>
+
+#include "system.hpp"
+
+namespace {
+
+using bayesid::bank::Options;
+
+class BankGenerator final : public bayesid::DatasetGenerator {
+ public:
+  BankGenerator(Options options, std::size_t systems, std::string spec)
+      : options_(std::move(options)), systems_(systems), spec_(std::move(spec)) {}
+
+  std::size_t count() const override { return systems_; }
+
+  bayesid::GeneratedData generate(std::size_t index) const override {
+    if (index >= systems_)
+      throw std::out_of_range(fmt::format("bank record {} requested, the bank has {}", index, systems_));
+    const auto record = bayesid::bank::draw_record(options_, index);
+    bayesid::GeneratedData out;
+    out.data.source = fmt::format("{} record {} of {}", spec_, index + 1, systems_);
+    out.data.input_names = {"u"};
+    out.data.output_names = {"y"};
+    out.data.u = record.u;
+    out.data.y = record.y;
+    out.data.ts = 1.0;
+    out.truth = record.g;
+    return out;
+  }
+
+ private:
+  Options options_;
+  std::size_t systems_;
+  std::string spec_;
+};
+
+const char* const bank_doc =
+    "Record i (0-based) depends only on (seed, i): three std::mt19937_64 engines seeded with "
+    "std::seed_seq{seed lo32, seed hi32, i lo32, i hi32, s}, s = 0 system, 1 input, 2 noise; uniforms are "
+    "(x>>11)·2^-53 and normals Box–Muller (no std:: distributions), so records are bit-identical across standard "
+    "libraries given the same libm and Eigen; the system does "
+    "not depend on samples/input/snr and the input does not depend on snr.\n"
+    "System (as MATLAB drss, modal form): order n (uniform on [min_order, order] when min_order is given); each "
+    "of n slots is complex with probability 1/2, giving ⌊c/2⌋ conjugate pairs and the rest real poles; every "
+    "modulus is uniform on [min_radius, radius) (strictly below radius), pair angles uniform on [0, π), real "
+    "poles of random sign; A = blockdiag(p, [[ρcosθ, ρsinθ], [−ρsinθ, ρcosθ]]), B and C i.i.d. N(0,1), D = 0 "
+    "(strictly proper: g(0) = 0); C is scaled to unit H2 norm Σ_{k≥1} g(k)² = 1. The modal realisation is "
+    "simulated from zero state (numerically sound at any order), and the truth g(1..truth_length) is its "
+    "impulse response.\n"
+    "Input: white = i.i.d. N(0,1); rgs = idinput(N,'rgs',[0 band]): DFT of white noise, keep the bins with "
+    "normalised frequency 2k/N ≤ band (1 = Nyquist) except DC, inverse DFT, scale to mean 0 and variance 1.\n"
+    "Noise: white Gaussian with variance var(y0)/snr, var the (1/N) sample variance of the record's noiseless "
+    "output, so SNR = var(y0)/σ² = snr exactly. Columns u, y; truth column g.\n"
+    "Thesis experiments: D4 = bank (defaults) with samples 250, 500, 2500; D2 = bank(input=white); §4.2.3 = "
+    "bank(order=10, min_order=5, snr=5, samples=5000).";
+
+void register_components(bayesid::Registry& registry) {
+  using namespace bayesid;
+  Schema schema(Kind::dataset, "bank",
+                "data bank of random strictly proper SISO systems with rgs/white input and noise at a fixed SNR "
+                "(D4 of Chen et al. 2014, thesis §3.5, §4.4)");
+  schema.describe(bank_doc);
+  schema.add(param::integer("systems", "number of systems (records) in the bank").def(20).in(Range::closed(1, 1e9)));
+  schema.add(param::integer("samples", "record length N (rows of u and y), at least 10")
+                 .def(500)
+                 .in(Range::closed(10, 1e8)));
+  schema.add(param::integer("order", "order of every system; the largest order when min_order is given")
+                 .def(30)
+                 .in(Range::closed(1, 1000)));
+  schema.add(param::integer("min_order", "when given, each order is drawn uniformly from [min_order, order]")
+                 .in(Range::closed(1, 1000))
+                 .opt());
+  schema.add(param::real("radius", "every pole has modulus strictly below radius")
+                 .def(0.95)
+                 .in(Range{0.0, 1.0, true, true}));
+  schema.add(param::real("min_radius", "pole moduli are uniform on [min_radius, radius)")
+                 .def(0.0)
+                 .in(Range{0.0, 1.0, false, true}));
+  schema.add(param::enumeration("input", {"rgs", "white"},
+                                "rgs = unit-variance Gaussian band-limited to [0, band] (idinput 'rgs'); "
+                                "white = i.i.d. N(0, 1)")
+                 .def_spec("rgs"));
+  schema.add(param::real("band", "rgs pass band [0, band] in units of the Nyquist frequency (ignored for white)")
+                 .def(0.8)
+                 .in(Range{0.0, 1.0, true, false}));
+  schema.add(param::real("snr", "signal-to-noise ratio var(y0)/var(e) of every record").def(1.0).in(Range::above(0.0)));
+  schema.add(param::integer("truth_length", "length of the true impulse response g(1..truth_length)")
+                 .def(100)
+                 .in(Range::closed(1, 1e7)));
+  schema.add(param::integer("seed", "seed of the bank; record i depends on (seed, i) only")
+                 .def(1)
+                 .in(Range::closed(0, 9.2e18)));
+  registry.add<DatasetGenerator>(schema, [](const Config& c) -> std::unique_ptr<DatasetGenerator> {
+    Options o;
+    o.samples = c.integer("samples");
+    o.order = static_cast<int>(c.integer("order"));
+    if (c.has("min_order")) {
+      o.min_order = static_cast<int>(c.integer("min_order"));
+      if (*o.min_order > o.order)
+        c.fail("min_order", fmt::format("min_order={} exceeds order={}", *o.min_order, o.order));
+    }
+    o.radius = c.real("radius");
+    o.min_radius = c.real("min_radius");
+    if (o.min_radius >= o.radius)
+      c.fail("min_radius", fmt::format("min_radius={} must be below radius={}", o.min_radius, o.radius));
+    o.rgs = c.string("input") == "rgs";
+    o.band = c.real("band");
+    if (o.rgs && bayesid::bank::band_bins(o.samples, o.band) < 1)
+      c.fail("band", fmt::format("band={} keeps no frequency bin of a {}-sample record (rgs needs band ≥ 2/samples "
+                                 "= {:.3g})",
+                                 o.band, o.samples, 2.0 / static_cast<double>(o.samples)));
+    o.snr = c.real("snr");
+    o.truth_length = c.integer("truth_length");
+    o.seed = static_cast<std::uint64_t>(c.integer("seed"));
+    return std::make_unique<BankGenerator>(o, static_cast<std::size_t>(c.integer("systems")), c.canonical());
+  });
+}
+
+}  // namespace
+
+BAYESID_PLUGIN("bank", "0.1.0", register_components)

@@ -1,0 +1,165 @@
+// bank — random systems and signals for the `bank` dataset generator.
+//
+// This header and system.cpp hold everything the generator draws, so that the tests
+// can compile them in directly and check the systems (poles, realisation) that the
+// plugin's GeneratedData does not expose. Nothing here belongs to the SDK.
+//
+// ============================================================================
+// How the bank draws record `index` (in the spirit of the D1–D4 data banks of Chen,
+// Andersen, Ljung, Chiuso & Pillonetto 2014, used in thesis §3.5 and §4.4, and of
+// MATLAB's drss/drmodel; D4 = the defaults):
+//
+// Random numbers. Three independent engines per record, one per stream s
+// (0 = system, 1 = input, 2 = noise):
+//     std::mt19937_64 engine(std::seed_seq{seed mod 2^32, seed div 2^32,
+//                                          index mod 2^32, index div 2^32, s});
+// (both std::seed_seq::generate and the mt19937_64 seeding from a seed sequence
+// are specified exactly by the C++ standard). No std:: distribution is used (their
+// output is implementation-defined); from each 64-bit output x:
+//     uniform  U = (x >> 11) · 2^-53 ∈ [0, 1)
+//     integer  in [0, m): x mod m, rejecting x ≥ 2^64 − (2^64 mod m) (unbiased)
+//     normal   Box–Muller on two outputs: U1 = ((x1 >> 11) + 1) · 2^-53 ∈ (0, 1],
+//              U2 = (x2 >> 11) · 2^-53, r = sqrt(−2 ln U1); the pair
+//              r cos(2π U2), r sin(2π U2) is returned in that order.
+// So a record depends on (seed, index) alone, the system does not depend on N,
+// input or snr, and the input does not depend on snr. Records are bit-identical
+// across standard libraries given the same libm (log, sin, cos, sqrt) and Eigen.
+//
+// System (stream 0), draws in this order:
+//  1. the order n: `order`, or uniform on {min_order, ..., order} when min_order
+//     is given (one integer draw);
+//  2. the pole layout, as drss: n uniform draws, each slot "complex" when U < 1/2;
+//     with c complex slots there are ⌊c/2⌋ conjugate pairs and n − 2⌊c/2⌋ real poles;
+//  3. per conjugate pair (in order): modulus ρ = r0 + (r1 − r0) U and angle
+//     θ = π U' ∈ [0, π), the poles ρ e^{±iθ}; then per real pole: modulus ρ as
+//     before and a sign (negative when U < 1/2). Here r0 = min_radius and
+//     r1 = radius, so every pole satisfies min_radius ≤ |p| < radius strictly
+//     (a modulus that rounds up to radius is replaced by the next double below,
+//     and so is a pair's ρ while hypot(ρ cos θ, ρ sin θ) ≥ radius).
+//     Uniform moduli are what drss gives (uniform magnitudes in [0, 1)) once the
+//     systems with a pole outside the radius are rejected, as the data banks do;
+//  4. the realisation is drss's modal form: A = blockdiag(p_j for real poles,
+//     [[ρ cos θ, ρ sin θ], [−ρ sin θ, ρ cos θ]] for pairs), B and C with i.i.d.
+//     N(0, 1) entries (B first, then C, block by block), D = 0. The system is
+//     strictly proper, G(q) = C (qI − A)^{-1} B, g(0) = 0 (the FIR model estimates
+//     g(1..n) without a direct term). Unlike drss, no entries of B, C are zeroed, so
+//     no mode is uncontrollable or unobservable and the order is really n; zeros
+//     are wherever the random B, C put them (exact cancellations have probability 0);
+//  5. normalisation: C is scaled so that the H2 norm is one, Σ_{k≥1} g(k)² = 1,
+//     computed in closed form from the modal residues r_i at the poles p_i,
+//     ‖G‖² = Σ_{i,j} r_i conj(r_j) / (1 − p_i conj(p_j)). With a white unit input
+//     the noiseless output then has unit variance.
+// A is block-diagonal with scaled rotations (a normal matrix, ‖A^k‖ = max|p|^k),
+// so simulating x(t+1) = A x(t) + B u(t), y0(t) = C x(t) from x(0) = 0 is
+// numerically sound at any order and radius — unlike the direct-form polynomial
+// recursion of a 30th-order system with poles near 0.95. The truth g(1..L) is the
+// impulse response of this same realisation (C A^{k−1} B, k = 1..L).
+//
+// Input (stream 1): w(t) i.i.d. N(0, 1), t = 0..N−1.
+//   white: u = w (unit variance in distribution, not rescaled);
+//   rgs:   as MATLAB idinput(N, 'rgs', [0 band]): the DFT of w keeps the bins
+//          k = 1..⌊band·N/2⌋ and their mirrors N − k, that is normalised frequency
+//          2k/N ≤ band (1 = Nyquist); every other bin, DC included, is set to 0;
+//          the inverse DFT (real part) is scaled to mean 0 and variance exactly 1.
+//          (DFTs by Eigen's FFT, or Bluestein's algorithm over it when N has a prime
+//          factor above 64, so that any N costs O(N log N).)
+// Noise (stream 2): e(t) = σ w'(t), w' i.i.d. N(0, 1), σ² = var(y0)/snr, where
+// var(x) = (1/N) Σ (x(t) − x̄)² is the sample variance of this record's noiseless
+// output: the SNR var(y0)/σ² is exactly snr, as in the data banks.
+// The record is u, y = y0 + e (N rows) and the truth g(1..truth_length).
+// ============================================================================
+#pragma once
+
+#include <Eigen/Core>
+#include <complex>
+#include <cstdint>
+#include <optional>
+#include <random>
+#include <vector>
+
+namespace bayesid::bank {
+
+/// The random streams of one record.
+enum class Stream : std::uint32_t { system = 0, input = 1, noise = 2 };
+
+/// A documented, library-independent random source over std::mt19937_64.
+class Random {
+ public:
+  Random(std::uint64_t seed, std::uint64_t index, Stream stream);
+  /// One raw 64-bit engine output.
+  std::uint64_t bits() { return engine_(); }
+  /// (x >> 11) · 2^-53 ∈ [0, 1).
+  double uniform();
+  /// Uniform on {0, ..., m − 1} (m ≥ 1), by rejection (unbiased).
+  std::uint64_t below(std::uint64_t m);
+  /// Standard normal by Box–Muller (pairs; the sine half is returned next).
+  double normal();
+
+ private:
+  std::mt19937_64 engine_;
+  std::optional<double> spare_;
+};
+
+/// What determines the distribution of the systems and signals.
+struct Options {
+  Eigen::Index samples = 500;
+  int order = 30;
+  std::optional<int> min_order;
+  double radius = 0.95;
+  double min_radius = 0.0;
+  bool rgs = true;
+  double band = 0.8;
+  double snr = 1.0;
+  Eigen::Index truth_length = 100;
+  std::uint64_t seed = 1;
+};
+
+/// A strictly proper system in real modal form: real poles first, then conjugate pairs.
+struct System {
+  struct RealMode {
+    double p, b, c;
+  };
+  struct PairMode {
+    double rho, theta;      ///< poles ρ e^{±iθ}
+    double a, w;            ///< a = ρ cos θ, w = ρ sin θ: block [[a, w], [−w, a]]
+    double b1, b2, c1, c2;  ///< B and C entries of the block
+  };
+  std::vector<RealMode> reals;
+  std::vector<PairMode> pairs;
+
+  [[nodiscard]] int order() const noexcept { return static_cast<int>(reals.size() + 2 * pairs.size()); }
+  /// Every pole (n of them, conjugates included).
+  [[nodiscard]] std::vector<std::complex<double>> poles() const;
+  /// The residues r_i of G(z) = Σ_i r_i / (z − p_i), in the order of poles().
+  [[nodiscard]] std::vector<std::complex<double>> residues() const;
+  /// ‖G‖²_H2 = Σ_{k≥1} g(k)², in closed form from poles and residues.
+  [[nodiscard]] double h2_squared() const;
+  /// Multiply C by `factor`.
+  void scale_output(double factor);
+  /// y0(t) = Σ_{k≥1} g(k) u(t − k), zero initial state (same length as u).
+  [[nodiscard]] Eigen::VectorXd simulate(const Eigen::VectorXd& u) const;
+  /// g(1..length) = C A^{k−1} B, from simulate() of a unit impulse.
+  [[nodiscard]] Eigen::VectorXd impulse_response(Eigen::Index length) const;
+};
+
+/// Step 1–5 of the header comment: the (normalised) system of a record.
+[[nodiscard]] System draw_system(const Options& options, Random& rng);
+/// The input of a record (stream 1).
+[[nodiscard]] Eigen::VectorXd draw_input(const Options& options, Random& rng);
+/// The band-limited Gaussian input of idinput(N, 'rgs', [0 band]) from white noise w.
+[[nodiscard]] Eigen::VectorXd band_limit(const Eigen::VectorXd& w, double band);
+/// The highest kept DFT bin of an rgs input: ⌊band·N/2⌋ (up to decimal rounding of band).
+[[nodiscard]] Eigen::Index band_bins(Eigen::Index samples, double band);
+/// (1/N) Σ (x(t) − x̄)².
+[[nodiscard]] double sample_variance(const Eigen::VectorXd& x);
+
+/// Everything the bank draws for one record.
+struct Record {
+  System system;
+  Eigen::VectorXd u, y0, e, y, g;
+};
+
+/// Record `index`: a function of (options, index) only.
+[[nodiscard]] Record draw_record(const Options& options, std::uint64_t index);
+
+}  // namespace bayesid::bank
