@@ -64,8 +64,9 @@ std::shared_ptr<boost::dll::shared_library> open_library(const fs::path& file) {
 
 void check_schema(const Schema& s) {
   const std::string what = fmt::format("{} '{}'", to_string(s.kind), s.name);
-  if (!valid_name(s.name))
-    throw PluginError(fmt::format("invalid component name '{}' (names match [a-z][a-z0-9_]*)", s.name));
+  const bool lower = std::none_of(s.name.begin(), s.name.end(), [](char ch) { return ch >= 'A' && ch <= 'Z'; });
+  if (!valid_name(s.name) || !lower)
+    throw PluginError(fmt::format("invalid component name '{}' (component names match [a-z][a-z0-9_]*)", s.name));
   if (s.name == "true" || s.name == "false") throw PluginError(fmt::format("{}: reserved name", what));
   if (s.summary.empty()) throw PluginError(fmt::format("{} has no summary line", what));
   std::set<std::string> seen;

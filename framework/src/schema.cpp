@@ -177,12 +177,13 @@ const ParamSpec* Schema::find(std::string_view param_name) const noexcept {
 bool valid_name(std::string_view name) noexcept {
   bool at_start = true;
   for (char c : name) {
+    const bool letter = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z');
     if (at_start) {
-      if (c < 'a' || c > 'z') return false;
+      if (!letter) return false;
       at_start = false;
     } else if (c == '.') {
       at_start = true;
-    } else if (!((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_')) {
+    } else if (!(letter || (c >= '0' && c <= '9') || c == '_')) {
       return false;
     }
   }

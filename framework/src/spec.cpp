@@ -103,16 +103,11 @@ class Lexer {
     while (pos_ < spec_.size() && is_ident_char(spec_[pos_])) ++pos_;
     t.length = pos_ - t.position;
     t.text = std::string(spec_.substr(t.position, t.length));
-    if (!bayesid::valid_name(t.text)) {
-      std::string lower = t.text;
-      for (char& ch : lower)
-        if (ch >= 'A' && ch <= 'Z') ch = static_cast<char>(ch - 'A' + 'a');
-      std::string hint = (lower != t.text && bayesid::valid_name(lower)) ? fmt::format(" (did you mean '{}'?)", lower) : "";
-      fail(fmt::format("invalid name '{}': names are lower-case letters, digits and '_', start with a letter, "
-                       "and may be joined by '.'{}",
-                       t.text, hint),
+    if (!bayesid::valid_name(t.text))
+      fail(fmt::format("invalid name '{}': names are letters, digits and '_', start with a letter, and may be "
+                       "joined by '.'",
+                       t.text),
            t.position, t.length);
-    }
     return t;
   }
 

@@ -1,7 +1,7 @@
 #include "text.hpp"
 
 #include <algorithm>
-#include <numeric>
+#include <cctype>
 
 namespace bayesid::text {
 
@@ -54,7 +54,11 @@ std::vector<std::string> closest(std::string_view name, const std::vector<std::s
   for (const auto& c : candidates) {
     if (c == name) continue;
     const std::size_t limit = std::clamp<std::size_t>(std::max(name.size(), c.size()) / 3, 1, 3);
-    const std::size_t d = edit_distance(name, c);
+    std::string a(name), b(c);
+    for (char& ch : a) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    for (char& ch : b) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    // A difference of case only counts as the closest possible match.
+    const std::size_t d = a == b ? 0 : edit_distance(name, c);
     const bool prefix = name.size() >= 2 && c.rfind(name, 0) == 0;
     if (d <= limit || prefix) scored.emplace_back(prefix ? std::min(d, limit) : d, c);
   }

@@ -46,7 +46,7 @@ const char* const bank_doc =
     "std::seed_seq{seed lo32, seed hi32, i lo32, i hi32, s}, s = 0 system, 1 input, 2 noise; uniforms are "
     "(x>>11)·2^-53 and normals Box–Muller (no std:: distributions), so records are bit-identical across standard "
     "libraries given the same libm and Eigen; the system does "
-    "not depend on samples/input/snr and the input does not depend on snr.\n"
+    "not depend on N/input/snr and the input does not depend on snr.\n"
     "System (as MATLAB drss, modal form): order n (uniform on [min_order, order] when min_order is given); each "
     "of n slots is complex with probability 1/2, giving ⌊c/2⌋ conjugate pairs and the rest real poles; every "
     "modulus is uniform on [min_radius, radius) (strictly below radius), pair angles uniform on [0, π), real "
@@ -58,8 +58,8 @@ const char* const bank_doc =
     "normalised frequency 2k/N ≤ band (1 = Nyquist) except DC, inverse DFT, scale to mean 0 and variance 1.\n"
     "Noise: white Gaussian with variance var(y0)/snr, var the (1/N) sample variance of the record's noiseless "
     "output, so SNR = var(y0)/σ² = snr exactly. Columns u, y; truth column g.\n"
-    "Thesis experiments: D4 = bank (defaults) with samples 250, 500, 2500; D2 = bank(input=white); §4.2.3 = "
-    "bank(order=10, min_order=5, snr=5, samples=5000).";
+    "Thesis experiments: D4 = bank (defaults) with N = 250, 500, 2500; D2 = bank(input=white); §4.2.3 = "
+    "bank(order=10, min_order=5, snr=5, N=5000).";
 
 void register_components(bayesid::Registry& registry) {
   using namespace bayesid;
@@ -68,7 +68,7 @@ void register_components(bayesid::Registry& registry) {
                 "(D4 of Chen et al. 2014, thesis §3.5, §4.4)");
   schema.describe(bank_doc);
   schema.add(param::integer("systems", "number of systems (records) in the bank").def(20).in(Range::closed(1, 1e9)));
-  schema.add(param::integer("samples", "record length N (rows of u and y), at least 10")
+  schema.add(param::integer("N", "record length N (rows of u and y), at least 10")
                  .def(500)
                  .in(Range::closed(10, 1e8)));
   schema.add(param::integer("order", "order of every system; the largest order when min_order is given")
@@ -99,7 +99,7 @@ void register_components(bayesid::Registry& registry) {
                  .in(Range::closed(0, 9.2e18)));
   registry.add<DatasetGenerator>(schema, [](const Config& c) -> std::unique_ptr<DatasetGenerator> {
     Options o;
-    o.samples = c.integer("samples");
+    o.samples = c.integer("N");
     o.order = static_cast<int>(c.integer("order"));
     if (c.has("min_order")) {
       o.min_order = static_cast<int>(c.integer("min_order"));
@@ -113,7 +113,7 @@ void register_components(bayesid::Registry& registry) {
     o.rgs = c.string("input") == "rgs";
     o.band = c.real("band");
     if (o.rgs && bayesid::bank::band_bins(o.samples, o.band) < 1)
-      c.fail("band", fmt::format("band={} keeps no frequency bin of a {}-sample record (rgs needs band ≥ 2/samples "
+      c.fail("band", fmt::format("band={} keeps no frequency bin of a {}-sample record (rgs needs band ≥ 2/N "
                                  "= {:.3g})",
                                  o.band, o.samples, 2.0 / static_cast<double>(o.samples)));
     o.snr = c.real("snr");

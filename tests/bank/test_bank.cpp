@@ -148,7 +148,7 @@ TEST_CASE("bank is registered with the D4 defaults and a documented schema") {
   for (const auto& p : entry->schema.params) CHECK(!p.doc.empty());
   const auto c = registry.bind_text("bank", Kind::dataset);
   CHECK(c->integer("systems") == 20);
-  CHECK(c->integer("samples") == 500);
+  CHECK(c->integer("N") == 500);
   CHECK(c->integer("order") == 30);
   CHECK(!c->has("min_order"));
   CHECK(c->real("radius") == 0.95);
@@ -174,7 +174,7 @@ TEST_CASE("bank is registered with the D4 defaults and a documented schema") {
 }
 
 TEST_CASE("the plugin's records are exactly the documented draws") {
-  const auto g = make("bank(systems=4, samples=300, order=12, radius=0.9, snr=2, truth_length=50, seed=42)");
+  const auto g = make("bank(systems=4, N=300, order=12, radius=0.9, snr=2, truth_length=50, seed=42)");
   bank::Options o = options(300, 12, 0.9, 42, 50);
   o.snr = 2.0;
   for (std::size_t i = 0; i < 4; ++i) {
@@ -244,7 +244,7 @@ TEST_CASE("every pole lies strictly inside the radius, min_radius and the order 
 
 TEST_CASE("the truth is the transfer function's impulse response (long division in long double)") {
   // Modest systems: order 10, radius 0.6, where the direct-form recursion in long double is accurate.
-  const auto gen = make("bank(systems=10, samples=100, order=10, radius=0.6, truth_length=60, seed=5)");
+  const auto gen = make("bank(systems=10, N=100, order=10, radius=0.6, truth_length=60, seed=5)");
   const bank::Options o = options(100, 10, 0.6, 5, 60);
   for (std::size_t i = 0; i < 10; ++i) {
     const auto rec = bank::draw_record(o, i);
@@ -262,7 +262,7 @@ TEST_CASE("the truth is the transfer function's impulse response (long division 
 
 TEST_CASE("the truth has unit H2 norm and a truncated FIR reproduces the noiseless output") {
   // Σ_{k≥1} g(k)² = 1: with radius 0.95 the tail beyond 2000 lags is below 1e-40.
-  const auto long_truth = make("bank(systems=5, samples=50, truth_length=2000, seed=9)");
+  const auto long_truth = make("bank(systems=5, N=50, truth_length=2000, seed=9)");
   for (std::size_t i = 0; i < 5; ++i)
     CHECK(long_truth->generate(i).truth.squaredNorm() == doctest::Approx(1.0).epsilon(1e-10));
 
@@ -297,7 +297,7 @@ TEST_CASE("the realised SNR of the bank averages snr") {
   const std::size_t M = 80;
   for (const double snr : {1.0, 5.0}) {
     CAPTURE(snr);
-    const auto gen = make("bank(systems=80, samples=400, truth_length=400, seed=21, snr=" + std::to_string(snr) + ")");
+    const auto gen = make("bank(systems=80, N=400, truth_length=400, seed=21, snr=" + std::to_string(snr) + ")");
     double q_sum = 0.0, ratio_sum = 0.0;
     for (std::size_t i = 0; i < M; ++i) {
       const auto d = gen->generate(i);
@@ -324,7 +324,7 @@ TEST_CASE("the rgs input has unit variance and no power outside the band") {
     const double band = nb.second;
     CAPTURE(N);
     CAPTURE(band);
-    const std::string spec = "bank(systems=12, samples=" + std::to_string(N) + ", band=" + std::to_string(band) + ")";
+    const std::string spec = "bank(systems=12, N=" + std::to_string(N) + ", band=" + std::to_string(band) + ")";
     const auto gen = make(spec);
     const Index kmax = bank::band_bins(N, band);
     CHECK(kmax == static_cast<Index>(std::floor(band * static_cast<double>(N) / 2 + 1e-9)));
@@ -363,7 +363,7 @@ TEST_CASE("the rgs input has unit variance and no power outside the band") {
 TEST_CASE("the white input is flat with unit variance") {
   const Index N = 512;
   const std::size_t M = 20;
-  const auto gen = make("bank(systems=20, samples=512, input=white, seed=4)");
+  const auto gen = make("bank(systems=20, N=512, input=white, seed=4)");
   std::vector<double> band_power(4, 0.0);
   std::vector<Index> band_bins(4, 0);
   double var_sum = 0.0;
@@ -388,9 +388,9 @@ TEST_CASE("the white input is flat with unit variance") {
 }
 
 TEST_CASE("records are reproducible from (seed, index) alone") {
-  const std::string spec = "bank(systems=10, samples=200, seed=7)";
+  const std::string spec = "bank(systems=10, N=200, seed=7)";
   const auto a = make(spec);
-  const auto b = make("bank(seed=7, samples=200, systems=10)");  // same canonical spec, other order
+  const auto b = make("bank(seed=7, N=200, systems=10)");  // same canonical spec, other order
   const auto later = make(spec);
   const GeneratedData first7 = later->generate(7);  // before any other index
   for (std::size_t i = 0; i < 10; ++i) {
@@ -408,12 +408,12 @@ TEST_CASE("records are reproducible from (seed, index) alone") {
     CHECK(!identical(a->generate(0).data.u, a->generate(i).data.u));
     CHECK(!identical(a->generate(0).truth, a->generate(i).truth));
   }
-  const auto other_seed = make("bank(systems=10, samples=200, seed=8)");
+  const auto other_seed = make("bank(systems=10, N=200, seed=8)");
   CHECK(!identical(other_seed->generate(0).truth, a->generate(0).truth));
   CHECK(!identical(other_seed->generate(0).data.u, a->generate(0).data.u));
   // the system does not depend on samples, input or snr; the input does not depend on snr
-  const auto longer = make("bank(systems=10, samples=2500, input=white, snr=5, seed=7)");
-  const auto noisier = make("bank(systems=10, samples=200, snr=0.2, seed=7)");
+  const auto longer = make("bank(systems=10, N=2500, input=white, snr=5, seed=7)");
+  const auto noisier = make("bank(systems=10, N=200, snr=0.2, seed=7)");
   for (std::size_t i : {0U, 3U, 9U}) {
     CHECK(identical(longer->generate(i).truth, a->generate(i).truth));
     CHECK(identical(noisier->generate(i).data.u, a->generate(i).data.u));
@@ -457,7 +457,7 @@ TEST_CASE("bad parameters are spec errors with the caret on the parameter") {
   expect_caret("bank(band=1.2)", "band=", "1.2");
   expect_caret("bank(snr=0)", "snr=", "0");
   expect_caret("bank(snr=-1)", "snr=", "-1");
-  expect_caret("bank(samples=5)", "samples=", "5");
+  expect_caret("bank(N=5)", "N=", "5");
   expect_caret("bank(systems=0)", "systems=", "0");
   expect_caret("bank(order=0)", "order=", "0");
   expect_caret("bank(truth_length=0)", "truth_length=", "0");
@@ -465,15 +465,15 @@ TEST_CASE("bad parameters are spec errors with the caret on the parameter") {
   // found by the factory after binding
   expect_caret("bank(order=10, min_order=12)", "min_order=", "12");
   expect_caret("bank(radius=0.5, min_radius=0.5)", "min_radius=", "0.5");
-  expect_caret("bank(samples=10, band=0.1)", "band=", "0.1");
+  expect_caret("bank(N=10, band=0.1)", "band=", "0.1");
   // the same band is fine for white input and for a longer record
-  CHECK_NOTHROW((void)make("bank(samples=10, band=0.1, input=white)"));
-  CHECK_NOTHROW((void)make("bank(samples=20, band=0.1)"));
+  CHECK_NOTHROW((void)make("bank(N=10, band=0.1, input=white)"));
+  CHECK_NOTHROW((void)make("bank(N=20, band=0.1)"));
 }
 
 TEST_CASE("bayesid simulate writes the bank's records and truths") {
   const auto dir = bayesid::test::temp_dir("bank-simulate");
-  const std::string spec = "bank(systems=3, samples=200, seed=7)";
+  const std::string spec = "bank(systems=3, N=200, seed=7)";
   const auto r = bayesid::test::run_cli({"simulate", "--spec", spec, "--out", dir.string()});
   CAPTURE(r.err);
   REQUIRE(r.code == 0);

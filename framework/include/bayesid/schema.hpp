@@ -116,7 +116,8 @@ struct Schema {
 };
 
 /// Whether `name` is a valid component/parameter NAME of the spec language:
-/// [a-z][a-z0-9_]* ('.' [a-z][a-z0-9_]*)*
+/// [A-Za-z][A-Za-z0-9_]* ('.' [A-Za-z][A-Za-z0-9_]*)*. Names are case-sensitive;
+/// components are lower case by convention, parameters follow the thesis (N, n).
 [[nodiscard]] bool valid_name(std::string_view name) noexcept;
 
 }  // namespace bayesid

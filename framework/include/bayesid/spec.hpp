@@ -5,7 +5,7 @@
 //     call     := NAME [ '(' [ arg (',' arg)* [','] ] ')' ]
 //     arg      := [ NAME '=' ] value
 //     value    := NUMBER | STRING | true | false | '[' [ value (',' value)* [','] ] ']' | call
-//     NAME     := [a-z][a-z0-9_]* ( '.' [a-z][a-z0-9_]* )*
+//     NAME     := [A-Za-z][A-Za-z0-9_]* ( '.' [A-Za-z][A-Za-z0-9_]* )*   (case-sensitive)
 //     NUMBER   := [+-]? digits [ '.' digits ] [ (e|E) [+-]? digits ] | [+-]? '.' digits ... | inf | nan (rejected)
 //     STRING   := '...' | "..."   (backslash escapes \\ \' \" \n \t)
 //
