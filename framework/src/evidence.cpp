@@ -244,23 +244,33 @@ double naive_evidence(const Regression& regression, const MatrixXd& K, double si
   return static_cast<double>(N) * log_2pi + logdet + regression.y.dot(llt.solve(regression.y));
 }
 
-double ls_noise_variance(const Stats& stats, Index* rank_out) {
+LeastSquares least_squares(const Stats& stats) {
   Eigen::CompleteOrthogonalDecomposition<MatrixXd> cod(stats.R);
-  const Index rank = cod.rank();
-  if (rank_out) *rank_out = rank;
-  const double dof = stats.n - static_cast<double>(rank);
+  LeastSquares ls;
+  ls.rank = cod.rank();
+  const double dof = stats.n - static_cast<double>(ls.rank);
   if (!(dof > 0))
     throw NumericalError(fmt::format("no residual degrees of freedom for the noise variance ({} rows, {} parameters)",
-                                     stats.n, rank),
+                                     stats.n, ls.rank),
                          "least squares");
-  const VectorXd theta = cod.solve(stats.r);
-  const double rss = stats.yy - 2.0 * stats.r.dot(theta) + theta.dot(stats.R * theta);
-  const double sigma2 = rss / dof;
-  if (!(sigma2 > 0) || !std::isfinite(sigma2))
+  ls.theta = cod.solve(stats.r);
+  // ‖Y − Φθ‖² = yy − 2rᵀθ + θᵀRθ (not yy − rᵀθ, which assumes θ solves Rθ = r exactly)
+  const double rss = stats.yy - 2.0 * stats.r.dot(ls.theta) + ls.theta.dot(stats.R * ls.theta);
+  ls.sigma2 = rss / dof;
+  if (!ls.theta.allFinite() || !std::isfinite(ls.sigma2))
+    throw NumericalError("the least-squares solution is not finite (are the data finite and of moderate size?)",
+                         "least squares");
+  if (!(ls.sigma2 > 0))
     throw NumericalError("the least-squares residual is zero: the data are fitted exactly (noise-free or too few "
                          "samples); the noise variance cannot be estimated from it",
                          "least squares");
-  return sigma2;
+  return ls;
+}
+
+double ls_noise_variance(const Stats& stats, Index* rank_out) {
+  const LeastSquares ls = least_squares(stats);
+  if (rank_out) *rank_out = ls.rank;
+  return ls.sigma2;
 }
 
 }  // namespace bayesid

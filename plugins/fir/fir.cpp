@@ -25,21 +25,13 @@ class FirModel final : public bayesid::Model {
 
   bayesid::Regression regression(const Dataset& data, Index output) const override {
     check(data);
-    const Index first = ic_ == Initial::drop ? n_ : 0;
-    const Index rows = data.samples() - first;
-    bayesid::Regression reg;
-    reg.phi.setZero(rows, dim(data));
-    reg.y = data.y.col(output).tail(rows);
-    for (Index in = 0; in < data.inputs(); ++in)
-      for (Index k = 1; k <= n_; ++k) {
-        // column (in, k) holds u_in(t − k) for t = first..N−1; zero before the record
-        const Index col = in * n_ + (k - 1);
-        for (Index r = 0; r < rows; ++r) {
-          const Index t = first + r - k;
-          if (t >= 0) reg.phi(r, col) = data.u(t, in);
-        }
-      }
-    return reg;
+    return bayesid::lagged_regression(signals(data), data.y.col(output), first());
+  }
+
+  // The shift structure of Φ (DESIGN.md §9): O(N·n + n²) per input pair.
+  bayesid::Stats statistics(const Dataset& data, Index output) const override {
+    check(data);
+    return bayesid::lagged_statistics(signals(data), data.y.col(output), first());
   }
 
   bayesid::Prior prior(const Dataset& data) const override {
@@ -74,6 +66,14 @@ class FirModel final : public bayesid::Model {
   Index impulse_length() const override { return n_; }
 
  private:
+  Index first() const { return ic_ == Initial::drop ? n_ : 0; }
+
+  std::vector<bayesid::LaggedSignal> signals(const Dataset& data) const {
+    std::vector<bayesid::LaggedSignal> s;
+    for (Index in = 0; in < data.inputs(); ++in) s.push_back({data.u.col(in), n_});
+    return s;
+  }
+
   void check(const Dataset& data) const {
     if (data.samples() < min_samples(data))
       throw bayesid::DataError(

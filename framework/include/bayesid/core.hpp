@@ -192,6 +192,16 @@ class MarginalLikelihood {
 /// The naive definition, eq. (2.46) with an N×N Σ_Y, for tests on small N only.
 [[nodiscard]] double naive_evidence(const Regression& regression, const Eigen::MatrixXd& K, double sigma2);
 
+/// Least squares from the statistics: θ = R⁺r by a complete orthogonal decomposition
+/// of R (minimum norm when R is singular), σ² = ‖Y − Φθ‖²/(N − rank).
+struct LeastSquares {
+  Eigen::VectorXd theta;
+  double sigma2 = 0.0;
+  Eigen::Index rank = 0;
+};
+/// Throws NumericalError when N ≤ rank or the residual is zero.
+[[nodiscard]] LeastSquares least_squares(const Stats& stats);
+
 /// The low-bias least-squares noise variance: ‖Y − Φθ_LS‖² / (N − rank R), from the
 /// statistics via a rank-revealing factorisation of R. Throws NumericalError when
 /// N ≤ rank (no residual degrees of freedom). `rank` receives the numerical rank.
