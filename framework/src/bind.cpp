@@ -2,7 +2,9 @@
 // ranges, required parameters), fills in defaults and builds an immutable Config.
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
+#include <optional>
 #include <set>
 
 #include "bayesid/error.hpp"
@@ -29,10 +31,29 @@ const char* article(const std::string& word) {
   return (!word.empty() && std::string_view("aeiou").find(word[0]) != std::string_view::npos) ? "an" : "a";
 }
 
+// Defaults may name components whose defaults name components...; a schema whose
+// default names itself would recurse forever, so the chain is cut at this depth.
+constexpr int max_default_depth = 32;
+
+// Thrown when that depth is reached; passed through the enclosing defaults unwrapped.
+class DefaultCycle : public SpecError {
+ public:
+  using SpecError::SpecError;
+};
+
 class Binder {
  public:
-  Binder(Registry& registry, std::shared_ptr<const std::string> spec, bool from_default)
-      : registry_(registry), spec_(std::move(spec)), from_default_(from_default) {}
+  /// Binds user text (`anchor` empty) or a schema's default text. For a default,
+  /// `anchor` is where the component that owns the default sits in the user's
+  /// spec: components bound from the default text take it as their `where`, so a
+  /// factory's Config::fail still points into the user's spec.
+  Binder(Registry& registry, std::shared_ptr<const std::string> spec, std::optional<SourceRange> anchor = {},
+         int default_depth = 0)
+      : registry_(registry),
+        spec_(std::move(spec)),
+        from_default_(anchor.has_value()),
+        anchor_(std::move(anchor)),
+        default_depth_(default_depth) {}
 
   std::shared_ptr<const Config> call(const ast::Call& call, const std::vector<Kind>& kinds) {
     const Registry::Entry* entry = nullptr;
@@ -43,7 +64,7 @@ class Binder {
     auto config = std::make_shared<Config>();
     config->schema = &entry->schema;
     config->registry = &registry_;
-    config->where = range(call.position, call.name.size());
+    config->where = anchor_ ? *anchor_ : range(call.position, call.name.size());
     const Schema& schema = entry->schema;
 
     // Match arguments to parameters: positional ones first, in schema order.
@@ -80,7 +101,7 @@ class Binder {
       if (given[i]) {
         config->params.emplace_back(p.name, value(p, given[i]->value, schema));
       } else if (p.default_text) {
-        config->params.emplace_back(p.name, default_value(p, schema));
+        config->params.emplace_back(p.name, default_value(p, schema, config->where));
       } else if (!p.optional) {
         fail(fmt::format("'{}' needs parameter '{}' ({}{}): {}", schema.name, p.name, p.type_name(),
                          p.range.unbounded() ? "" : " in " + p.range.str(), p.doc),
@@ -144,16 +165,27 @@ class Binder {
     return v;
   }
 
-  Value default_value(const ParamSpec& p, const Schema& schema) {
-    // Defaults are spec text, parsed and bound exactly like user text.
+  // `owner` is the Config::where of the component the parameter belongs to.
+  Value default_value(const ParamSpec& p, const Schema& schema, const SourceRange& owner) {
+    // Defaults are spec text, parsed and bound exactly like user text. An invalid
+    // default is the plugin's bug, but the user sees it at the component that has it.
+    const std::string& user_spec = owner.spec ? *owner.spec : *spec_;
+    if (default_depth_ >= max_default_depth)
+      throw DefaultCycle(fmt::format("defaults of '{}' nest deeper than {} levels (does a default name its own "
+                                  "component?)",
+                                  schema.name, max_default_depth),
+                      user_spec, owner.position, owner.length);
     auto text = std::make_shared<const std::string>(*p.default_text);
     try {
       const ast::Value parsed = ast::parse_value(*text);
-      Binder inner(registry_, text, true);
+      Binder inner(registry_, text, owner, default_depth_ + 1);
       return inner.value(p, parsed, schema);
+    } catch (const DefaultCycle&) {
+      throw;
     } catch (const SpecError& e) {
-      throw SpecError(fmt::format("default of parameter '{}' of '{}' is invalid: {}", p.name, schema.name, e.message()),
-                      *spec_, 0, spec_->size());
+      throw SpecError(fmt::format("default '{}' of parameter '{}' of '{}' is invalid: {}", *p.default_text, p.name,
+                                  schema.name, e.message()),
+                      user_spec, owner.position, owner.length);
     }
   }
 
@@ -220,8 +252,12 @@ class Binder {
       }
       case Type::component: {
         const auto* c = std::get_if<std::shared_ptr<ast::Call>>(&v.data);
-        if (!c)
-          wrong_type(p, schema, v, fmt::format("{} {}", article(std::string(to_string(p.component_kind))), to_string(p.component_kind)));
+        if (!c) {
+          const std::string kind(to_string(p.component_kind));
+          const auto* s = std::get_if<std::string>(&v.data);
+          wrong_type(p, schema, v, fmt::format("{} {}", article(kind), kind),
+                     s && valid_name(*s) ? fmt::format(" (name it without quotes: {}={})", p.name, *s) : "");
+        }
         out.data = Value::Component(call(**c, {p.component_kind}));
         return out;
       }
@@ -230,8 +266,8 @@ class Binder {
   }
 
   [[noreturn]] void wrong_type(const ParamSpec& p, const Schema& schema, const ast::Value& v,
-                              const std::string& wanted) const {
-    fail(fmt::format("parameter '{}' of '{}' must be {}, got {}", p.name, schema.name, wanted, describe(v)),
+                              const std::string& wanted, const std::string& hint = {}) const {
+    fail(fmt::format("parameter '{}' of '{}' must be {}, got {}{}", p.name, schema.name, wanted, describe(v), hint),
          v.position, v.length);
   }
 
@@ -244,7 +280,7 @@ class Binder {
 
   static std::string describe(const ast::Value& v) {
     if (const auto* n = std::get_if<ast::Number>(&v.data)) return n->text;
-    if (const auto* s = std::get_if<std::string>(&v.data)) return ast::quote(*s);
+    if (const auto* s = std::get_if<std::string>(&v.data)) return "the string " + ast::quote(*s);
     if (const auto* b = std::get_if<bool>(&v.data)) return *b ? "true" : "false";
     if (std::holds_alternative<std::vector<ast::Value>>(v.data)) return "a list";
     if (const auto* c = std::get_if<std::shared_ptr<ast::Call>>(&v.data)) return fmt::format("'{}'", (*c)->name);
@@ -254,13 +290,15 @@ class Binder {
   Registry& registry_;
   std::shared_ptr<const std::string> spec_;
   bool from_default_;
+  std::optional<SourceRange> anchor_;
+  int default_depth_;
 };
 
 }  // namespace
 
 std::shared_ptr<const Config> Registry::bind(const ast::Call& call, const std::vector<Kind>& kinds,
                                              const std::shared_ptr<const std::string>& spec) {
-  return Binder(*this, spec, false).call(call, kinds);
+  return Binder(*this, spec).call(call, kinds);
 }
 
 std::shared_ptr<const Config> Registry::bind_text(std::string_view text, Kind kind) {

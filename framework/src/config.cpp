@@ -90,8 +90,9 @@ const Value& Config::at(std::string_view param) const {
 
 void Config::fail(std::string_view param, const std::string& message) const {
   if (!param.empty())
-    for (const auto& [name, value] : params)
-      if (name == param) fail_at(value.where, message);
+    for (const auto* group : {&params, &extras})
+      for (const auto& [name, value] : *group)
+        if (name == param) fail_at(value.where, message);
   fail_at(where, message);
 }
 

@@ -3,6 +3,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <fstream>
@@ -49,16 +50,20 @@ struct Line {
   std::string_view text;
 };
 
+std::string_view unquote(std::string_view cell) {
+  if (cell.size() >= 2 && cell.front() == '"' && cell.back() == '"') return cell.substr(1, cell.size() - 2);
+  return cell;
+}
+
 // Cells of one line: comma-separated when the file uses commas, else whitespace.
+// A cell in double quotes loses them ("u" is u).
 std::vector<std::string_view> cells(std::string_view line, bool comma) {
   std::vector<std::string_view> out;
   if (comma) {
     std::size_t start = 0;
     while (true) {
       const std::size_t at = line.find(',', start);
-      std::string_view cell = text::trim(line.substr(start, at == std::string_view::npos ? line.npos : at - start));
-      if (cell.size() >= 2 && cell.front() == '"' && cell.back() == '"') cell = cell.substr(1, cell.size() - 2);
-      out.push_back(cell);
+      out.push_back(unquote(text::trim(line.substr(start, at == std::string_view::npos ? line.npos : at - start))));
       if (at == std::string_view::npos) break;
       start = at + 1;
     }
@@ -69,55 +74,68 @@ std::vector<std::string_view> cells(std::string_view line, bool comma) {
       if (i >= line.size()) break;
       const std::size_t start = i;
       while (i < line.size() && line[i] != ' ' && line[i] != '\t') ++i;
-      out.push_back(line.substr(start, i - start));
+      out.push_back(unquote(line.substr(start, i - start)));
     }
   }
   return out;
 }
 
-enum class CellStatus { ok, empty, non_numeric, non_finite };
+// A cell as quoted in a message: at most 40 bytes, control bytes shown as '?'.
+std::string shown(std::string_view cell) {
+  std::string out(cell.substr(0, 40));
+  for (char& c : out)
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = '?';
+  if (cell.size() > 40) out += "...";
+  return out;
+}
+
+enum class CellStatus { ok, empty, non_numeric, non_finite, out_of_range };
 
 CellStatus parse_number(std::string_view cell, double& x) {
   if (cell.empty()) return CellStatus::empty;
   const char* first = cell.data();
   const char* last = cell.data() + cell.size();
-  if (*first == '+') ++first;
+  // from_chars takes a leading '-' but not '+'; skip one '+', and never a second sign ("+-5").
+  if (*first == '+') {
+    ++first;
+    if (first == last || *first == '-' || *first == '+') return CellStatus::non_numeric;
+  }
   auto [ptr, ec] = std::from_chars(first, last, x);
-  if (ec == std::errc::result_out_of_range) return CellStatus::non_finite;
+  if (ec == std::errc::result_out_of_range && ptr == last) return CellStatus::out_of_range;
   if (ec != std::errc() || ptr != last) return CellStatus::non_numeric;
   if (!std::isfinite(x)) return CellStatus::non_finite;
   return CellStatus::ok;
 }
 
-bool looks_like_header(const std::vector<std::string_view>& row) {
-  for (auto cell : row) {
-    double x;
-    const CellStatus s = parse_number(cell, x);
-    if (s == CellStatus::non_numeric) {
-      // "nan"/"inf" parse as numbers; anything else that is not a number is a name.
-      return true;
-    }
-  }
-  return false;
+bool is_number(std::string_view cell) {
+  double x;
+  const CellStatus s = parse_number(cell, x);
+  return s == CellStatus::ok || s == CellStatus::non_finite || s == CellStatus::out_of_range;
 }
 
 }  // namespace
 
 Table parse_table(std::string_view content, const std::string& source, const ReadOptions& options) {
-  if (content.find('\0') != std::string_view::npos) throw DataError("the file is binary, not text", source);
+  // Lines end in "\n", "\r\n" or a lone "\r"; numbers count every line, blank and comment ones too.
   std::vector<Line> lines;
   {
     std::size_t start = 0, number = 0;
     while (start <= content.size()) {
-      std::size_t at = content.find('\n', start);
+      const std::size_t at = content.find_first_of("\r\n", start);
       std::string_view raw = content.substr(start, at == std::string_view::npos ? content.npos : at - start);
       ++number;
-      if (!raw.empty() && raw.back() == '\r') raw.remove_suffix(1);
       if (number == 1 && raw.size() >= 3 && raw.substr(0, 3) == "\xEF\xBB\xBF") raw.remove_prefix(3);  // UTF-8 BOM
+      for (char c : raw) {
+        const auto uc = static_cast<unsigned char>(c);
+        if ((uc < 0x20 && c != '\t') || uc == 0x7f)
+          throw DataError(fmt::format("the file is binary, not text (byte 0x{:02x})", static_cast<unsigned>(uc)),
+                          source, number);
+      }
       const std::string_view trimmed = text::trim(raw);
       if (!trimmed.empty() && trimmed.front() != '#') lines.push_back({number, trimmed});
       if (at == std::string_view::npos) break;
       start = at + 1;
+      if (content[at] == '\r' && start < content.size() && content[start] == '\n') ++start;
     }
   }
   if (lines.empty()) throw DataError("the file is empty (no data rows)", source);
@@ -127,20 +145,32 @@ Table parse_table(std::string_view content, const std::string& source, const Rea
   table.source = source;
   std::size_t first_data = 0;
   const auto head = cells(lines.front().text, comma);
-  if (looks_like_header(head)) {
+  // A header line has only names; a data row only numbers (and empty or bad cells,
+  // reported below). A first line with both is neither: say so.
+  std::size_t first_name = head.size(), first_number = head.size();
+  for (std::size_t i = head.size(); i-- > 0;) {
+    if (head[i].empty()) continue;
+    (is_number(head[i]) ? first_number : first_name) = i;
+  }
+  const bool has_names = first_name < head.size(), has_numbers = first_number < head.size();
+  if (has_names && has_numbers && options.columns.empty())
+    throw DataError(fmt::format("the first line mixes numbers ('{}' in column {}) and names ('{}' in column {}): "
+                                "a header line has only names, a data row only numbers",
+                                shown(head[first_number]), first_number + 1, shown(head[first_name]), first_name + 1),
+                    source, lines.front().number, first_name + 1);
+  if (has_names && !has_numbers) {
     if (!options.columns.empty())
       throw DataError("the file has a header line; choose its columns by name (--input/--output) instead of "
                       "naming them with --columns",
                       source, lines.front().number);
-    std::set<std::string> seen;
+    std::set<std::string_view> seen;
     for (std::size_t i = 0; i < head.size(); ++i) {
-      std::string name(head[i]);
-      if (name.size() >= 2 && name.front() == '"' && name.back() == '"') name = name.substr(1, name.size() - 2);
+      const std::string_view name = head[i];
       if (name.empty()) throw DataError("empty column name in the header", source, lines.front().number, i + 1);
       if (!seen.insert(name).second)
-        throw DataError(fmt::format("column name '{}' appears twice in the header", name), source, lines.front().number,
-                        i + 1);
-      table.names.push_back(std::move(name));
+        throw DataError(fmt::format("column name '{}' appears twice in the header", shown(name)), source,
+                        lines.front().number, i + 1);
+      table.names.emplace_back(name);
     }
     table.had_header = true;
     first_data = 1;
@@ -156,8 +186,10 @@ Table parse_table(std::string_view content, const std::string& source, const Rea
                                   head.size() == 1 ? "" : "s", options.columns.size()),
                       source, lines.front().number);
     std::set<std::string> seen;
-    for (const auto& n : options.columns)
+    for (const auto& n : options.columns) {
+      if (n.empty()) throw DataError("--columns has an empty name", source);
       if (!seen.insert(n).second) throw DataError(fmt::format("--columns names '{}' twice", n), source);
+    }
     table.names = options.columns;
   }
 
@@ -179,10 +211,14 @@ Table parse_table(std::string_view content, const std::string& source, const Rea
         case CellStatus::empty:
           throw DataError(fmt::format("empty cell in column '{}'", table.names[c]), source, line.number, c + 1);
         case CellStatus::non_numeric:
-          throw DataError(fmt::format("non-numeric cell '{}' in column '{}'", row[c], table.names[c]), source,
+          throw DataError(fmt::format("non-numeric cell '{}' in column '{}'", shown(row[c]), table.names[c]), source,
                           line.number, c + 1);
         case CellStatus::non_finite:
-          throw DataError(fmt::format("non-finite value '{}' in column '{}' (NaN and Inf are not data)", row[c],
+          throw DataError(fmt::format("non-finite value '{}' in column '{}' (NaN and Inf are not data)", shown(row[c]),
+                                      table.names[c]),
+                          source, line.number, c + 1);
+        case CellStatus::out_of_range:
+          throw DataError(fmt::format("value '{}' in column '{}' is out of the range of a double", shown(row[c]),
                                       table.names[c]),
                           source, line.number, c + 1);
       }
@@ -229,6 +265,22 @@ Dataset select(const Table& table, const std::vector<std::string>& inputs, const
 void write_csv(const fs::path& file, const std::vector<std::string>& names, const Eigen::MatrixXd& values) {
   if (static_cast<Eigen::Index>(names.size()) != values.cols())
     throw std::logic_error("bayesid::write_csv: names and columns differ");
+  // Every name must read back as itself (read_table's header rules).
+  std::set<std::string_view> seen;
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    const std::string& name = names[i];
+    const bool readable = !name.empty() && name == text::trim(name) && name.find_first_of(",\"") == name.npos &&
+                          std::none_of(name.begin(), name.end(),
+                                       [](char c) { return static_cast<unsigned char>(c) < 0x20 || c == 0x7f; }) &&
+                          !(i == 0 && name.front() == '#') && !is_number(name);
+    if (!readable)
+      throw DataError(fmt::format("column name '{}' cannot be written as a CSV header name (it must be non-empty, "
+                                  "not a number, without commas, quotes, control characters or surrounding blanks)",
+                                  shown(name)),
+                      file.string());
+    if (!seen.insert(name).second)
+      throw DataError(fmt::format("column name '{}' appears twice", shown(name)), file.string());
+  }
   std::string out = text::join(names, ",") + "\n";
   char buf[64];
   for (Eigen::Index r = 0; r < values.rows(); ++r) {

@@ -36,8 +36,15 @@ std::string SpecError::report() const {
   // A spec is one line; tabs and newlines in it are shown as spaces so the caret lines up.
   std::string shown = spec_;
   std::replace_if(shown.begin(), shown.end(), [](char c) { return c == '\n' || c == '\t' || c == '\r'; }, ' ');
-  const std::size_t width = std::min(length_, std::max<std::size_t>(1, shown.size() - std::min(position_, shown.size())));
-  return fmt::format("spec error: {}\n  {}\n  {}{}", message_, shown, std::string(position_, ' '),
+  // Columns, not bytes: a UTF-8 character (in a string value) takes one column.
+  const auto columns = [&](std::size_t from, std::size_t to) {
+    std::size_t n = 0;
+    for (std::size_t i = from; i < to && i < shown.size(); ++i)
+      if ((static_cast<unsigned char>(shown[i]) & 0xC0) != 0x80) ++n;
+    return n;
+  };
+  const std::size_t width = std::max<std::size_t>(1, columns(position_, position_ + length_));
+  return fmt::format("spec error: {}\n  {}\n  {}{}", message_, shown, std::string(columns(0, position_), ' '),
                      std::string(width, '^'));
 }
 

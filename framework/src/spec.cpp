@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <limits>
@@ -173,7 +174,16 @@ class Lexer {
           case '"': out += '"'; break;
           case 'n': out += '\n'; break;
           case 't': out += '\t'; break;
-          default: fail(fmt::format("unknown escape '\\{}' in string", e), pos_, 2);
+          default: {
+            const auto ue = static_cast<unsigned char>(e);
+            // Never echo a control or non-ASCII byte into the message (it would break the caret block).
+            if (ue < 0x20 || ue >= 0x7f)
+              fail(fmt::format("unknown escape in string: a backslash followed by byte 0x{:02x} (escapes are "
+                               "\\\\ \\' \\\" \\n \\t)",
+                               static_cast<unsigned>(ue)),
+                   pos_, 2);
+            fail(fmt::format("unknown escape '\\{}' in string (escapes are \\\\ \\' \\\" \\n \\t)", e), pos_, 2);
+          }
         }
         pos_ += 2;
         continue;
