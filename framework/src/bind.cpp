@@ -228,8 +228,10 @@ class Binder {
           word = *s;
         else
           wrong_type(p, schema, v, fmt::format("one of {}", text::join(p.choices, ", ")));
+        // A quoted word is shown quoted (escaped), so a "\n" in it cannot break the caret block.
         if (std::find(p.choices.begin(), p.choices.end(), word) == p.choices.end())
-          fail(fmt::format("'{}' is not a valid value of '{}' (choose {}){}", word, p.name,
+          fail(fmt::format("{} is not a valid value of '{}' (choose {}){}",
+                           std::holds_alternative<std::string>(v.data) ? ast::quote(word) : "'" + word + "'", p.name,
                            text::quoted_list(p.choices, " or "), text::did_you_mean(text::closest(word, p.choices))),
                v.position, v.length);
         out.data = Symbol{word};

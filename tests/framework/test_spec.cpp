@@ -766,6 +766,8 @@ TEST_CASE("enumeration values with suggestions") {
                {"'fsat' is not a valid value of 'mode' (choose 'fast', 'exact' or 'auto_tune') (did you mean 'fast'?)"});
   expect_error(model, "mdl(mode=«'exakt'»)", {"'exakt' is not a valid value", "did you mean 'exact'?"});
   expect_error(model, "mdl(mode=«auto»)", {"did you mean 'auto_tune'?"});
+  // A quoted value is echoed escaped: a newline in it must not break the caret block (found by fuzz_bind).
+  expect_error(model, "mdl(mode=«'fa\\nst\\t'»)", {"'fa\\nst\\t' is not a valid value of 'mode'"});
   expect_error(model, "mdl(mode=«qqqqqq»)", {"'qqqqqq' is not a valid value of 'mode' (choose 'fast', 'exact' or "
                                              "'auto_tune')"});
   CHECK(bound("mdl(mode='auto_tune')", Kind::model)->string("mode") == "auto_tune");
