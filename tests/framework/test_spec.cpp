@@ -544,17 +544,33 @@ TEST_CASE("numbers out of range") {
   expect_error(parse_pipeline, "fir(x=«-1.5e400»)", {"is out of range"});
 }
 
-TEST_CASE("upper-case and other invalid names") {
-  expect_error(parse_pipeline, "«Fir»(n=1)", {"invalid name 'Fir'", "lower-case", "did you mean 'fir'?"});
-  expect_error(parse_pipeline, "«FIR_2»", {"did you mean 'fir_2'?"});
-  expect_error(parse_pipeline, "fir(«N»=1)", {"invalid name 'N'", "did you mean 'n'?"});
-  expect_error(parse_pipeline, "fir(kernel=«TC»)", {"did you mean 'tc'?"});
-  expect_error(parse_pipeline, "fir | «Ls.Tol»", {"did you mean 'ls.tol'?"});
+TEST_CASE("names are case-sensitive and a difference of case gets a suggestion") {
+  // Upper case is valid syntax (parameters follow the thesis: bank(N=500)).
+  CHECK_NOTHROW((void)ast::parse_pipeline("Fir(N=1) | Ls.Tol"));
+  // Component names are lower case, so the binder points at the name and suggests it.
+  auto& registry = Registry::instance();
+  const auto expect_build_error = [&](const string& marked, const std::vector<string>& parts) {
+    const Marked m = mark(marked);
+    try {
+      (void)Pipeline::build(m.spec, registry);
+      FAIL("no error for " << m.spec);
+    } catch (const SpecError& e) {
+      CHECK(e.position() == m.position);
+      CHECK(e.length() == m.length);
+      for (const auto& part : parts) CHECK_MESSAGE(e.message().find(part) != string::npos, e.message());
+    }
+  };
+  expect_build_error("«Fir»(n=1) | ls", {"unknown model or stage 'Fir'", "did you mean 'fir'?"});
+  expect_build_error("«FIR»(n=1) | ls", {"did you mean 'fir'?"});
+  expect_build_error("fir(«N»=1) | ls", {"'fir' has no parameter 'N'", "did you mean 'n'?"});
+  expect_build_error("fir(kernel=«TC») | ls", {"did you mean 'tc'?"});
+}
+
+TEST_CASE("invalid names") {
   expect_error(parse_pipeline, "«_x»", {"invalid name '_x'", "start with a letter"});
   expect_error(parse_pipeline, "«a..b»", {"invalid name 'a..b'"});
   expect_error(parse_pipeline, "«a.»", {"invalid name 'a.'"});
   expect_error(parse_pipeline, "fir | «ls.2»", {"invalid name 'ls.2'"});
-  // No suggestion when lower-casing does not help.
   Marked m = mark("«_X»");
   try {
     (void)ast::parse_pipeline(m.spec);
