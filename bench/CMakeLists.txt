@@ -1,1 +1,4 @@
-# bench
+# Benchmarks: ./run bench [NAME...] builds and runs them; each prints JSON with medians.
+add_executable(bench_batch bench_batch.cpp)
+target_link_libraries(bench_batch PRIVATE bayesid bayesid_warnings)
+add_dependencies(bench_batch bayesid_all_plugins)

@@ -15,7 +15,8 @@ class SsKernel final : public bayesid::Kernel {
  public:
   std::vector<Hyper> hyperparameters() const override {
     return {Hyper{"lambda", 0.0, HUGE_VAL, 1.0, true, "scale λ of the impulse-response variance"},
-            Hyper{"beta", 0.0, 1.0, 0.9, false, "decay rate β of the impulse response (time change t = β^k)"}};
+            Hyper{"beta", 0.0, 1.0, 0.9, false, "decay rate β of the impulse response (time change t = β^k)",
+                  {0.6, 0.8, 0.9, 0.95, 0.98}}};
   }
 
   void matrix(Index n, const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const override {

@@ -1,0 +1,1 @@
+bayesid_add_plugin(stage_eb SOURCES eb.cpp)

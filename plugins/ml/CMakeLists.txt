@@ -1,0 +1,1 @@
+bayesid_add_plugin(stage_ml SOURCES ml.cpp)

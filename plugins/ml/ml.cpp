@@ -1,0 +1,262 @@
+// Empirical Bayes hyperparameter tuning: η̂ = argmin −2 log p(Y | η, σ²) (thesis eq.
+// 2.48, 4.7), with σ² either the low-bias least-squares estimate (Remark 2.4.1) or a
+// hyperparameter. The objective and its gradient come from the numerical core
+// (MarginalLikelihood): nothing in the optimiser loop touches the N data rows.
+//
+// Multi-start (in the spirit of Chen's rfir): the objective alone is evaluated on a
+// small grid — each kernel's suggested values for its shape hyperparameters, and
+// multiples of a data-driven scale for its scale hyperparameters — and the gradient
+// optimiser runs only from the best `starts` grid points. The best local optimum wins.
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <bayesid/plugin.hpp>
+#include <cmath>
+#include <limits>
+
+namespace {
+
+using Eigen::Index;
+using Eigen::VectorXd;
+
+class MlStage final : public bayesid::Stage {
+ public:
+  MlStage(std::shared_ptr<const bayesid::Optimizer> optimizer, std::string optimizer_spec, bool sigma2_hyper,
+          int starts, int max_grid)
+      : optimizer_(std::move(optimizer)),
+        optimizer_spec_(std::move(optimizer_spec)),
+        sigma2_hyper_(sigma2_hyper),
+        starts_(starts),
+        max_grid_(max_grid) {}
+
+  void run(bayesid::Workspace& ws) const override {
+    const auto start_time = std::chrono::steady_clock::now();
+    const bayesid::Stats& stats = ws.stats();
+    const bayesid::Prior& prior = ws.prior();
+    const auto hypers = prior.hyperparameters();
+    const Index h = static_cast<Index>(hypers.size());
+    const Index d = h + (sigma2_hyper_ ? 1 : 0);
+
+    // Least squares: the noise variance (sigma2=ls) and the data-driven scales.
+    bayesid::LeastSquares ls;
+    try {
+      ls = bayesid::least_squares(stats);
+    } catch (const bayesid::NumericalError& e) {
+      if (!sigma2_hyper_)
+        throw bayesid::NumericalError(fmt::format("{} (with sigma2=hyper the noise variance is estimated as a "
+                                                  "hyperparameter instead)",
+                                                  e.what()),
+                                      "ml");
+      ls.theta = VectorXd::Zero(stats.dim());
+      ls.sigma2 = stats.yy / std::max(1.0, stats.n);
+      ws.warn("ml: least squares is not available (too few rows or an exact fit); σ² starts at yᵀy/N");
+    }
+
+    bayesid::Objective objective;
+    objective.dim = d;
+    objective.lower.resize(d);
+    objective.upper.resize(d);
+    for (Index j = 0; j < h; ++j) {
+      objective.lower(j) = hypers[static_cast<std::size_t>(j)].lower;
+      objective.upper(j) = hypers[static_cast<std::size_t>(j)].upper;
+    }
+    if (sigma2_hyper_) {
+      objective.lower(h) = 0.0;
+      objective.upper(h) = std::numeric_limits<double>::infinity();
+    }
+    bayesid::MarginalLikelihood ml(stats, prior);
+    int evaluations = 0;
+    bool fast_path = false;
+    objective.evaluate = [&](const VectorXd& x, VectorXd* gradient) {
+      ++evaluations;
+      const double sigma2 = sigma2_hyper_ ? x(h) : ls.sigma2;
+      const bayesid::Evidence e = ml.evaluate(x.head(h), sigma2, gradient != nullptr);
+      fast_path = e.fast_path;
+      if (gradient) {
+        gradient->resize(d);
+        gradient->head(h) = e.d_eta;
+        if (sigma2_hyper_) (*gradient)(h) = e.d_sigma2;
+      }
+      return e.value;
+    };
+
+    // The grid: one axis per coordinate, then (at most max_grid of) their product.
+    std::vector<std::vector<double>> axes = grid_axes(prior, hypers, ls);
+    if (sigma2_hyper_) axes.push_back({ls.sigma2});
+    std::vector<std::pair<double, VectorXd>> scored;
+    for (const VectorXd& x : grid_points(axes, ws.rng())) {
+      try {
+        const double v = objective.evaluate(x, nullptr);
+        if (std::isfinite(v)) scored.emplace_back(v, x);
+      } catch (const bayesid::NumericalError&) {
+        // a grid point where the evidence cannot be evaluated is simply not a start
+      }
+    }
+    const int grid_evaluations = evaluations;
+    if (scored.empty())
+      throw bayesid::NumericalError("the marginal likelihood could not be evaluated at any grid point", "ml");
+    std::sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+
+    nlohmann::json runs = nlohmann::json::array();
+    std::optional<bayesid::OptimizeResult> best;
+    int iterations = 0;
+    const std::size_t count = std::min<std::size_t>(static_cast<std::size_t>(starts_), scored.size());
+    for (std::size_t i = 0; i < count; ++i) {
+      bayesid::OptimizeResult r;
+      try {
+        r = optimizer_->minimize(objective, scored[i].second);
+      } catch (const bayesid::NumericalError& e) {
+        runs.push_back({{"start", to_json(scored[i].second)}, {"failed", e.what()}});
+        continue;
+      }
+      iterations += r.iterations;
+      runs.push_back({{"start", to_json(scored[i].second)},
+                      {"start_value", scored[i].first},
+                      {"value", r.value},
+                      {"iterations", r.iterations},
+                      {"converged", r.converged}});
+      // Guard against an optimiser that reports a point worse than its start.
+      if (!(r.value <= scored[i].first) || !r.x.allFinite()) {
+        r.x = scored[i].second;
+        r.value = scored[i].first;
+      }
+      if (!best || r.value < best->value) best = r;
+    }
+    if (!best) throw bayesid::NumericalError("every optimisation run failed", "ml");
+
+    ws.eta = best->x.head(h);
+    ws.sigma2 = sigma2_hyper_ ? best->x(h) : ls.sigma2;
+    // Re-evaluate at the optimum: the reported evidence belongs to the reported η.
+    const bayesid::Evidence at = ml.evaluate(*ws.eta, *ws.sigma2, false);
+    ws.result["evidence"] = at.value;
+
+    for (Index j = 0; j < h; ++j) {
+      const auto& hy = hypers[static_cast<std::size_t>(j)];
+      const double x = (*ws.eta)(j);
+      const auto near = [&](double bound) {
+        return std::isfinite(bound) && std::abs(x - bound) <= 1e-6 * std::max(1.0, std::abs(bound));
+      };
+      if (near(hy.lower) && hy.scale && hy.lower == 0.0)
+        ws.warn(fmt::format("ml: {} is 0 at the optimum: the prior forces that block of θ to zero", hy.name));
+      else if (near(hy.lower) || near(hy.upper))
+        ws.warn(fmt::format("ml: {} = {} is on the boundary of its range [{}, {}]", hy.name, x, hy.lower, hy.upper));
+    }
+    if (!best->converged) ws.warn(fmt::format("ml: the best run did not report convergence ({})", best->message));
+
+    ws.diagnostics["ml"] = {{"optimizer", optimizer_spec_},
+                            {"sigma2", sigma2_hyper_ ? "hyper" : "ls"},
+                            {"grid_points", grid_evaluations},
+                            {"starts", count},
+                            {"iterations", iterations},
+                            {"evaluations", evaluations},
+                            {"converged", best->converged},
+                            {"message", best->message},
+                            {"fast_path", at.fast_path || fast_path},
+                            {"ls_rank", ls.rank},
+                            {"runs", runs}};
+    ws.add_time("tuning", bayesid::seconds_since(start_time));
+  }
+
+ private:
+  static nlohmann::json to_json(const VectorXd& v) { return std::vector<double>(v.data(), v.data() + v.size()); }
+
+  // Per hyperparameter: the kernel's suggested values; for a scale parameter,
+  // multiples {0.01, 0.1, 1, 10} of the largest squared LS coefficient of its blocks
+  // (the prior variance of the leading coefficients); otherwise points inside the box.
+  static std::vector<std::vector<double>> grid_axes(const bayesid::Prior& prior, const std::vector<bayesid::Hyper>& hypers,
+                                                    const bayesid::LeastSquares& ls) {
+    std::vector<std::vector<double>> axes(hypers.size());
+    const auto& groups = prior.groups();
+    for (std::size_t gi = 0; gi < groups.size(); ++gi) {
+      const auto& g = groups[gi];
+      double scale = 0;
+      for (const auto& b : prior.blocks())
+        if (b.group == static_cast<int>(gi))
+          scale = std::max(scale, ls.theta.segment(b.offset, b.size).cwiseAbs2().maxCoeff());
+      if (!(scale > 0) || !std::isfinite(scale)) scale = 1.0;
+      for (Index j = 0; j < g.count; ++j) {
+        const auto idx = static_cast<std::size_t>(g.first + j);
+        const bayesid::Hyper& hy = hypers[idx];
+        std::vector<double> axis;
+        if (hy.scale) {
+          const std::vector<double> multiples = hy.grid.empty() ? std::vector<double>{0.01, 0.1, 1.0, 10.0} : hy.grid;
+          for (double m : multiples) axis.push_back(m * scale);
+        } else if (!hy.grid.empty()) {
+          axis = hy.grid;
+        } else if (std::isfinite(hy.lower) && std::isfinite(hy.upper)) {
+          for (double q : {0.2, 0.5, 0.8}) axis.push_back(hy.lower + q * (hy.upper - hy.lower));
+        } else {
+          axis.push_back(hy.initial);
+        }
+        // Keep the points inside the box.
+        for (double& x : axis) x = std::clamp(x, hy.lower, hy.upper);
+        std::sort(axis.begin(), axis.end());
+        axis.erase(std::unique(axis.begin(), axis.end()), axis.end());
+        axes[idx] = axis;
+      }
+    }
+    return axes;
+  }
+
+  std::vector<VectorXd> grid_points(const std::vector<std::vector<double>>& axes, std::mt19937_64& rng) const {
+    double total = 1;
+    for (const auto& a : axes) total *= static_cast<double>(a.size());
+    std::vector<VectorXd> points;
+    const auto point = [&](auto pick) {
+      VectorXd x(static_cast<Index>(axes.size()));
+      for (std::size_t j = 0; j < axes.size(); ++j) x(static_cast<Index>(j)) = axes[j][pick(j)];
+      return x;
+    };
+    if (total <= max_grid_) {
+      // The full product, in odometer order.
+      std::vector<std::size_t> at(axes.size(), 0);
+      for (std::size_t n = 0; n < static_cast<std::size_t>(total); ++n) {
+        points.push_back(point([&](std::size_t j) { return at[j]; }));
+        for (std::size_t j = 0; j < axes.size(); ++j) {
+          if (++at[j] < axes[j].size()) break;
+          at[j] = 0;
+        }
+      }
+    } else {
+      // A seeded random subset of the product (the run's seed is in the result).
+      for (int n = 0; n < max_grid_; ++n)
+        points.push_back(point([&](std::size_t j) { return static_cast<std::size_t>(rng() % axes[j].size()); }));
+    }
+    return points;
+  }
+
+  std::shared_ptr<const bayesid::Optimizer> optimizer_;
+  std::string optimizer_spec_;
+  bool sigma2_hyper_;
+  int starts_;
+  int max_grid_;
+};
+
+void register_components(bayesid::Registry& registry) {
+  using namespace bayesid;
+  Schema schema(Kind::stage, "ml", "tune the hyperparameters by maximum marginal likelihood (Empirical Bayes, eq. 2.48)");
+  schema.describe(
+      "Minimises −2 log p(Y | η, σ²) over the prior's hyperparameter box with the given optimizer, from the "
+      "best points of a small grid (multi-start). σ² is the low-bias least-squares estimate (sigma2=ls, N − n "
+      "degrees of freedom) or a hyperparameter tuned with η (sigma2=hyper). Reports 'evidence' and 'hyperparameters'; "
+      "diagnostics.ml has the grid size, iterations, evaluations, convergence and every run.");
+  schema.add(param::component("optimizer", Kind::optimizer, "the gradient-based optimiser").def_spec("ceres"));
+  schema.add(param::enumeration("sigma2", {"ls", "hyper"},
+                                "noise variance: ls = least-squares residual variance; hyper = tuned with η")
+                 .def_spec("ls"));
+  schema.add(param::integer("starts", "number of local optimisations, from the best grid points").def(2).in(
+      Range::closed(1, 100)));
+  schema.add(param::integer("grid", "at most this many grid points are evaluated (a seeded random subset beyond)")
+                 .def(200)
+                 .in(Range::closed(1, 100000)));
+  schema.need("model").provide("hyperparameters");
+  registry.add<Stage>(schema, [](const Config& c) -> std::unique_ptr<Stage> {
+    return std::make_unique<MlStage>(c.make<Optimizer>("optimizer"), c.component("optimizer").canonical(),
+                                     c.string("sigma2") == "hyper", static_cast<int>(c.integer("starts")),
+                                     static_cast<int>(c.integer("grid")));
+  });
+}
+
+}  // namespace
+
+BAYESID_PLUGIN("ml", "0.1.0", register_components)
