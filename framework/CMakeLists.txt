@@ -13,6 +13,7 @@ add_library(bayesid SHARED
   src/interfaces.cpp
   src/pipeline.cpp
   src/io.cpp
+  src/metrics.cpp
   src/text.cpp
 )
 add_library(bayesid::bayesid ALIAS bayesid)

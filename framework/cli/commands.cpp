@@ -185,6 +185,20 @@ int fit_command(const po::variables_map& vm) {
                               split_names(vm["output"].as<std::string>()));
   RunOptions options;
   options.seed = vm["seed"].as<std::uint64_t>();
+  options.detrend = vm.count("detrend") > 0;
+  if (vm.count("split") && vm.count("validate"))
+    throw UsageError("--split and --validate both choose validation data; give one of them");
+  if (vm.count("split")) {
+    const double f = vm["split"].as<double>();
+    if (!(f > 0 && f < 1)) throw UsageError(fmt::format("--split must be a fraction in (0, 1), got {}", f));
+    options.validate_from = static_cast<Eigen::Index>(std::floor(f * static_cast<double>(data.samples())));
+    if (options.validate_from < 1 || options.validate_from >= data.samples())
+      throw DataError(fmt::format("--split {} leaves no rows on one side of a {}-row record", f, data.samples()),
+                      data.source);
+  }
+  if (vm.count("validate"))
+    options.validation = select(read_table(vm["validate"].as<std::string>(), read),
+                                split_names(vm["input"].as<std::string>()), split_names(vm["output"].as<std::string>()));
   if (vm.count("truth")) {
     // Check the truth against the data before the run, naming the truth file.
     const std::string truth_file = vm["truth"].as<std::string>();
@@ -270,7 +284,9 @@ po::positional_options_description no_positional() { return {}; }
 
 const std::vector<Command>& commands() {
   static const std::vector<Command> list = {
-      {"fit", "fit --spec SPEC --data FILE [--input u] [--output y] [--columns t,u,y] [--truth T] [--out RESULT.json]",
+      {"fit",
+       "fit --spec SPEC --data FILE [--input u] [--output y] [--columns t,u,y] [--truth T] [--split F | --validate FILE] "
+       "[--detrend] [--out RESULT.json]",
        "run a pipeline over a data file and print (or write) the result JSON",
        [] {
          po::options_description d("fit options");
@@ -281,6 +297,10 @@ const std::vector<Command>& commands() {
              "columns,c", po::value<std::string>(), "names of the columns of a file without a header, e.g. t,u,y")(
              "truth,t", po::value<std::string>(), "CSV with the true impulse response (column g): adds 'fit'")(
              "seed", po::value<std::uint64_t>()->default_value(0), "seed of every random draw of the run")(
+             "split", po::value<double>(),
+             "estimate on the first fraction of the rows (0 < F < 1) and validate on the rest: adds 'validation'")(
+             "validate", po::value<std::string>(), "score the estimate on this record (same columns): adds 'validation'")(
+             "detrend", "subtract the means of the estimation rows from every input and output first")(
              "out", po::value<std::string>(), "write the result JSON to this file (atomically) instead of stdout");
          return d;
        },

@@ -6,6 +6,7 @@
 #include <set>
 
 #include "bayesid/error.hpp"
+#include "bayesid/metrics.hpp"
 #include "bayesid/registry.hpp"
 #include "bayesid/spec.hpp"
 #include "text.hpp"
@@ -74,14 +75,30 @@ void publish_estimate(Workspace& ws, nlohmann::json& out) {
                                   ws.data().inputs()));
     const Eigen::MatrixXd ghat = model.impulse_response(theta, ws.data(), g.rows());
     Eigen::VectorXd fit(g.cols());
-    for (Eigen::Index i = 0; i < g.cols(); ++i) {
-      const double norm = g.col(i).norm();
-      if (!(norm > 0)) throw DataError("the true impulse response is identically zero: its fit is undefined");
-      fit(i) = 100.0 * (1.0 - (g.col(i) - ghat.col(i)).norm() / norm);
-    }
+    for (Eigen::Index i = 0; i < g.cols(); ++i) fit(i) = impulse_fit(g.col(i), ghat.col(i));
     out["fit"] = fit.size() == 1 ? nlohmann::json(fit(0)) : vector_json(fit);
   }
   model.report(theta, ws.data(), out);
+}
+
+// Score the estimate on held-out rows [from, N) of `record` (predicting and simulating
+// over the whole record, so that the held-out rows have their true past).
+nlohmann::json validate(const Model& model, const Eigen::VectorXd& theta, const Dataset& record, Eigen::Index from,
+                        Eigen::Index output) {
+  const Eigen::Index rows = record.samples() - from;
+  const Eigen::VectorXd y = record.y.col(output).tail(rows);
+  const Eigen::VectorXd pred = model.predict(theta, record, output).tail(rows);
+  const Eigen::VectorXd sim = model.simulate(theta, record, output).tail(rows);
+  return {{"rows", rows},
+          {"source", record.source},
+          {"cod", cod(y, pred)},  // eq. (5.40), one-step-ahead
+          {"prediction_fit", nrmse_fit(y, pred)},
+          {"simulation_fit", nrmse_fit(y, sim)}};
+}
+
+void subtract_means(Dataset& d, const Eigen::RowVectorXd& u_mean, const Eigen::RowVectorXd& y_mean) {
+  d.u.rowwise() -= u_mean;
+  d.y.rowwise() -= y_mean;
 }
 
 }  // namespace
@@ -131,17 +148,40 @@ std::string Pipeline::explain() const {
   return out;
 }
 
-nlohmann::json Pipeline::run(const Dataset& data, const RunOptions& options) const {
-  if (data.samples() == 0) throw DataError("the record has no samples", data.source);
+nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) const {
+  if (input.samples() == 0) throw DataError("the record has no samples", input.source);
   const auto start = std::chrono::steady_clock::now();
+  const Eigen::Index from = options.validate_from;
+  if (from < 0 || from >= input.samples())
+    throw DataError(fmt::format("the validation split at row {} leaves no rows to {} (the record has {})", from,
+                                from < 0 ? "estimate from" : "validate", input.samples()),
+                    input.source);
+  if (options.validation && (options.validation->inputs() != input.inputs() ||
+                             options.validation->outputs() != input.outputs()))
+    throw DataError("the validation record has other inputs/outputs than the estimation record",
+                    options.validation->source);
   nlohmann::json result;
   result["bayesid"] = {{"version", version()}};
   result["spec"] = canonical();
   result["seed"] = options.seed;
-  result["data"] = {{"source", data.source},
-                    {"samples", data.samples()},
-                    {"inputs", data.input_names},
-                    {"outputs", data.output_names}};
+  result["data"] = {{"source", input.source},
+                    {"samples", input.samples()},
+                    {"inputs", input.input_names},
+                    {"outputs", input.output_names}};
+  // The record the chain sees (the estimation rows), and the records scored afterwards.
+  Dataset full = input;
+  std::optional<Dataset> separate = options.validation;
+  if (options.detrend) {
+    const Eigen::Index rows = from > 0 ? from : full.samples();
+    const Eigen::RowVectorXd u_mean = full.u.topRows(rows).colwise().mean();
+    const Eigen::RowVectorXd y_mean = full.y.topRows(rows).colwise().mean();
+    subtract_means(full, u_mean, y_mean);
+    if (separate) subtract_means(*separate, u_mean, y_mean);
+    result["data"]["detrend"] = {{"u_mean", std::vector<double>(u_mean.data(), u_mean.data() + u_mean.size())},
+                                 {"y_mean", std::vector<double>(y_mean.data(), y_mean.data() + y_mean.size())}};
+  }
+  const Dataset data = from > 0 ? full.slice(0, from) : full;
+  if (from > 0) result["data"]["estimation_rows"] = from;
   nlohmann::json outputs = nlohmann::json::array();
   for (Eigen::Index k = 0; k < data.outputs(); ++k) {
     const auto channel_start = std::chrono::steady_clock::now();
@@ -156,7 +196,11 @@ nlohmann::json Pipeline::run(const Dataset& data, const RunOptions& options) con
       ws.add_time("stage." + e.config->name(), seconds_since(stage_start));
     }
     nlohmann::json channel = ws.result;
-    if (ws.has_model() && ws.theta) publish_estimate(ws, channel);
+    if (ws.has_model() && ws.theta) {
+      publish_estimate(ws, channel);
+      if (from > 0) channel["validation"] = validate(ws.model(), *ws.theta, full, from, k);
+      else if (separate) channel["validation"] = validate(ws.model(), *ws.theta, *separate, 0, k);
+    }
     ws.add_time("total", seconds_since(channel_start));
     channel["timing"] = ws.timing;
     channel["diagnostics"] = ws.diagnostics;

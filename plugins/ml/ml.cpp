@@ -143,6 +143,11 @@ class MlStage final : public bayesid::Stage {
     }
     if (!best->converged) ws.warn(fmt::format("ml: the best run did not report convergence ({})", best->message));
 
+    // The summary the result format promises at the top of diagnostics, details in diagnostics.ml.
+    ws.diagnostics["optimizer"] = optimizer_spec_;
+    ws.diagnostics["iterations"] = iterations;
+    ws.diagnostics["evaluations"] = evaluations;
+    ws.diagnostics["converged"] = best->converged;
     ws.diagnostics["ml"] = {{"optimizer", optimizer_spec_},
                             {"sigma2", sigma2_hyper_ ? "hyper" : "ls"},
                             {"grid_points", grid_evaluations},

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -22,6 +23,16 @@ struct RunOptions {
   std::uint64_t seed = 0;
   /// True impulse response (length × nu) for fit metrics; may be empty.
   Eigen::MatrixXd truth;
+  /// Validation: rows [validate_from, N) of the record are held out — the chain sees
+  /// only rows [0, validate_from) — and scored with the estimate, predicting and
+  /// simulating over the whole record so the held-out part has its true past.
+  /// 0: no hold-out.
+  Eigen::Index validate_from = 0;
+  /// A separate validation record (scored from zero initial conditions); may be empty.
+  std::optional<Dataset> validation;
+  /// Subtract the means of the estimation rows from inputs and outputs (of the
+  /// estimation and validation data alike) before anything else.
+  bool detrend = false;
 };
 
 class Pipeline {
