@@ -173,7 +173,65 @@ Eigen::MatrixXd read_truth(const std::string& file) {
   return t.values.col(t.column("g"));
 }
 
+std::string milliseconds(const nlohmann::json& timing, const char* key) {
+  return timing.contains(key) ? fmt::format("{} {:.2f} ms", key, 1e3 * timing[key].get<double>()) : std::string();
+}
+
+// A few human lines per output channel: what was fitted and how well.
+std::string channel_summary(const nlohmann::json& r) {
+  std::string out;
+  if (r.contains("hyperparameters")) {
+    std::string h;
+    for (const auto& [k, v] : r["hyperparameters"].items()) h += fmt::format("{}{} = {:.4g}", h.empty() ? "" : ", ", k, v.get<double>());
+    out += fmt::format("  hyperparameters  {}\n", h);
+  }
+  if (r.contains("sigma2")) out += fmt::format("  noise variance   {:.4g}\n", r["sigma2"].get<double>());
+  if (r.contains("evidence")) out += fmt::format("  -2 log p(Y)      {:.6g}\n", r["evidence"].get<double>());
+  if (r.contains("fit")) {
+    if (r["fit"].is_number()) out += fmt::format("  impulse fit      {:.1f} %  (eq. 3.27, against the true g)\n", r["fit"].get<double>());
+    else out += fmt::format("  impulse fit      {}  (eq. 3.27, per input)\n", r["fit"].dump());
+  }
+  if (r.contains("validation")) {
+    const auto& v = r["validation"];
+    out += fmt::format("  validation       {} rows: simulation fit {:.1f} %, prediction fit {:.1f} %, COD {:.1f} %\n",
+                       v["rows"].get<long>(), v["simulation_fit"].get<double>(), v["prediction_fit"].get<double>(),
+                       v["cod"].get<double>());
+  }
+  if (r.contains("forward_stable"))
+    out += fmt::format("  forward model    {} (largest pole modulus {:.4f})\n",
+                       r["forward_stable"].get<bool>() ? "stable" : "UNSTABLE", r["forward_pole_radius"].get<double>());
+  if (r.contains("timing")) {
+    std::string t;
+    for (const char* k : {"statistics", "tuning", "posterior", "total"}) {
+      const std::string part = milliseconds(r["timing"], k);
+      if (!part.empty()) t += (t.empty() ? "" : ", ") + part;
+    }
+    out += fmt::format("  timing           {}\n", t);
+  }
+  if (r.contains("diagnostics") && r["diagnostics"].contains("evaluations"))
+    out += fmt::format("  optimizer        {} evaluations, {} iterations, {}\n", r["diagnostics"]["evaluations"].get<long>(),
+                       r["diagnostics"]["iterations"].get<long>(),
+                       r["diagnostics"]["converged"].get<bool>() ? "converged" : "NOT converged");
+  if (r.contains("diagnostics") && r["diagnostics"].contains("warnings"))
+    for (const auto& w : r["diagnostics"]["warnings"]) out += fmt::format("  warning          {}\n", w.get<std::string>());
+  return out;
+}
+
+std::string summary(const nlohmann::json& result) {
+  std::string out = fmt::format("{}\n  data             {} ({} samples)\n", result["spec"].get<std::string>(),
+                                result["data"]["source"].get<std::string>(), result["data"]["samples"].get<long>());
+  if (result.contains("outputs"))
+    for (const auto& channel : result["outputs"])
+      out += fmt::format("  output {}:\n", channel["output"].get<std::string>()) + channel_summary(channel);
+  else
+    out += channel_summary(result);
+  return out;
+}
+
 int fit_command(const po::variables_map& vm) {
+  const std::string format = vm["format"].as<std::string>();
+  if (format != "json" && format != "summary")
+    throw UsageError(fmt::format("--format must be json or summary, got '{}'", format));
   // Check the spec before reading any data: a bad spec is the cheaper error.
   Registry& registry = Registry::instance();
   const auto pipeline = Pipeline::build(vm["spec"].as<std::string>(), registry);
@@ -216,9 +274,9 @@ int fit_command(const po::variables_map& vm) {
   if (vm.count("out")) {
     write_json_atomically(vm["out"].as<std::string>(), result);
     std::cerr << fmt::format("wrote {}\n", vm["out"].as<std::string>());
-  } else {
-    std::cout << result.dump(2) << "\n";
   }
+  if (format == "summary") std::cout << summary(result);
+  else if (!vm.count("out")) std::cout << result.dump(2) << "\n";
   return 0;
 }
 
@@ -301,6 +359,8 @@ const std::vector<Command>& commands() {
              "estimate on the first fraction of the rows (0 < F < 1) and validate on the rest: adds 'validation'")(
              "validate", po::value<std::string>(), "score the estimate on this record (same columns): adds 'validation'")(
              "detrend", "subtract the means of the estimation rows from every input and output first")(
+             "format", po::value<std::string>()->default_value("json"),
+             "json (the result, on stdout unless --out) or summary (a few human lines)")(
              "out", po::value<std::string>(), "write the result JSON to this file (atomically) instead of stdout");
          return d;
        },
