@@ -2,11 +2,25 @@
 // and the workspace stages share.
 #include "bayesid/interfaces.hpp"
 
+#include <cmath>
 #include <stdexcept>
 
 namespace bayesid {
 
 Kernel::~Kernel() = default;
+
+bool TridiagonalInverse::representable(double max_magnitude) const {
+  const auto bounded = [&](const Eigen::VectorXd& v) {
+    return v.allFinite() && (v.size() == 0 || v.cwiseAbs().maxCoeff() <= max_magnitude);
+  };
+  if (!bounded(diag) || !bounded(sub) || !std::isfinite(logdet) || !bounded(dlogdet)) return false;
+  if (diag.size() > 0 && diag.minCoeff() < 1.0 / max_magnitude) return false;
+  for (const auto& v : ddiag)
+    if (!bounded(v)) return false;
+  for (const auto& v : dsub)
+    if (!bounded(v)) return false;
+  return true;
+}
 bool Kernel::tridiagonal_inverse(Eigen::Index, const Eigen::VectorXd&, TridiagonalInverse&) const { return false; }
 Model::~Model() = default;
 Optimizer::~Optimizer() = default;

@@ -23,18 +23,6 @@ using Eigen::Index;
 // to n = 487, λ = 0.9 up to n = 3196).
 constexpr double kMaxMagnitude = 1e150;
 
-bool representable(const bayesid::TridiagonalInverse& t) {
-  auto bounded = [](const Eigen::VectorXd& v) {
-    return v.allFinite() && (v.size() == 0 || v.cwiseAbs().maxCoeff() <= kMaxMagnitude);
-  };
-  if (!bounded(t.diag) || !bounded(t.sub) || !std::isfinite(t.logdet) || !bounded(t.dlogdet)) return false;
-  if (t.diag.size() > 0 && t.diag.minCoeff() < 1.0 / kMaxMagnitude) return false;
-  for (const auto& v : t.ddiag)
-    if (!bounded(v)) return false;
-  for (const auto& v : t.dsub)
-    if (!bounded(v)) return false;
-  return true;
-}
 
 class DcKernel final : public bayesid::Kernel {
  public:
@@ -120,7 +108,7 @@ class DcKernel final : public bayesid::Kernel {
     out.logdet = nd * log_c + 0.5 * nd * (nd + 1.0) * log_lambda + logdet_t;
     out.dlogdet.resize(3);
     out.dlogdet << nd / c, 0.5 * nd * (nd + 1.0) / lambda, dlogdet_t;
-    return representable(out);
+    return out.representable(kMaxMagnitude);
   }
 
  private:

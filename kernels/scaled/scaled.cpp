@@ -16,18 +16,6 @@ using Eigen::Index;
 // the scaled entries must stay within [1e-150, 1e150] in magnitude.
 constexpr double kMaxMagnitude = 1e150;
 
-bool representable(const bayesid::TridiagonalInverse& t) {
-  auto bounded = [](const Eigen::VectorXd& v) {
-    return v.allFinite() && (v.size() == 0 || v.cwiseAbs().maxCoeff() <= kMaxMagnitude);
-  };
-  if (!bounded(t.diag) || !bounded(t.sub) || !std::isfinite(t.logdet) || !bounded(t.dlogdet)) return false;
-  if (t.diag.size() > 0 && t.diag.minCoeff() < 1.0 / kMaxMagnitude) return false;
-  for (const auto& v : t.ddiag)
-    if (!bounded(v)) return false;
-  for (const auto& v : t.dsub)
-    if (!bounded(v)) return false;
-  return true;
-}
 
 class ScaledKernel final : public Kernel {
  public:
@@ -53,7 +41,7 @@ class ScaledKernel final : public Kernel {
     for (auto& v : out.ddiag) v *= inv;
     for (auto& v : out.dsub) v *= inv;
     out.logdet += static_cast<double>(n) * std::log(factor_);
-    return representable(out);
+    return out.representable(kMaxMagnitude);
   }
 
  private:

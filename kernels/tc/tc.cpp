@@ -28,18 +28,6 @@ using Eigen::Index;
 // accepted up to n = 487, β = 0.9 up to n = 3173, β = 0.01 up to n = 73).
 constexpr double kMaxMagnitude = 1e150;
 
-bool representable(const bayesid::TridiagonalInverse& t) {
-  auto bounded = [](const Eigen::VectorXd& v) {
-    return v.allFinite() && (v.size() == 0 || v.cwiseAbs().maxCoeff() <= kMaxMagnitude);
-  };
-  if (!bounded(t.diag) || !bounded(t.sub) || !std::isfinite(t.logdet) || !bounded(t.dlogdet)) return false;
-  if (t.diag.size() > 0 && t.diag.minCoeff() < 1.0 / kMaxMagnitude) return false;
-  for (const auto& v : t.ddiag)
-    if (!bounded(v)) return false;
-  for (const auto& v : t.dsub)
-    if (!bounded(v)) return false;
-  return true;
-}
 
 class TcKernel final : public bayesid::Kernel {
  public:
@@ -112,7 +100,7 @@ class TcKernel final : public bayesid::Kernel {
     out.dlogdet(0) = nd / lambda;
     // Σ_k k/β − (n−1)/(1−β)
     out.dlogdet(1) = nd * (nd + 1.0) / (2.0 * beta) - (n > 1 ? (nd - 1.0) / (1.0 - beta) : 0.0);
-    return representable(out);
+    return out.representable(kMaxMagnitude);
   }
 
  private:

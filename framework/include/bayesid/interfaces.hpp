@@ -32,6 +32,12 @@ struct TridiagonalInverse {
   std::vector<Eigen::VectorXd> ddiag;  ///< ∂diag/∂η_j, one per hyperparameter
   std::vector<Eigen::VectorXd> dsub;   ///< ∂sub/∂η_j
   Eigen::VectorXd dlogdet;             ///< ∂ log det K / ∂η_j
+
+  /// The range check every closed form should pass before a kernel returns true:
+  /// everything finite, every magnitude ≤ max_magnitude and every diagonal entry
+  /// ≥ 1/max_magnitude. The core multiplies these entries by σ², adds R, factorises
+  /// and forms products with the derivatives, so 1e150 leaves ample headroom.
+  [[nodiscard]] bool representable(double max_magnitude = 1e150) const;
 };
 
 /// A prior covariance for an impulse response of length n: K(η) ∈ R^{n×n}.
