@@ -45,7 +45,8 @@ class ArxModel final : public bayesid::Model {
       for (Index i = 0; i < nu; ++i) prior.add_shared_block(0, nb_);
       return prior;
     }
-    prior.add_block(ky_, na_, "y.");
+    // na = 0: no w^y block, hence no y.* hyperparameters that nothing would depend on.
+    if (na_ > 0) prior.add_block(ky_, na_, "y.");
     for (Index i = 0; i < nu; ++i) prior.add_block(ku_, nb_, nu == 1 ? "u." : fmt::format("u{}.", i + 1));
     return prior;
   }
