@@ -52,13 +52,9 @@ nlohmann::json columns_json(const Eigen::MatrixXd& m, const Dataset& data) {
   return out;
 }
 
-// What every estimate reports, whichever stage produced it (one place, not one per stage).
-void publish_estimate(Workspace& ws, nlohmann::json& out) {
-  const Model& model = ws.model();
-  const Eigen::VectorXd& theta = *ws.theta;
-  out["theta"] = vector_json(theta);
-  if (ws.covariance) out["theta_std"] = vector_json(ws.covariance->diagonal().cwiseMax(0.0).cwiseSqrt());
-  out["g"] = columns_json(model.impulse_response(theta, ws.data(), model.impulse_length()), ws.data());
+// The hyperparameters (name → value) and σ², whenever a stage set them — also for a
+// pipeline that ends after tuning (`fir | ml`), which has no estimate yet.
+void publish_hyperparameters(Workspace& ws, nlohmann::json& out) {
   if (ws.sigma2) out["sigma2"] = *ws.sigma2;
   if (ws.eta) {
     const auto hypers = ws.prior().hyperparameters();
@@ -67,6 +63,16 @@ void publish_estimate(Workspace& ws, nlohmann::json& out) {
       h[hypers[i].name] = (*ws.eta)(static_cast<Eigen::Index>(i));
     out["hyperparameters"] = std::move(h);
   }
+}
+
+// What every estimate reports, whichever stage produced it (one place, not one per stage).
+void publish_estimate(Workspace& ws, nlohmann::json& out) {
+  const Model& model = ws.model();
+  const Eigen::VectorXd& theta = *ws.theta;
+  out["theta"] = vector_json(theta);
+  if (ws.covariance) out["theta_std"] = vector_json(ws.covariance->diagonal().cwiseMax(0.0).cwiseSqrt());
+  out["g"] = columns_json(model.impulse_response(theta, ws.data(), model.impulse_length()), ws.data());
+  publish_hyperparameters(ws, out);
   if (ws.truth) {
     // Impulse-response fit, thesis eq. (3.27): 100 (1 − ‖g − ĝ‖ / ‖g‖), per input.
     const Eigen::MatrixXd& g = *ws.truth;
@@ -200,6 +206,8 @@ nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) co
       publish_estimate(ws, channel);
       if (from > 0) channel["validation"] = validate(ws.model(), *ws.theta, full, from, k);
       else if (separate) channel["validation"] = validate(ws.model(), *ws.theta, *separate, 0, k);
+    } else if (ws.has_model()) {
+      publish_hyperparameters(ws, channel);
     }
     ws.add_time("total", seconds_since(channel_start));
     channel["timing"] = ws.timing;
