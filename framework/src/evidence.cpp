@@ -5,7 +5,9 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/QR>
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include "bayesid/core.hpp"
@@ -260,7 +262,12 @@ LeastSquares least_squares(const Stats& stats) {
   if (!ls.theta.allFinite() || !std::isfinite(ls.sigma2))
     throw NumericalError("the least-squares solution is not finite (are the data finite and of moderate size?)",
                          "least squares");
-  if (!(ls.sigma2 > 0))
+  // From the statistics the residual is a difference of terms of size yy: its rounding
+  // error is a few ε·yy (growing like √N with the sums in R, r, yy; measured ≤ 3ε at
+  // N = 500 and ≤ 12ε at N = 20000 on noise-free FIR data). A residual below 2ε√N·yy
+  // cannot be told from zero, so noise-free data are an exact fit, not a tiny σ².
+  const double resolvable = 2.0 * std::numeric_limits<double>::epsilon() * std::sqrt(std::max(1.0, stats.n)) * stats.yy;
+  if (!(rss > resolvable))
     throw NumericalError("the least-squares residual is zero: the data are fitted exactly (noise-free or too few "
                          "samples); the noise variance cannot be estimated from it",
                          "least squares");
