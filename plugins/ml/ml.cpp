@@ -130,16 +130,38 @@ class MlStage final : public bayesid::Stage {
     const bayesid::Evidence at = ml.evaluate(*ws.eta, *ws.sigma2, false);
     ws.result["evidence"] = at.value;
 
-    for (Index j = 0; j < h; ++j) {
-      const auto& hy = hypers[static_cast<std::size_t>(j)];
-      const double x = (*ws.eta)(j);
-      const auto near = [&](double bound) {
-        return std::isfinite(bound) && std::abs(x - bound) <= 1e-6 * std::max(1.0, std::abs(bound));
-      };
-      if (near(hy.lower) && hy.scale && hy.lower == 0.0)
-        ws.warn(fmt::format("ml: {} is 0 at the optimum: the prior forces that block of θ to zero", hy.name));
-      else if (near(hy.lower) || near(hy.upper))
-        ws.warn(fmt::format("ml: {} = {} is on the boundary of its range [{}, {}]", hy.name, x, hy.lower, hy.upper));
+    // Hyperparameters that end on their bounds. A scale (λ, c) with lower bound 0 has
+    // units (those of θ²), so "at 0" is judged relative to the data: its blocks' prior
+    // variance K_ii times the information R_ii / σ² they get from the data is negligible,
+    // i.e. the posterior of those blocks is pinned to 0 by the prior (the same for y and
+    // 10⁴·y). Shape hyperparameters have unit-free boxes and an absolute tolerance.
+    Eigen::MatrixXd K;
+    prior.matrix(*ws.eta, K);
+    const auto& groups = prior.groups();
+    for (std::size_t gi = 0; gi < groups.size(); ++gi) {
+      const auto& g = groups[gi];
+      double influence = 0;  // max over the group's coefficients of K_ii R_ii / σ²
+      for (const auto& b : prior.blocks())
+        if (b.group == static_cast<int>(gi))
+          influence = std::max(influence, (K.diagonal().segment(b.offset, b.size).array() *
+                                           stats.R.diagonal().segment(b.offset, b.size).array())
+                                                  .maxCoeff() /
+                                              *ws.sigma2);
+      for (Index j = g.first; j < g.first + g.count; ++j) {
+        const auto& hy = hypers[static_cast<std::size_t>(j)];
+        const double x = (*ws.eta)(j);
+        const auto near = [&](double bound) {
+          return std::isfinite(bound) && std::abs(x - bound) <= 1e-6 * std::max(1.0, std::abs(bound));
+        };
+        if (hy.scale && hy.lower == 0.0) {
+          if (influence <= 1e-6)
+            ws.warn(fmt::format("ml: {} is 0 at the optimum ({} = {:.3g}, prior variance × information / σ² = "
+                                "{:.3g}): the prior forces that block of θ to zero",
+                                hy.name, hy.name, x, influence));
+        } else if (near(hy.lower) || near(hy.upper)) {
+          ws.warn(fmt::format("ml: {} = {} is on the boundary of its range [{}, {}]", hy.name, x, hy.lower, hy.upper));
+        }
+      }
     }
     if (!best->converged) ws.warn(fmt::format("ml: the best run did not report convergence ({})", best->message));
 
