@@ -1,0 +1,1 @@
+bayesid_add_test(test_models SOURCES test_models.cpp)

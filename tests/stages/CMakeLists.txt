@@ -1,0 +1,2 @@
+bayesid_add_test(test_stages SOURCES test_stages.cpp)
+bayesid_add_test(test_validation SOURCES test_validation.cpp)
