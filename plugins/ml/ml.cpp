@@ -163,6 +163,12 @@ class MlStage final : public bayesid::Stage {
         }
       }
     }
+    // σ² as a hyperparameter has the bound 0, reached only when the data are fitted exactly
+    // (the evidence is unbounded below there); judged relative to the output power yᵀy/N.
+    if (sigma2_hyper_ && *ws.sigma2 <= 1e-12 * stats.yy / std::max(1.0, stats.n))
+      ws.warn(fmt::format("ml: sigma2 = {:.3g} is 0 at the optimum relative to the output power yᵀy/N = {:.3g}: "
+                          "the data are fitted exactly (noise-free?) and the evidence has no minimum",
+                          *ws.sigma2, stats.yy / std::max(1.0, stats.n)));
     if (!best->converged) ws.warn(fmt::format("ml: the best run did not report convergence ({})", best->message));
 
     // The summary the result format promises at the top of diagnostics, details in diagnostics.ml.

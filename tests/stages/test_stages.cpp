@@ -285,7 +285,7 @@ TEST_CASE("ml diagnostics: optimizer, iterations, evaluations, converged at the 
   CHECK(r["timing"]["statistics"].get<double>() >= 0);
 }
 
-TEST_CASE("ml with sigma2=ls on noise-free data (an exact least-squares fit) is a NumericalError") {
+TEST_CASE("ml with sigma2=ls on noise-free data (an exact least-squares fit) is a NumericalError, with sigma2=hyper a warning") {
   const Dataset data = fir_record(damped(10), 200, 0.0, 9);
   try {
     (void)run("fir(n=10) | ml | eb", data);
@@ -307,6 +307,16 @@ TEST_CASE("ml with sigma2=ls on noise-free data (an exact least-squares fit) is 
   CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
   CHECK(contains(r.err, "sigma2=hyper"));
   CHECK(!std::filesystem::exists(out));
+  // With sigma2=hyper the run goes on, and says that σ² went to its bound 0.
+  for (const std::string& opt : std::vector<std::string>{"ceres", "ipopt"}) {
+    const nlohmann::json h = run("fir(n=10) | ml(sigma2=hyper, optimizer=" + opt + ") | eb", data);
+    CAPTURE(opt);
+    CHECK(any_contains(warnings(h), "least squares is not available"));
+    CHECK(any_contains(warnings(h), "ml: sigma2 = "));
+    CHECK(any_contains(warnings(h), "is 0 at the optimum relative to the output power"));
+  }
+  // Noisy data with sigma2=hyper: no such warning.
+  CHECK(!any_contains(warnings(run("fir(n=10) | ml(sigma2=hyper) | eb", fir_record(damped(10), 200, 0.1, 9))), "sigma2 = "));
 }
 
 // ------------------------------------------------------------------ eb
