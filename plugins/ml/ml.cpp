@@ -272,7 +272,10 @@ void register_components(bayesid::Registry& registry) {
       "Minimises −2 log p(Y | η, σ²) over the prior's hyperparameter box with the given optimizer, from the "
       "best points of a small grid (multi-start). σ² is the low-bias least-squares estimate (sigma2=ls, N − n "
       "degrees of freedom) or a hyperparameter tuned with η (sigma2=hyper). Reports 'evidence' and 'hyperparameters'; "
-      "diagnostics.ml has the grid size, iterations, evaluations, convergence and every run.");
+      "diagnostics.ml has the grid size, iterations, evaluations, convergence and every run. diagnostics.warnings "
+      "says when a shape hyperparameter ends on its bound, when a scale is 0 relative to the data (its blocks' "
+      "prior variance × information / σ² ≤ 1e-6: the prior forces them to zero), when sigma2=hyper goes to 0 "
+      "(an exact fit) and when the best run did not converge.");
   schema.add(param::component("optimizer", Kind::optimizer, "the gradient-based optimiser").def_spec("ceres"));
   schema.add(param::enumeration("sigma2", {"ls", "hyper"},
                                 "noise variance: ls = least-squares residual variance; hyper = tuned with η")
