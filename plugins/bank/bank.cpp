@@ -1,8 +1,10 @@
 // The `bank` dataset generator: a data bank of random strictly proper SISO systems,
 // each simulated with a band-limited Gaussian (or white) input and white noise at a
 // fixed SNR, in the spirit of the D1–D4 banks of Chen, Andersen, Ljung, Chiuso &
-// Pillonetto (2014) used in thesis §3.5 and §4.4 (the defaults are D4). How a record
-// is drawn is documented precisely in system.hpp.
+// Pillonetto (2014) used in thesis §3.5 and §4.4 (the defaults are D4): by default
+// (method=ct) random continuous-time systems sampled at 3 times their bandwidth, as
+// those banks were drawn; method=dt draws discrete poles directly (drss-like). How a
+// record is drawn is documented precisely in system.hpp.
 #include <fmt/format.h>
 
 #include <bayesid/plugin.hpp>
@@ -47,19 +49,27 @@ const char* const bank_doc =
     "(x>>11)·2^-53 and normals Box–Muller (no std:: distributions), so records are bit-identical across standard "
     "libraries given the same libm and Eigen; the system does "
     "not depend on N/input/snr and the input does not depend on snr.\n"
-    "System (as MATLAB drss, modal form): order n (uniform on [min_order, order] when min_order is given); each "
+    "System, method=ct (default; the D1–D4 procedure of Chen et al.): order n (uniform on [min_order, order] when "
+    "min_order is given, drawn once); a continuous-time system as rss: slot by slot a real pole −e^Z with "
+    "probability 0.6 (always for the last slot), else a pair −e^Z ± 3i·e^Z' (Z, Z' ~ N(0,1)); modal form, B and C "
+    "i.i.d. N(0,1), D = 0; bandwidth w_bw = first frequency with |G(iw)| 3 dB below |G(0)| (grid of 400 points per "
+    "decade + bisection); zero-order-hold sampling (exact, per mode) with Ts = 1/(3·2π·w_bw) (sampling=matlab, "
+    "as c2d(m, 1/f) with f = 3·2π·bandwidth(m)) or Ts = 2π/(3·w_bw) (sampling=nominal); redrawn (same order, same "
+    "stream, at most 10000 times) until every discrete pole has modulus < radius, or when G(0) = 0 or no 3 dB "
+    "crossing is found; C scaled to unit H2 norm Σ_{k≥1} g(k)² = 1. min_radius must be 0.\n"
+    "System, method=dt (as MATLAB drss; the bank before method existed, unchanged bit for bit): each "
     "of n slots is complex with probability 1/2, giving ⌊c/2⌋ conjugate pairs and the rest real poles; every "
     "modulus is uniform on [min_radius, radius) (strictly below radius), pair angles uniform on [0, π), real "
     "poles of random sign; A = blockdiag(p, [[ρcosθ, ρsinθ], [−ρsinθ, ρcosθ]]), B and C i.i.d. N(0,1), D = 0 "
-    "(strictly proper: g(0) = 0); C is scaled to unit H2 norm Σ_{k≥1} g(k)² = 1. The modal realisation is "
-    "simulated from zero state (numerically sound at any order), and the truth g(1..truth_length) is its "
-    "impulse response.\n"
+    "(strictly proper: g(0) = 0); C is scaled to unit H2 norm.\n"
+    "Both: the modal realisation is simulated from zero state (numerically sound at any order), and the truth "
+    "g(1..truth_length) is its impulse response.\n"
     "Input: white = i.i.d. N(0,1); rgs = idinput(N,'rgs',[0 band]): DFT of white noise, keep the bins with "
     "normalised frequency 2k/N ≤ band (1 = Nyquist) except DC, inverse DFT, scale to mean 0 and variance 1.\n"
     "Noise: white Gaussian with variance var(y0)/snr, var the (1/N) sample variance of the record's noiseless "
     "output, so SNR = var(y0)/σ² = snr exactly. Columns u, y; truth column g.\n"
     "Thesis experiments: D4 = bank (defaults) with N = 250, 500, 2500; D2 = bank(input=white); §4.2.3 = "
-    "bank(order=10, min_order=5, snr=5, N=5000).";
+    "bank(order=10, min_order=5, snr=5, N=5000). Banks drawn before method=ct existed: add method=dt.";
 
 void register_components(bayesid::Registry& registry) {
   using namespace bayesid;
@@ -71,16 +81,27 @@ void register_components(bayesid::Registry& registry) {
   schema.add(param::integer("N", "record length N (rows of u and y), at least 10")
                  .def(500)
                  .in(Range::closed(10, 1e8)));
+  schema.add(param::enumeration("method", {"ct", "dt"},
+                                "ct = random stable continuous-time system (as rss) sampled by ZOH at 3 times its "
+                                "bandwidth, redrawn until every pole is inside radius (the D1–D4 procedure); dt = "
+                                "discrete poles drawn directly, moduli uniform on [min_radius, radius) (as drss; "
+                                "the bank before method existed)")
+                 .def_spec("ct"));
+  schema.add(param::enumeration("sampling", {"matlab", "nominal"},
+                                "method=ct: sampling period from the bandwidth w_bw (rad/s); matlab: Ts = "
+                                "1/(3·2π·w_bw), as c2d(m, 1/f) with f = 3·2π·bandwidth(m) (reproduces the thesis' "
+                                "D4 fits); nominal: Ts = 2π/(3·w_bw), sampling frequency exactly 3·w_bw")
+                 .def_spec("matlab"));
   schema.add(param::integer("order", "order of every system; the largest order when min_order is given")
                  .def(30)
                  .in(Range::closed(1, 1000)));
   schema.add(param::integer("min_order", "when given, each order is drawn uniformly from [min_order, order]")
                  .in(Range::closed(1, 1000))
                  .opt());
-  schema.add(param::real("radius", "every pole has modulus strictly below radius")
+  schema.add(param::real("radius", "every (discrete-time) pole has modulus strictly below radius")
                  .def(0.95)
                  .in(Range{0.0, 1.0, true, true}));
-  schema.add(param::real("min_radius", "pole moduli are uniform on [min_radius, radius)")
+  schema.add(param::real("min_radius", "method=dt: pole moduli are uniform on [min_radius, radius); must be 0 for ct")
                  .def(0.0)
                  .in(Range{0.0, 1.0, false, true}));
   schema.add(param::enumeration("input", {"rgs", "white"},
@@ -99,6 +120,8 @@ void register_components(bayesid::Registry& registry) {
                  .in(Range::closed(0, 9.2e18)));
   registry.add<DatasetGenerator>(schema, [](const Config& c) -> std::unique_ptr<DatasetGenerator> {
     Options o;
+    o.method = c.string("method") == "dt" ? bayesid::bank::Method::dt : bayesid::bank::Method::ct;
+    o.sampling = c.string("sampling") == "nominal" ? bayesid::bank::Sampling::nominal : bayesid::bank::Sampling::matlab;
     o.samples = c.integer("N");
     o.order = static_cast<int>(c.integer("order"));
     if (c.has("min_order")) {
@@ -110,6 +133,12 @@ void register_components(bayesid::Registry& registry) {
     o.min_radius = c.real("min_radius");
     if (o.min_radius >= o.radius)
       c.fail("min_radius", fmt::format("min_radius={} must be below radius={}", o.min_radius, o.radius));
+    if (o.method == bayesid::bank::Method::ct && o.min_radius > 0.0)
+      c.fail("min_radius", fmt::format("min_radius={} applies to method=dt only (method=ct samples continuous-time "
+                                       "systems; their discrete poles are not drawn by modulus)",
+                                       o.min_radius));
+    if (o.method == bayesid::bank::Method::dt && o.sampling != bayesid::bank::Sampling::matlab)
+      c.fail("sampling", "sampling applies to method=ct only");
     o.rgs = c.string("input") == "rgs";
     o.band = c.real("band");
     if (o.rgs && bayesid::bank::band_bins(o.samples, o.band) < 1)

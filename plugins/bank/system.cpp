@@ -5,6 +5,7 @@
 
 #include <bayesid/error.hpp>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <unsupported/Eigen/FFT>
 
@@ -134,11 +135,19 @@ Eigen::VectorXd System::impulse_response(Index length) const {
   return simulate(delta).tail(length);
 }
 
-System draw_system(const Options& o, Random& rng) {
-  // Step 1: the order.
+namespace {
+
+// Step 1 (both methods): the order, `order` or uniform on {min_order, ..., order}.
+int draw_order(const Options& o, Random& rng) {
   int n = o.order;
   if (o.min_order)
     n = *o.min_order + static_cast<int>(rng.below(static_cast<std::uint64_t>(o.order - *o.min_order + 1)));
+  return n;
+}
+
+// method=dt, steps 2–5 (unchanged since before method=ct existed: old banks stay reproducible).
+System draw_dt(const Options& o, Random& rng) {
+  const int n = draw_order(o, rng);
   // Step 2: the pole layout (drss: each slot complex with probability 1/2, paired).
   int complex_slots = 0;
   for (int i = 0; i < n; ++i)
@@ -187,6 +196,175 @@ System draw_system(const Options& o, Random& rng) {
     throw NumericalError(fmt::format("drawn system has H2 norm² {} (cannot normalise)", h2), "bank");
   s.scale_output(1.0 / std::sqrt(h2));
   return s;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------- continuous-time systems (method=ct)
+
+std::vector<cplx> ContinuousSystem::poles() const {
+  std::vector<cplx> p;
+  p.reserve(static_cast<std::size_t>(order()));
+  for (const auto& m : reals) p.emplace_back(m.lambda, 0.0);
+  for (const auto& m : pairs) {
+    p.emplace_back(m.sigma, m.omega);
+    p.emplace_back(m.sigma, -m.omega);
+  }
+  return p;
+}
+
+cplx ContinuousSystem::response(cplx s) const {
+  // Real mode: c b / (s − λ). Pair block [[σ, ω], [−ω, σ]]: c^T (sI − A)^{-1} b
+  // = ((s − σ) α + ω β) / ((s − σ)² + ω²), α = c1 b1 + c2 b2, β = c1 b2 − c2 b1.
+  cplx g = 0.0;
+  for (const auto& m : reals) g += m.c * m.b / (s - m.lambda);
+  for (const auto& m : pairs) {
+    const double alpha = m.c1 * m.b1 + m.c2 * m.b2, beta = m.c1 * m.b2 - m.c2 * m.b1;
+    const cplx d = s - m.sigma;
+    g += (d * alpha + m.omega * beta) / (d * d + m.omega * m.omega);
+  }
+  return g;
+}
+
+void ContinuousSystem::scale_output(double factor) {
+  for (auto& m : reals) m.c *= factor;
+  for (auto& m : pairs) {
+    m.c1 *= factor;
+    m.c2 *= factor;
+  }
+}
+
+std::optional<double> bandwidth(const ContinuousSystem& sys) {
+  if (sys.order() == 0) return std::nullopt;
+  const double dc = std::abs(sys.response(0.0));
+  if (!(dc > 0.0) || !std::isfinite(dc)) return std::nullopt;
+  const double threshold = std::pow(10.0, -3.0 / 20.0) * dc;  // 70.79 %, as MATLAB's bandwidth()
+  double smallest = std::numeric_limits<double>::infinity(), largest = 0.0;
+  for (const auto& p : sys.poles()) {
+    smallest = std::min(smallest, std::abs(p));
+    largest = std::max(largest, std::abs(p));
+  }
+  if (!(smallest > 0.0) || !std::isfinite(largest)) return std::nullopt;
+  const double lo = 1e-3 * smallest;
+  const auto points =
+      static_cast<long>(std::ceil(std::log10(1e3 * largest / lo) * bandwidth_grid_per_decade));
+  auto gain = [&](double w) { return std::abs(sys.response(cplx(0.0, w))); };
+  double below = 0.0;  // |G(i·below)| ≥ threshold (|G(0)| = dc)
+  for (long k = 0; k <= points; ++k) {
+    const double w = lo * std::pow(10.0, static_cast<double>(k) / bandwidth_grid_per_decade);
+    if (gain(w) >= threshold) {
+      below = w;
+      continue;
+    }
+    double above = w;  // |G(i·above)| < threshold: bisect the bracket
+    for (int it = 0; it < 200 && above - below > 1e-13 * above; ++it) {
+      const double mid = 0.5 * (below + above);
+      (gain(mid) >= threshold ? below : above) = mid;
+    }
+    return 0.5 * (below + above);
+  }
+  return std::nullopt;
+}
+
+double sampling_period(Sampling sampling, double bandwidth) {
+  return sampling == Sampling::matlab ? 1.0 / (3.0 * 2.0 * std::numbers::pi * bandwidth)
+                                      : 2.0 * std::numbers::pi / (3.0 * bandwidth);
+}
+
+System sample_zoh(const ContinuousSystem& c, double ts) {
+  // Per mode the ZOH map is exact: real λ: p = e^{λT}, b_d = b (e^{λT} − 1)/λ; pair λ = σ + iω:
+  // e^{A T} = e^{σT} [[cos ωT, sin ωT], [−sin ωT, cos ωT]] and ∫_0^T e^{A s} ds = [[P, Q], [−Q, P]]
+  // with P + iQ = (e^{λT} − 1)/λ, so b_d = (P b1 + Q b2, −Q b1 + P b2); C is unchanged.
+  System s;
+  s.reals.reserve(c.reals.size());
+  for (const auto& m : c.reals) {
+    const double x = m.lambda * ts;
+    s.reals.push_back({std::exp(x), m.b * std::expm1(x) / m.lambda, m.c});
+  }
+  s.pairs.reserve(c.pairs.size());
+  for (const auto& m : c.pairs) {
+    const double x = m.sigma * ts, theta = m.omega * ts, rho = std::exp(x);
+    const double cos_t = std::cos(theta), sin_t = std::sin(theta), half = std::sin(theta / 2);
+    // e^{λT} − 1 = (expm1(σT) cos ωT − 2 sin²(ωT/2)) + i e^{σT} sin ωT, accurate for small λT
+    const cplx pq = cplx(std::expm1(x) * cos_t - 2.0 * half * half, rho * sin_t) / cplx(m.sigma, m.omega);
+    System::PairMode d{};
+    d.rho = rho;
+    d.a = rho * cos_t;
+    d.w = rho * sin_t;
+    d.b1 = pq.real() * m.b1 + pq.imag() * m.b2;
+    d.b2 = -pq.imag() * m.b1 + pq.real() * m.b2;
+    d.c1 = m.c1;
+    d.c2 = m.c2;
+    if (d.w < 0.0) {  // fold the angle into [0, π]: the similarity diag(1, −1)
+      d.w = -d.w;
+      d.b2 = -d.b2;
+      d.c2 = -d.c2;
+    }
+    d.theta = std::atan2(d.w, d.a);
+    s.pairs.push_back(d);
+  }
+  return s;
+}
+
+ContinuousDraw draw_continuous(const Options& o, Random& rng) {
+  // Step 1: the order (drawn once: the rejections below do not change its distribution).
+  const int n = draw_order(o, rng);
+  ContinuousDraw out;
+  for (out.attempts = 1; out.attempts <= max_ct_attempts; ++out.attempts) {
+    // Step 2: the poles, as rss: slot by slot, a real pole −e^{N(0,1)} with probability 0.6 (and
+    // always for the last slot), otherwise a pair −e^{N(0,1)} ± 3i e^{N(0,1)} (σ first, then ω).
+    ContinuousSystem& c = out.continuous;
+    c.reals.clear();
+    c.pairs.clear();
+    for (int i = 0; i < n;) {
+      if (i == n - 1 || rng.uniform() < 0.6) {
+        c.reals.push_back({-std::exp(rng.normal()), 0.0, 0.0});
+        i += 1;
+      } else {
+        const double sigma = -std::exp(rng.normal());
+        const double omega = 3.0 * std::exp(rng.normal());
+        c.pairs.push_back({sigma, omega, 0.0, 0.0, 0.0, 0.0});
+        i += 2;
+      }
+    }
+    // Step 3: B, then C, N(0, 1) entries in mode order (real modes, then pairs), D = 0.
+    for (auto& m : c.reals) m.b = rng.normal();
+    for (auto& m : c.pairs) {
+      m.b1 = rng.normal();
+      m.b2 = rng.normal();
+    }
+    for (auto& m : c.reals) m.c = rng.normal();
+    for (auto& m : c.pairs) {
+      m.c1 = rng.normal();
+      m.c2 = rng.normal();
+    }
+    // Step 4: bandwidth, sampling at 3 times it, the radius condition.
+    const auto bw = bandwidth(c);
+    if (!bw) continue;
+    out.bandwidth = *bw;
+    out.ts = sampling_period(o.sampling, *bw);
+    out.sampled = sample_zoh(c, out.ts);
+    bool inside = true;
+    for (const auto& m : out.sampled.reals) inside = inside && std::abs(m.p) < o.radius;
+    for (const auto& m : out.sampled.pairs) inside = inside && std::hypot(m.a, m.w) < o.radius;
+    if (!inside) continue;
+    // Step 5: unit H2 norm of the sampled system (C of both scaled alike).
+    const double h2 = out.sampled.h2_squared();
+    if (!(h2 > 0.0) || !std::isfinite(h2)) continue;
+    out.sampled.scale_output(1.0 / std::sqrt(h2));
+    c.scale_output(1.0 / std::sqrt(h2));
+    return out;
+  }
+  throw NumericalError(fmt::format("method=ct: none of {} continuous-time systems of order {} sampled at 3 times "
+                                   "its bandwidth (sampling={}) had every pole inside radius {}; a larger radius, "
+                                   "sampling=nominal or method=dt draws such banks",
+                                   max_ct_attempts, n, o.sampling == Sampling::matlab ? "matlab" : "nominal",
+                                   o.radius),
+                       "bank");
+}
+
+System draw_system(const Options& o, Random& rng) {
+  return o.method == Method::ct ? draw_continuous(o, rng).sampled : draw_dt(o, rng);
 }
 
 // ---------------------------------------------------------------- signals

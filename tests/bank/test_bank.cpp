@@ -6,11 +6,17 @@
 #include <bayesid/error.hpp>
 #include <bayesid/interfaces.hpp>
 #include <bayesid/registry.hpp>
+#include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <complex>
+#include <cstring>
+#include <limits>
+#include <numeric>
 #include <numbers>
 #include <set>
 #include <string>
+#include <unsupported/Eigen/MatrixFunctions>
 #include <vector>
 
 #include "../../plugins/bank/system.hpp"
@@ -101,8 +107,10 @@ std::vector<long double> long_division(const bank::System& s, Index length) {
 }
 
 // Options equal to what the plugin binds for these values (used to rebuild its draws).
-bank::Options options(Index samples, int order, double radius, std::uint64_t seed, Index truth_length = 100) {
+bank::Options options(Index samples, int order, double radius, std::uint64_t seed, Index truth_length = 100,
+                      bank::Method method = bank::Method::ct) {
   bank::Options o;
+  o.method = method;
   o.samples = samples;
   o.order = order;
   o.radius = radius;
@@ -156,6 +164,8 @@ TEST_CASE("bank is registered with the D4 defaults and a documented schema") {
   CHECK(c->real("snr") == 1.0);
   CHECK(c->string("input") == "rgs");
   CHECK(c->integer("truth_length") == 100);
+  CHECK(c->string("method") == "ct");
+  CHECK(c->string("sampling") == "matlab");
   const auto g = registry.create<DatasetGenerator>(*c);
   CHECK(g->count() == 20);
   const GeneratedData d = g->generate(0);
@@ -174,31 +184,42 @@ TEST_CASE("bank is registered with the D4 defaults and a documented schema") {
 }
 
 TEST_CASE("the plugin's records are exactly the documented draws") {
-  const auto g = make("bank(systems=4, N=300, order=12, radius=0.9, snr=2, truth_length=50, seed=42)");
-  bank::Options o = options(300, 12, 0.9, 42, 50);
-  o.snr = 2.0;
-  for (std::size_t i = 0; i < 4; ++i) {
-    const auto d = g->generate(i);
-    const auto r = bank::draw_record(o, i);
-    CHECK(identical(d.data.u, r.u));
-    CHECK(identical(d.data.y, r.y));
-    CHECK(identical(d.truth, r.g));
-    CHECK(identical(r.y, r.y0 + r.e));
+  bank::Options ct = options(300, 12, 0.95, 42, 50);
+  bank::Options nominal = options(300, 12, 0.9, 42, 50);
+  nominal.sampling = bank::Sampling::nominal;
+  const bank::Options dt = options(300, 12, 0.9, 42, 50, bank::Method::dt);
+  const std::string common = "systems=4, N=300, order=12, snr=2, truth_length=50, seed=42";
+  for (const auto& [spec, base] : std::vector<std::pair<std::string, bank::Options>>{
+           {"bank(" + common + ")", ct},
+           {"bank(" + common + ", radius=0.9, sampling=nominal)", nominal},
+           {"bank(" + common + ", radius=0.9, method=dt)", dt}}) {
+    CAPTURE(spec);
+    const auto g = make(spec);
+    bank::Options o = base;
+    o.snr = 2.0;
+    for (std::size_t i = 0; i < 4; ++i) {
+      const auto d = g->generate(i);
+      const auto r = bank::draw_record(o, i);
+      CHECK(identical(d.data.u, r.u));
+      CHECK(identical(d.data.y, r.y));
+      CHECK(identical(d.truth, r.g));
+      CHECK(identical(r.y, r.y0 + r.e));
+    }
   }
 }
 
-TEST_CASE("every pole lies strictly inside the radius, min_radius and the order range are honoured") {
+TEST_CASE("method=dt: every pole lies strictly inside the radius, min_radius and the order range are honoured") {
   struct Case {
     bank::Options o;
     int records;
   };
   std::vector<Case> cases;
-  cases.push_back({options(50, 30, 0.95, 1), 40});  // D4
-  bank::Options annulus = options(50, 20, 0.5, 2);
+  cases.push_back({options(50, 30, 0.95, 1, 100, bank::Method::dt), 40});  // D4
+  bank::Options annulus = options(50, 20, 0.5, 2, 100, bank::Method::dt);
   annulus.min_radius = 0.4;
   annulus.min_order = 3;
   cases.push_back({annulus, 60});
-  cases.push_back({options(50, 40, 1.0 - 1e-15, 3), 20});  // moduli may round up to the radius
+  cases.push_back({options(50, 40, 1.0 - 1e-15, 3, 100, bank::Method::dt), 20});  // moduli may round up to the radius
   for (const auto& c : cases) {
     const bank::Options& o = c.o;
     const int records = c.records;
@@ -244,18 +265,25 @@ TEST_CASE("every pole lies strictly inside the radius, min_radius and the order 
 
 TEST_CASE("the truth is the transfer function's impulse response (long division in long double)") {
   // Modest systems: order 10, radius 0.6, where the direct-form recursion in long double is accurate.
-  const auto gen = make("bank(systems=10, N=100, order=10, radius=0.6, truth_length=60, seed=5)");
-  const bank::Options o = options(100, 10, 0.6, 5, 60);
-  for (std::size_t i = 0; i < 10; ++i) {
-    const auto rec = bank::draw_record(o, i);
-    const auto d = gen->generate(i);
-    REQUIRE(identical(d.truth, rec.g));
-    const auto ref = long_division(rec.system, 60);
-    CHECK(std::abs(static_cast<double>(ref[0])) < 1e-15);  // strictly proper: no direct term
-    const double scale = rec.g.cwiseAbs().maxCoeff();
-    for (Index k = 1; k <= 60; ++k) {
-      CAPTURE(k);
-      CHECK(std::abs(rec.g(k - 1) - static_cast<double>(ref[static_cast<std::size_t>(k)])) < 1e-13 * scale);
+  bank::Options nominal = options(100, 10, 0.6, 5, 60);
+  nominal.sampling = bank::Sampling::nominal;
+  const std::string common = "systems=10, N=100, order=10, radius=0.6, truth_length=60, seed=5";
+  for (const auto& [spec, o] : std::vector<std::pair<std::string, bank::Options>>{
+           {"bank(" + common + ", method=dt)", options(100, 10, 0.6, 5, 60, bank::Method::dt)},
+           {"bank(" + common + ", sampling=nominal)", nominal}}) {
+    CAPTURE(spec);
+    const auto gen = make(spec);
+    for (std::size_t i = 0; i < 10; ++i) {
+      const auto rec = bank::draw_record(o, i);
+      const auto d = gen->generate(i);
+      REQUIRE(identical(d.truth, rec.g));
+      const auto ref = long_division(rec.system, 60);
+      CHECK(std::abs(static_cast<double>(ref[0])) < 1e-15);  // strictly proper: no direct term
+      const double scale = rec.g.cwiseAbs().maxCoeff();
+      for (Index k = 1; k <= 60; ++k) {
+        CAPTURE(k);
+        CHECK(std::abs(rec.g(k - 1) - static_cast<double>(ref[static_cast<std::size_t>(k)])) < 1e-13 * scale);
+      }
     }
   }
 }
@@ -388,37 +416,44 @@ TEST_CASE("the white input is flat with unit variance") {
 }
 
 TEST_CASE("records are reproducible from (seed, index) alone") {
-  const std::string spec = "bank(systems=10, N=200, seed=7)";
-  const auto a = make(spec);
-  const auto b = make("bank(seed=7, N=200, systems=10)");  // same canonical spec, other order
-  const auto later = make(spec);
-  const GeneratedData first7 = later->generate(7);  // before any other index
-  for (std::size_t i = 0; i < 10; ++i) {
-    const auto x = a->generate(i), y = b->generate(i);
-    CHECK(identical(x.data.u, y.data.u));
-    CHECK(identical(x.data.y, y.data.y));
-    CHECK(identical(x.truth, y.truth));
+  for (const std::string method : {"ct", "dt"}) {
+    CAPTURE(method);
+    const std::string spec = "bank(systems=10, N=200, seed=7, method=" + method + ")";
+    const auto a = make(spec);
+    const auto b = make("bank(seed=7, method=" + method + ", N=200, systems=10)");  // same canonical spec, other order
+    const auto later = make(spec);
+    const GeneratedData first7 = later->generate(7);  // before any other index
+    for (std::size_t i = 0; i < 10; ++i) {
+      const auto x = a->generate(i), y = b->generate(i);
+      CHECK(identical(x.data.u, y.data.u));
+      CHECK(identical(x.data.y, y.data.y));
+      CHECK(identical(x.truth, y.truth));
+    }
+    const auto again7 = a->generate(7);
+    CHECK(identical(first7.data.u, again7.data.u));
+    CHECK(identical(first7.data.y, again7.data.y));
+    CHECK(identical(first7.truth, again7.truth));
+    // different indices and seeds differ
+    for (std::size_t i = 1; i < 10; ++i) {
+      CHECK(!identical(a->generate(0).data.u, a->generate(i).data.u));
+      CHECK(!identical(a->generate(0).truth, a->generate(i).truth));
+    }
+    const auto other_seed = make("bank(systems=10, N=200, seed=8, method=" + method + ")");
+    CHECK(!identical(other_seed->generate(0).truth, a->generate(0).truth));
+    CHECK(!identical(other_seed->generate(0).data.u, a->generate(0).data.u));
+    // the system does not depend on samples, input or snr; the input does not depend on snr
+    const auto longer = make("bank(systems=10, N=2500, input=white, snr=5, seed=7, method=" + method + ")");
+    const auto noisier = make("bank(systems=10, N=200, snr=0.2, seed=7, method=" + method + ")");
+    for (std::size_t i : {0U, 3U, 9U}) {
+      CHECK(identical(longer->generate(i).truth, a->generate(i).truth));
+      CHECK(identical(noisier->generate(i).data.u, a->generate(i).data.u));
+      CHECK(!identical(noisier->generate(i).data.y, a->generate(i).data.y));
+    }
   }
-  const auto again7 = a->generate(7);
-  CHECK(identical(first7.data.u, again7.data.u));
-  CHECK(identical(first7.data.y, again7.data.y));
-  CHECK(identical(first7.truth, again7.truth));
-  // different indices and seeds differ
-  for (std::size_t i = 1; i < 10; ++i) {
-    CHECK(!identical(a->generate(0).data.u, a->generate(i).data.u));
-    CHECK(!identical(a->generate(0).truth, a->generate(i).truth));
-  }
-  const auto other_seed = make("bank(systems=10, N=200, seed=8)");
-  CHECK(!identical(other_seed->generate(0).truth, a->generate(0).truth));
-  CHECK(!identical(other_seed->generate(0).data.u, a->generate(0).data.u));
-  // the system does not depend on samples, input or snr; the input does not depend on snr
-  const auto longer = make("bank(systems=10, N=2500, input=white, snr=5, seed=7)");
-  const auto noisier = make("bank(systems=10, N=200, snr=0.2, seed=7)");
-  for (std::size_t i : {0U, 3U, 9U}) {
-    CHECK(identical(longer->generate(i).truth, a->generate(i).truth));
-    CHECK(identical(noisier->generate(i).data.u, a->generate(i).data.u));
-    CHECK(!identical(noisier->generate(i).data.y, a->generate(i).data.y));
-  }
+  // the two methods draw different systems from the same stream; the input does not depend on the method
+  const auto ct = make("bank(systems=3, N=200, seed=7)"), dt = make("bank(systems=3, N=200, seed=7, method=dt)");
+  CHECK(!identical(ct->generate(0).truth, dt->generate(0).truth));
+  CHECK(identical(ct->generate(0).data.u, dt->generate(0).data.u));
 }
 
 TEST_CASE("the random numbers follow the documented library-independent algorithm") {
@@ -466,6 +501,12 @@ TEST_CASE("bad parameters are spec errors with the caret on the parameter") {
   expect_caret("bank(order=10, min_order=12)", "min_order=", "12");
   expect_caret("bank(radius=0.5, min_radius=0.5)", "min_radius=", "0.5");
   expect_caret("bank(N=10, band=0.1)", "band=", "0.1");
+  expect_caret("bank(method=rss)", "method=", "rss");
+  expect_caret("bank(sampling=hz)", "sampling=", "hz");
+  expect_caret("bank(min_radius=0.3)", "min_radius=", "0.3");  // method=ct draws no moduli
+  expect_caret("bank(method=dt, sampling=nominal)", "sampling=", "nominal");
+  CHECK_NOTHROW((void)make("bank(method=dt, min_radius=0.3)"));
+  CHECK_NOTHROW((void)make("bank(min_radius=0)"));
   // the same band is fine for white input and for a longer record
   CHECK_NOTHROW((void)make("bank(N=10, band=0.1, input=white)"));
   CHECK_NOTHROW((void)make("bank(N=20, band=0.1)"));
@@ -509,4 +550,327 @@ TEST_CASE("bayesid simulate writes the bank's records and truths") {
   CHECK(listing.code == 0);
   CHECK(listing.out.find("min_radius") != std::string::npos);
   CHECK(listing.out.find("truth_length") != std::string::npos);
+}
+
+// ---------------------------------------------------------------- method=ct
+
+namespace {
+
+// The continuous-time system as dense matrices (A n×n, B n×1, C 1×n), in the documented mode order.
+struct Dense {
+  Eigen::MatrixXd A, B, C;
+};
+
+Dense dense(const bank::ContinuousSystem& c) {
+  const Index n = c.order();
+  Dense d{Eigen::MatrixXd::Zero(n, n), Eigen::MatrixXd::Zero(n, 1), Eigen::MatrixXd::Zero(1, n)};
+  Index i = 0;
+  for (const auto& m : c.reals) {
+    d.A(i, i) = m.lambda;
+    d.B(i, 0) = m.b;
+    d.C(0, i) = m.c;
+    ++i;
+  }
+  for (const auto& m : c.pairs) {
+    d.A(i, i) = d.A(i + 1, i + 1) = m.sigma;
+    d.A(i, i + 1) = m.omega;
+    d.A(i + 1, i) = -m.omega;
+    d.B(i, 0) = m.b1;
+    d.B(i + 1, 0) = m.b2;
+    d.C(0, i) = m.c1;
+    d.C(0, i + 1) = m.c2;
+    i += 2;
+  }
+  return d;
+}
+
+// |C (iωI − A)^{-1} B| by a dense complex LU solve (no modal formula).
+double dense_gain(const Dense& d, double omega) {
+  const Index n = d.A.rows();
+  const Eigen::MatrixXcd M = std::complex<double>(0.0, omega) * Eigen::MatrixXcd::Identity(n, n) - d.A.cast<std::complex<double>>();
+  const Eigen::VectorXcd x = M.partialPivLu().solve(d.B.cast<std::complex<double>>());
+  return std::abs((d.C.cast<std::complex<double>>() * x)(0, 0));
+}
+
+// The bandwidth that a sampling period stands for, inverting each documented rule.
+double bandwidth_of(bank::Sampling sampling, double ts) {
+  return sampling == bank::Sampling::matlab ? 1.0 / (6.0 * std::numbers::pi * ts) : 2.0 * std::numbers::pi / (3.0 * ts);
+}
+
+bank::ContinuousDraw draw_ct(const bank::Options& o, std::uint64_t index) {
+  bank::Random rng(o.seed, index, bank::Stream::system);
+  return bank::draw_continuous(o, rng);
+}
+
+}  // namespace
+
+TEST_CASE("method=ct: every pole lies strictly inside the radius, is e^(lambda Ts) of a continuous pole, and the order range is honoured") {
+  struct Case {
+    bank::Options o;
+    int records;
+  };
+  std::vector<Case> cases;
+  cases.push_back({options(50, 30, 0.95, 1), 40});  // D4
+  bank::Options ranged = options(50, 20, 0.95, 2);
+  ranged.min_order = 3;
+  cases.push_back({ranged, 60});
+  bank::Options tight = options(50, 30, 0.5, 3);  // sampling=nominal: a radius well below 0.95 is reachable
+  tight.sampling = bank::Sampling::nominal;
+  cases.push_back({tight, 30});
+  for (const auto& c : cases) {
+    const bank::Options& o = c.o;
+    CAPTURE(o.order);
+    CAPTURE(o.radius);
+    std::set<int> orders;
+    int rejected = 0;
+    for (int i = 0; i < c.records; ++i) {
+      CAPTURE(i);
+      const auto d = draw_ct(o, static_cast<std::uint64_t>(i));
+      // draw_system is the same draw
+      bank::Random rng(o.seed, static_cast<std::uint64_t>(i), bank::Stream::system);
+      REQUIRE(identical(bank::draw_system(o, rng).impulse_response(30), d.sampled.impulse_response(30)));
+      REQUIRE(d.attempts >= 1);
+      REQUIRE(d.attempts <= bank::max_ct_attempts);
+      rejected += d.attempts - 1;
+      REQUIRE(d.continuous.order() == d.sampled.order());
+      REQUIRE(d.continuous.reals.size() == d.sampled.reals.size());
+      if (o.min_order) {
+        CHECK(d.sampled.order() >= *o.min_order);
+        CHECK(d.sampled.order() <= o.order);
+      } else {
+        CHECK(d.sampled.order() == o.order);
+      }
+      orders.insert(d.sampled.order());
+      // continuous poles are stable; discrete poles are strictly inside the radius
+      for (const auto& p : d.continuous.poles()) CHECK(p.real() < 0.0);
+      for (const auto& m : d.continuous.pairs) CHECK(m.omega > 0.0);
+      for (const auto& z : d.sampled.poles()) CHECK(std::abs(z) < o.radius);
+      // z = e^{λ Ts} mode by mode (a pair up to conjugation: the angle is folded into [0, π])
+      for (std::size_t k = 0; k < d.continuous.reals.size(); ++k)
+        CHECK(d.sampled.reals[k].p == doctest::Approx(std::exp(d.continuous.reals[k].lambda * d.ts)).epsilon(1e-14));
+      for (std::size_t k = 0; k < d.continuous.pairs.size(); ++k) {
+        const auto& cm = d.continuous.pairs[k];
+        const auto& dm = d.sampled.pairs[k];
+        const std::complex<double> z = std::exp(std::complex<double>(cm.sigma, cm.omega) * d.ts);
+        CHECK(dm.w >= 0.0);
+        CHECK(std::abs(std::complex<double>(dm.a, dm.w) - std::complex<double>(z.real(), std::abs(z.imag()))) <=
+              1e-12 * std::abs(z) + 1e-300);
+        CHECK(dm.theta >= 0.0);
+        CHECK(dm.theta <= std::numbers::pi);
+      }
+      CHECK(d.sampled.h2_squared() == doctest::Approx(1.0).epsilon(1e-12));
+      CHECK(d.ts > 0.0);
+      CHECK(d.ts == doctest::Approx(bank::sampling_period(o.sampling, d.bandwidth)).epsilon(1e-15));
+    }
+    if (o.min_order) CHECK(orders.size() >= 9);  // 60 draws of 18 equally likely orders (see the dt test)
+    MESSAGE("order " << o.order << ", radius " << o.radius << ": " << rejected << " rejected draws for " << c.records
+                     << " records");
+  }
+}
+
+TEST_CASE("method=ct: the system is the zero-order-hold sampling of its continuous-time system (matrix exponential)") {
+  // Van Loan: exp([[A, B], [0, 0]] Ts) = [[Φ, Γ], [0, 1]] with Φ = e^{A Ts}, Γ = ∫_0^Ts e^{A s} ds B, so the ZOH
+  // system has g(k) = C Φ^{k−1} Γ. Eigen's matrix exponential (Padé with scaling and squaring) on the dense
+  // realisation is independent of the modal closed forms in sample_zoh.
+  int folded = 0;  // pair angles ω Ts beyond π (aliased), which sample_zoh folds
+  for (const auto sampling : {bank::Sampling::matlab, bank::Sampling::nominal}) {
+    bank::Options o = options(50, 6, sampling == bank::Sampling::matlab ? 0.95 : 0.9, 11);
+    o.sampling = sampling;
+    for (std::uint64_t i = 0; i < 20; ++i) {
+      CAPTURE(i);
+      const auto d = draw_ct(o, i);
+      for (const auto& m : d.continuous.pairs)
+        if (std::fmod(m.omega * d.ts, 2.0 * std::numbers::pi) > std::numbers::pi) ++folded;
+      const Dense c = dense(d.continuous);
+      const Index n = c.A.rows();
+      Eigen::MatrixXd M = Eigen::MatrixXd::Zero(n + 1, n + 1);
+      M.topLeftCorner(n, n) = c.A * d.ts;
+      M.topRightCorner(n, 1) = c.B * d.ts;
+      const Eigen::MatrixXd E = M.exp();
+      const Eigen::MatrixXd Phi = E.topLeftCorner(n, n);
+      Eigen::MatrixXd x = E.topRightCorner(n, 1);  // Φ^{k−1} Γ
+      const Index L = 60;
+      const Eigen::VectorXd g = d.sampled.impulse_response(L);
+      const double scale = g.cwiseAbs().maxCoeff();
+      for (Index k = 1; k <= L; ++k) {
+        CAPTURE(k);
+        CHECK(std::abs((c.C * x)(0, 0) - g(k - 1)) < 1e-10 * scale);
+        x = Phi * x;
+      }
+    }
+  }
+  CHECK(folded > 0);  // the fold was exercised
+}
+
+TEST_CASE("method=ct: the sampling period follows the 3 dB bandwidth of the continuous system") {
+  const double drop = std::pow(10.0, -3.0 / 20.0);
+  // Closed forms: 1/(s + a) has |G(iω)|² = 1/(a² + ω²), so ω_bw = a √(10^{0.3} − 1); m/(s² + s + m) has
+  // |G|² = m²/((m − x)² + x), x = ω², so ω_bw² is the larger root of x² − (2m − 1) x + m² (1 − 10^{0.3}) = 0.
+  for (const double a : {0.3, 1.0, 7.0}) {
+    bank::ContinuousSystem s;
+    s.reals.push_back({-a, 1.0, 2.0});
+    const auto bw = bank::bandwidth(s);
+    REQUIRE(bw);
+    CHECK(*bw == doctest::Approx(a * std::sqrt(std::pow(10.0, 0.3) - 1.0)).epsilon(1e-12));
+  }
+  for (const double m : {1.0, 2.0, 5.0}) {
+    bank::ContinuousSystem s;  // pair −1/2 ± i√(m − 1/4), b = (1, 0), c = (0, −m/ω): numerator ω β = m
+    const double omega = std::sqrt(m - 0.25);
+    s.pairs.push_back({-0.5, omega, 1.0, 0.0, 0.0, -m / omega});
+    CHECK(std::abs(s.response(0.0) - 1.0) < 1e-14);
+    const double p = 2 * m - 1, q = m * m * (1 - std::pow(10.0, 0.3));
+    const auto bw = bank::bandwidth(s);
+    REQUIRE(bw);
+    CHECK(*bw == doctest::Approx(std::sqrt((p + std::sqrt(p * p - 4 * q)) / 2)).epsilon(1e-12));
+  }
+  {  // G(0) = 1/1 − 2/2 = 0: no bandwidth (such draws are rejected)
+    bank::ContinuousSystem s;
+    s.reals.push_back({-1.0, 1.0, 1.0});
+    s.reals.push_back({-2.0, 1.0, -2.0});
+    CHECK(!bank::bandwidth(s));
+  }
+  // Drawn systems: |G(iω_bw)| = 10^{-3/20} |G(0)| at the bandwidth that the sampling period stands for, and no
+  // lower frequency of a grid ten times finer than the generator's is below the threshold (the first crossing).
+  for (const auto sampling : {bank::Sampling::matlab, bank::Sampling::nominal}) {
+    bank::Options o = options(50, 30, 0.95, 17);
+    o.sampling = sampling;
+    for (std::uint64_t i = 0; i < 8; ++i) {
+      CAPTURE(i);
+      const auto d = draw_ct(o, i);
+      const Dense c = dense(d.continuous);
+      const double wbw = bandwidth_of(sampling, d.ts);
+      CHECK(wbw == doctest::Approx(d.bandwidth).epsilon(1e-14));
+      const double dc = dense_gain(c, 0.0);
+      CHECK(dense_gain(c, wbw) == doctest::Approx(drop * dc).epsilon(1e-9));
+      // the scan uses the modal response(), checked against the dense solve first
+      for (double w = 1e-3 * wbw; w < 1e3 * wbw; w *= 2.0)
+        CHECK(std::abs(d.continuous.response(std::complex<double>(0.0, w))) == doctest::Approx(dense_gain(c, w)).epsilon(1e-9));
+      double lowest = std::numeric_limits<double>::infinity();
+      for (double w = 1e-4 * wbw; w < wbw * (1 - 1e-9); w *= std::pow(10.0, 1.0 / 4000))
+        lowest = std::min(lowest, std::abs(d.continuous.response(std::complex<double>(0.0, w))));
+      CHECK(lowest >= drop * dc * (1 - 1e-9));
+    }
+  }
+}
+
+TEST_CASE("method=ct: draws are reproducible from (seed, index), rejections included") {
+  const bank::Options o = options(50, 30, 0.95, 23);
+  int with_rejections = 0;
+  for (std::uint64_t i = 0; i < 12; ++i) {
+    const auto a = draw_ct(o, i), b = draw_ct(o, i);
+    if (a.attempts > 1) ++with_rejections;
+    CHECK(a.attempts == b.attempts);
+    CHECK(a.ts == b.ts);
+    CHECK(identical(a.sampled.impulse_response(100), b.sampled.impulse_response(100)));
+    const auto rec = bank::draw_record(o, i);  // the record's system is this draw
+    CHECK(identical(rec.g, a.sampled.impulse_response(100)));
+  }
+  CHECK(with_rejections > 0);  // about nine in ten D4 candidates are rejected under sampling=matlab
+  // a draw does not depend on N, input, snr or truth_length
+  bank::Options other = o;
+  other.samples = 999;
+  other.rgs = false;
+  other.snr = 7.0;
+  other.truth_length = 5;
+  for (std::uint64_t i : {0U, 5U}) CHECK(identical(draw_ct(o, i).sampled.impulse_response(50), draw_ct(other, i).sampled.impulse_response(50)));
+}
+
+TEST_CASE("method=ct: an unreachable radius is a NumericalError, not a hang") {
+  // A first-order system sampled with Ts = 1/(6π ω_bw) has its pole at e^{−1/(6π·0.9976)} ≈ 0.948 whatever it is.
+  const auto g = make("bank(systems=1, N=50, order=1, radius=0.9)");
+  CHECK_THROWS_AS((void)g->generate(0), bayesid::NumericalError);
+  bank::Random rng(1, 0, bank::Stream::system);
+  const auto d = bank::draw_continuous(options(50, 1, 0.95, 1), rng);
+  CHECK(d.sampled.reals.at(0).p == doctest::Approx(std::exp(-1.0 / (6.0 * std::numbers::pi * std::sqrt(std::pow(10.0, 0.3) - 1.0)))).epsilon(1e-12));
+}
+
+TEST_CASE("method=ct puts more of the output energy in the band [0, 0.8] than method=dt") {
+  // With a white input the periodogram of y0 estimates |G(e^{iω})|²; the share of y0's power at normalised
+  // frequencies 2k/N ≤ 0.8 is the share a band-limited rgs input [0, 0.8] can excite. Systems sampled at 3 times
+  // their bandwidth keep most of it in the band; drss-like poles at uniform angles put much of it above. The
+  // relation is checked on the means of M records each, against 3 standard errors of their difference.
+  const Index N = 512;
+  const std::size_t M = 40;
+  const Index kmax = bank::band_bins(N, 0.8);
+  auto shares = [&](bank::Method method) {
+    bank::Options o = options(N, 30, 0.95, 31, 100, method);
+    o.rgs = false;
+    std::vector<double> out;
+    for (std::size_t i = 0; i < M; ++i) {
+      const auto rec = bank::draw_record(o, i);
+      const auto P = periodogram(rec.y0);
+      double in = 0.0, all = 0.0;
+      for (Index k = 1; k <= N / 2; ++k) {
+        all += P[static_cast<std::size_t>(k)];
+        if (k <= kmax) in += P[static_cast<std::size_t>(k)];
+      }
+      out.push_back(in / all);
+    }
+    return out;
+  };
+  auto mean = [](const std::vector<double>& v) { return std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size()); };
+  auto var = [&](const std::vector<double>& v) {
+    const double m = mean(v);
+    double s = 0.0;
+    for (double x : v) s += (x - m) * (x - m);
+    return s / static_cast<double>(v.size() - 1);
+  };
+  const auto ct = shares(bank::Method::ct), dt = shares(bank::Method::dt);
+  const double se = std::sqrt((var(ct) + var(dt)) / static_cast<double>(M));
+  MESSAGE("in-band share of y0 power: ct " << mean(ct) << ", dt " << mean(dt) << " (se of the difference " << se << ")");
+  CHECK(mean(ct) - mean(dt) > 3.0 * se);
+}
+
+TEST_CASE("method=dt records are bit-identical to the bank before method=ct existed") {
+  // FNV-1a (64 bit) over the bytes of every double of u, y and the truth, records 0..count−1 in order, and a few
+  // exact values, recorded from a build of the generator before `method` was added (bank2 branch, commit 40f01e8).
+  // They depend on libm (log, sin, cos, sqrt, hypot) and Eigen's FFT giving the same bits, as the schema says.
+  auto fnv = [](std::uint64_t h, const Eigen::MatrixXd& m) {
+    for (Index j = 0; j < m.cols(); ++j)
+      for (Index i = 0; i < m.rows(); ++i) {
+        const double v = m(i, j);
+        std::uint64_t bits = 0;
+        std::memcpy(&bits, &v, sizeof bits);
+        for (int k = 0; k < 8; ++k) {
+          h ^= (bits >> (8 * k)) & 0xffU;
+          h *= 0x100000001b3ULL;
+        }
+      }
+    return h;
+  };
+  struct Reference {
+    std::string spec;
+    std::uint64_t u, y, g;
+    double g1, g10, y_last, u0;
+  };
+  const std::vector<Reference> references{
+      {"bank(systems=5, N=300, seed=1, method=dt)", 0xff2b75fa39575e27ULL, 0xcc57c6e0a6d4c918ULL,
+       0x071b653db3bf30fbULL, 0x1.884172cf958e8p-4, -0x1.359f1b28d5045p-7, 0x1.36062cccfa83bp+0,
+       -0x1.430b432d4d229p+0},
+      {"bank(systems=5, N=200, order=20, min_order=3, radius=0.5, min_radius=0.4, seed=2, snr=5, method=dt)",
+       0x05c46d681b888b99ULL, 0x943fe097e61e2f5dULL, 0x2a85e55826aaa6f3ULL, -0x1.ebbbcabae35d3p-1,
+       0x1.1f6c5e880faaap-14, -0x1.7b34501fee144p-1, 0x1.aa8796a2f4f26p+0},
+      {"bank(systems=3, N=256, input=white, seed=3, truth_length=50, method=dt)", 0xe39a5736ccce6592ULL,
+       0x3e20aa3e9bee28a1ULL, 0x13b9ceaa9585057eULL, 0x1.4110ea6017d8cp-2, 0x1.a0ea04682858dp-3,
+       0x1.c1801a6b87a6ap+0, 0x1.ad324c01efeedp-2}};
+  for (const auto& r : references) {
+    CAPTURE(r.spec);
+    const auto g = make(r.spec);
+    std::uint64_t hu = 0xcbf29ce484222325ULL, hy = hu, hg = hu;
+    for (std::size_t i = 0; i < g->count(); ++i) {
+      const auto d = g->generate(i);
+      hu = fnv(hu, d.data.u);
+      hy = fnv(hy, d.data.y);
+      hg = fnv(hg, d.truth);
+      if (i == 0) {
+        CHECK(d.truth(0, 0) == r.g1);
+        CHECK(d.truth(9, 0) == r.g10);
+        CHECK(d.data.y(d.data.y.rows() - 1, 0) == r.y_last);
+        CHECK(d.data.u(0, 0) == r.u0);
+      }
+    }
+    CHECK(hu == r.u);
+    CHECK(hy == r.y);
+    CHECK(hg == r.g);
+  }
 }
