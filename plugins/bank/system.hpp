@@ -51,9 +51,12 @@
 //         matlab (default): Ts = 1/(3·2π·ω_bw), what c2d(m, 1/f, 'zoh') gives with
 //             f = 3·2π·bandwidth(m), i.e. the rad/s bandwidth taken as a frequency in Hz
 //             (sampling angular frequency 12π² ω_bw ≈ 118 ω_bw); a first-order system
-//             then has its pole at e^{−1/(6π·0.9976)} = 0.948, just inside 0.95, and a
-//             bank of 20 such D4 systems gives Empirical Bayes fits close to thesis
-//             Table 3.1 (see the bank2 report);
+//             then has its pole at e^{−1/(6π·0.9976)} = 0.948, just inside 0.95 (so the
+//             radius rule bites: about nine in ten 30th-order candidates are rejected),
+//             and bank(systems=20, seed=1) gave fir(n=100, kernel=dc) | ml | eb mean
+//             impulse-response fits 71.1 / 77.2 / 86.1 for N = 250 / 500 / 2500 against
+//             thesis Table 3.1's EB 69.9 / 77.6 / 87.1 (sampling=nominal: 86.2 / 90.6 /
+//             94.7; method=dt: 68.1 / 73.3 / 79.4), measured when ct was added;
 //         nominal: Ts = 2π/(3 ω_bw), a sampling frequency of exactly 3 ω_bw (the
 //             bandwidth at 2/3 of the Nyquist frequency);
 //     then exact zero-order-hold sampling per mode: real z = e^{λTs},
