@@ -120,6 +120,8 @@ void Prior::matrix(const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const {
 bool Prior::tridiagonal_inverse(const Eigen::VectorXd& eta, TridiagonalInverse& out) const {
   if (eta.size() != hyper_count_)
     throw std::invalid_argument(fmt::format("bayesid::Prior: {} hyperparameters given, {} expected", eta.size(), hyper_count_));
+  // One block (FIR SISO, the common case): the kernel's answer is the prior's.
+  if (blocks_.size() == 1) return blocks_[0].kernel->tridiagonal_inverse(blocks_[0].size, eta, out);
   const Eigen::Index c = dim_, h = hyper_count_, cs = std::max<Eigen::Index>(c - 1, 0);
   out.diag.setZero(c);
   out.sub.setZero(cs);
