@@ -1,0 +1,37 @@
+// Internal to the bayesid command: one Command per subcommand, each defined in its
+// own file (fit.cpp, plugins.cpp, simulate.cpp, ...) and listed in commands.cpp.
+#pragma once
+
+#include <boost/program_options.hpp>
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace bayesid::cli {
+
+namespace po = boost::program_options;
+
+struct Command {
+  std::string name;
+  std::string usage;
+  std::string summary;
+  std::function<po::options_description()> options;
+  std::function<po::positional_options_description()> positional;
+  std::function<int(const po::variables_map&)> action;
+};
+
+inline po::positional_options_description no_positional() { return {}; }
+
+/// One positional argument bound to the option `name`.
+inline po::positional_options_description one_positional(const char* name) {
+  po::positional_options_description p;
+  p.add(name, 1);
+  return p;
+}
+
+Command fit_command();
+Command explain_command();
+Command plugins_command();
+Command simulate_command();
+
+}  // namespace bayesid::cli

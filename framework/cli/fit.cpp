@@ -1,0 +1,184 @@
+// bayesid fit and bayesid explain: build a pipeline from a spec, run it over a data file.
+#include <fmt/format.h>
+
+#include <bayesid/error.hpp>
+#include <bayesid/pipeline.hpp>
+#include <bayesid/registry.hpp>
+#include <cmath>
+#include <filesystem>
+#include <iostream>
+
+#include "cli.hpp"
+
+namespace bayesid::cli {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// --- explain ------------------------------------------------------------------
+
+int explain_main(const po::variables_map& vm) {
+  const auto pipeline = Pipeline::build(vm["spec"].as<std::string>(), Registry::instance());
+  std::cout << pipeline.explain();
+  return 0;
+}
+
+
+// --- fit ----------------------------------------------------------------------
+
+Eigen::MatrixXd read_truth(const std::string& file) {
+  const Table t = read_table(file);
+  if (!t.had_header) throw DataError("the truth file needs a header line (a column 'g')", file);
+  // One column per input: 'g' for a single input, or every column in order.
+  if (t.names.size() == 1 || std::find(t.names.begin(), t.names.end(), "g") == t.names.end()) return t.values;
+  return t.values.col(t.column("g"));
+}
+
+std::string milliseconds(const nlohmann::json& timing, const char* key) {
+  return timing.contains(key) ? fmt::format("{} {:.2f} ms", key, 1e3 * timing[key].get<double>()) : std::string();
+}
+
+// A few human lines per output channel: what was fitted and how well.
+std::string channel_summary(const nlohmann::json& r) {
+  std::string out;
+  if (r.contains("hyperparameters")) {
+    std::string h;
+    for (const auto& [k, v] : r["hyperparameters"].items()) h += fmt::format("{}{} = {:.4g}", h.empty() ? "" : ", ", k, v.get<double>());
+    out += fmt::format("  hyperparameters  {}\n", h);
+  }
+  if (r.contains("sigma2")) out += fmt::format("  noise variance   {:.4g}\n", r["sigma2"].get<double>());
+  if (r.contains("evidence")) out += fmt::format("  -2 log p(Y)      {:.6g}\n", r["evidence"].get<double>());
+  if (r.contains("fit")) {
+    if (r["fit"].is_number()) out += fmt::format("  impulse fit      {:.1f} %  (eq. 3.27, against the true g)\n", r["fit"].get<double>());
+    else out += fmt::format("  impulse fit      {}  (eq. 3.27, per input)\n", r["fit"].dump());
+  }
+  if (r.contains("validation")) {
+    const auto& v = r["validation"];
+    out += fmt::format("  validation       {} rows: simulation fit {:.1f} %, prediction fit {:.1f} %, COD {:.1f} %\n",
+                       v["rows"].get<long>(), v["simulation_fit"].get<double>(), v["prediction_fit"].get<double>(),
+                       v["cod"].get<double>());
+  }
+  if (r.contains("forward_stable"))
+    out += fmt::format("  forward model    {} (largest pole modulus {:.4f})\n",
+                       r["forward_stable"].get<bool>() ? "stable" : "UNSTABLE", r["forward_pole_radius"].get<double>());
+  if (r.contains("timing")) {
+    std::string t;
+    for (const char* k : {"statistics", "tuning", "posterior", "total"}) {
+      const std::string part = milliseconds(r["timing"], k);
+      if (!part.empty()) t += (t.empty() ? "" : ", ") + part;
+    }
+    out += fmt::format("  timing           {}\n", t);
+  }
+  if (r.contains("diagnostics") && r["diagnostics"].contains("evaluations"))
+    out += fmt::format("  optimizer        {} evaluations, {} iterations, {}\n", r["diagnostics"]["evaluations"].get<long>(),
+                       r["diagnostics"]["iterations"].get<long>(),
+                       r["diagnostics"]["converged"].get<bool>() ? "converged" : "NOT converged");
+  if (r.contains("diagnostics") && r["diagnostics"].contains("warnings"))
+    for (const auto& w : r["diagnostics"]["warnings"]) out += fmt::format("  warning          {}\n", w.get<std::string>());
+  return out;
+}
+
+std::string summary(const nlohmann::json& result) {
+  std::string out = fmt::format("{}\n  data             {} ({} samples)\n", result["spec"].get<std::string>(),
+                                result["data"]["source"].get<std::string>(), result["data"]["samples"].get<long>());
+  if (result.contains("outputs"))
+    for (const auto& channel : result["outputs"])
+      out += fmt::format("  output {}:\n", channel["output"].get<std::string>()) + channel_summary(channel);
+  else
+    out += channel_summary(result);
+  return out;
+}
+
+int fit_main(const po::variables_map& vm) {
+  const std::string format = vm["format"].as<std::string>();
+  if (format != "json" && format != "summary")
+    throw UsageError(fmt::format("--format must be json or summary, got '{}'", format));
+  // Check the spec before reading any data: a bad spec is the cheaper error.
+  Registry& registry = Registry::instance();
+  const auto pipeline = Pipeline::build(vm["spec"].as<std::string>(), registry);
+  ReadOptions read;
+  if (vm.count("columns")) read.columns = split_names(vm["columns"].as<std::string>());
+  const std::string file = vm["data"].as<std::string>();
+  const Table table = read_table(file, read);
+  const Dataset data = select(table, split_names(vm["input"].as<std::string>()),
+                              split_names(vm["output"].as<std::string>()));
+  RunOptions options;
+  options.seed = vm["seed"].as<std::uint64_t>();
+  options.detrend = vm.count("detrend") > 0;
+  if (vm.count("split") && vm.count("validate"))
+    throw UsageError("--split and --validate both choose validation data; give one of them");
+  if (vm.count("split")) {
+    const double f = vm["split"].as<double>();
+    if (!(f > 0 && f < 1)) throw UsageError(fmt::format("--split must be a fraction in (0, 1), got {}", f));
+    options.validate_from = static_cast<Eigen::Index>(std::floor(f * static_cast<double>(data.samples())));
+    if (options.validate_from < 1 || options.validate_from >= data.samples())
+      throw DataError(fmt::format("--split {} leaves no rows on one side of a {}-row record", f, data.samples()),
+                      data.source);
+  }
+  if (vm.count("validate"))
+    options.validation = select(read_table(vm["validate"].as<std::string>(), read),
+                                split_names(vm["input"].as<std::string>()), split_names(vm["output"].as<std::string>()));
+  if (vm.count("truth")) {
+    // Check the truth against the data before the run, naming the truth file.
+    const std::string truth_file = vm["truth"].as<std::string>();
+    options.truth = read_truth(truth_file);
+    if (options.truth.cols() != data.inputs())
+      throw DataError(fmt::format("the true impulse response has {} column{} but the data have {} input{}",
+                                  options.truth.cols(), options.truth.cols() == 1 ? "" : "s", data.inputs(),
+                                  data.inputs() == 1 ? "" : "s"),
+                      truth_file);
+    for (Eigen::Index i = 0; i < options.truth.cols(); ++i)
+      if (!(options.truth.col(i).norm() > 0))
+        throw DataError("the true impulse response is identically zero: its fit is undefined", truth_file);
+  }
+  const nlohmann::json result = pipeline.run(data, options);
+  if (vm.count("out")) {
+    write_json_atomically(vm["out"].as<std::string>(), result);
+    std::cerr << fmt::format("wrote {}\n", vm["out"].as<std::string>());
+  }
+  if (format == "summary") std::cout << summary(result);
+  else if (!vm.count("out")) std::cout << result.dump(2) << "\n";
+  return 0;
+}
+
+}  // namespace
+
+Command explain_command() {
+  return {"explain", "explain SPEC", "print the canonical spec and each stage with its resolved parameters",
+         [] {
+           po::options_description d("explain options");
+           d.add_options()("spec", po::value<std::string>()->required(), "pipeline spec");
+           return d;
+         },
+         [] { return one_positional("spec"); },
+         explain_main};
+}
+
+Command fit_command() {
+  return {"fit",
+         "fit --spec SPEC --data FILE [--input u] [--output y] [--columns t,u,y] [--truth T] [--split F | --validate FILE] "
+         "[--detrend] [--out RESULT.json]",
+         "run a pipeline over a data file and print (or write) the result JSON",
+         [] {
+           po::options_description d("fit options");
+           d.add_options()("spec,s", po::value<std::string>()->required(), "pipeline spec, e.g. \"fir(n=50) | ls\"")(
+               "data,d", po::value<std::string>()->required(), "data file (CSV with a header, or columns without one)")(
+               "input,i", po::value<std::string>()->default_value("u"), "input column(s), comma-separated")(
+               "output,o", po::value<std::string>()->default_value("y"), "output column(s), comma-separated")(
+               "columns,c", po::value<std::string>(), "names of the columns of a file without a header, e.g. t,u,y")(
+               "truth,t", po::value<std::string>(), "CSV with the true impulse response (column g): adds 'fit'")(
+               "seed", po::value<std::uint64_t>()->default_value(0), "seed of every random draw of the run")(
+               "split", po::value<double>(),
+               "estimate on the first fraction of the rows (0 < F < 1) and validate on the rest: adds 'validation'")(
+               "validate", po::value<std::string>(), "score the estimate on this record (same columns): adds 'validation'")(
+               "detrend", "subtract the means of the estimation rows from every input and output first")(
+               "format", po::value<std::string>()->default_value("json"),
+               "json (the result, on stdout unless --out) or summary (a few human lines)")(
+               "out", po::value<std::string>(), "write the result JSON to this file (atomically) instead of stdout");
+           return d;
+         },
+         no_positional, fit_main};
+}
+
+}  // namespace bayesid::cli

@@ -1,0 +1,148 @@
+// bayesid plugins: list the registered components from their schemas.
+#include <fmt/format.h>
+
+#include <bayesid/error.hpp>
+#include <bayesid/pipeline.hpp>
+#include <bayesid/registry.hpp>
+#include <cmath>
+#include <filesystem>
+#include <iostream>
+
+#include "cli.hpp"
+
+namespace bayesid::cli {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// --- plugins ------------------------------------------------------------------
+
+nlohmann::json param_json(const ParamSpec& p) {
+  nlohmann::json j = {{"name", p.name}, {"type", p.type_name()}, {"doc", p.doc}};
+  j["default"] = p.default_text ? nlohmann::json(*p.default_text) : nlohmann::json(nullptr);
+  j["range"] = p.range.unbounded() ? nlohmann::json(nullptr) : nlohmann::json(p.range.str());
+  j["required"] = p.required();
+  if (p.type == Type::enumeration) j["choices"] = p.choices;
+  return j;
+}
+
+// A kernel's hyperparameters, from an instance with the default configuration.
+std::vector<Hyper> kernel_hypers(Registry& registry, const Registry::Entry& e) {
+  try {
+    auto config = registry.bind_text(e.schema.name, Kind::kernel);
+    return registry.create<Kernel>(*config)->hyperparameters();
+  } catch (const std::exception&) {
+    return {};  // needs parameters to be built: nothing to show without them
+  }
+}
+
+std::string range_text(double lo, double hi) {
+  Range r;
+  if (std::isfinite(lo)) r.lo = lo;
+  if (std::isfinite(hi)) r.hi = hi;
+  r.lo_open = !std::isfinite(lo);
+  r.hi_open = !std::isfinite(hi);
+  return r.unbounded() ? "(-inf, inf)" : r.str();
+}
+
+int plugins_main(const po::variables_map& vm) {
+  Registry& registry = Registry::instance();
+  std::optional<Kind> kind;
+  if (vm.count("kind")) {
+    const std::string k = vm["kind"].as<std::string>();
+    kind = kind_from_string(k);
+    if (!kind) throw UsageError(fmt::format("unknown kind '{}' (kinds: kernel, model, optimizer, sampler, stage, dataset)", k));
+  }
+  std::vector<const Registry::Entry*> entries = registry.entries(kind);
+  if (vm.count("name")) {
+    const std::string name = vm["name"].as<std::string>();
+    std::vector<const Registry::Entry*> chosen;
+    for (const auto* e : entries)
+      if (e->schema.name == name) chosen.push_back(e);
+    if (chosen.empty()) {
+      std::vector<Kind> kinds(std::begin(all_kinds), std::end(all_kinds));
+      auto s = registry.suggest(name, kinds);
+      throw UsageError(fmt::format("no component named '{}'{}", name,
+                                   s.empty() ? "" : fmt::format(" (did you mean '{}'?)", s.front())));
+    }
+    entries = chosen;
+  }
+  if (vm.count("json")) {
+    nlohmann::json out = nlohmann::json::array();
+    for (const auto* e : entries) {
+      nlohmann::json j = {{"kind", to_string(e->schema.kind)},
+                          {"name", e->schema.name},
+                          {"summary", e->schema.summary},
+                          {"doc", e->schema.doc},
+                          {"file", e->file}};
+      j["params"] = nlohmann::json::array();
+      for (const auto& p : e->schema.params) j["params"].push_back(param_json(p));
+      if (e->schema.open_reals) j["open_reals"] = true;
+      if (!e->schema.needs.empty()) j["needs"] = e->schema.needs;
+      if (!e->schema.provides.empty()) j["provides"] = e->schema.provides;
+      if (e->schema.kind == Kind::kernel) {
+        j["hyperparameters"] = nlohmann::json::array();
+        for (const auto& h : kernel_hypers(registry, *e))
+          j["hyperparameters"].push_back({{"name", h.name},
+                                          {"range", range_text(h.lower, h.upper)},
+                                          {"initial", h.initial},
+                                          {"scale", h.scale},
+                                          {"doc", h.doc}});
+      }
+      out.push_back(std::move(j));
+    }
+    std::cout << out.dump(2) << "\n";
+    return 0;
+  }
+  std::optional<Kind> last;
+  for (const auto* e : entries) {
+    const Schema& s = e->schema;
+    if (!last || *last != s.kind) {
+      std::cout << (last ? "\n" : "") << fmt::format("== {}s ==\n", to_string(s.kind));
+      last = s.kind;
+    }
+    std::cout << fmt::format("\n{} — {}\n", s.name, s.summary);
+    std::cout << fmt::format("  from {}\n", fs::path(e->file).filename().string());
+    if (vm.count("name") && !s.doc.empty()) std::cout << "  " << s.doc << "\n";
+    if (s.params.empty()) std::cout << "  (no parameters)\n";
+    for (const auto& p : s.params) {
+      std::string extra;
+      if (p.default_text) extra += fmt::format("  default {}", *p.default_text);
+      else if (p.required()) extra += "  required";
+      else extra += "  optional";
+      if (!p.range.unbounded()) extra += fmt::format("  range {}", p.range.str());
+      std::cout << fmt::format("  {:<10} {:<16}{}\n  {:<10} {}\n", p.name, p.type_name(), extra, "", p.doc);
+    }
+    if (s.open_reals) std::cout << "  (also takes named reals, e.g. hyperparameter values)\n";
+    if (!s.needs.empty()) {
+      std::string needs;
+      for (const auto& n : s.needs) needs += (needs.empty() ? "" : ", ") + n;
+      std::cout << "  needs before it: " << needs << "\n";
+    }
+    if (s.kind == Kind::kernel) {
+      for (const auto& h : kernel_hypers(registry, *e))
+        std::cout << fmt::format("  hyperparameter {:<8} {:<12} initial {}  {}\n", h.name, range_text(h.lower, h.upper),
+                                 h.initial, h.doc);
+    }
+  }
+  if (entries.empty()) std::cout << "no components registered\n";
+  return 0;
+}
+
+}  // namespace
+
+Command plugins_command() {
+  return {"plugins", "plugins [NAME] [--kind K] [--json]", "list every registered component with its parameters",
+         [] {
+           po::options_description d("plugins options");
+           d.add_options()("kind,k", po::value<std::string>(), "only this kind (kernel, model, optimizer, sampler, stage, dataset)")(
+               "json", "print a JSON array of {kind, name, summary, params: [{name, type, default, range, doc}]}")(
+               "name", po::value<std::string>(), "only this component (also shows its long description)");
+           return d;
+         },
+         [] { return one_positional("name"); },
+         plugins_main};
+}
+
+}  // namespace bayesid::cli
