@@ -3,6 +3,7 @@
 #pragma once
 
 #include <boost/program_options.hpp>
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
@@ -28,6 +29,10 @@ inline po::positional_options_description one_positional(const char* name) {
   p.add(name, 1);
   return p;
 }
+
+/// The value of a --seed option: a decimal integer in [0, 2^64); anything else
+/// (a sign, "-1", "1e3", overflow) is a UsageError. Declare the option as a string.
+std::uint64_t parse_seed(const std::string& text);
 
 Command fit_command();
 Command explain_command();

@@ -3,9 +3,12 @@
 #include <fmt/format.h>
 
 #include <bayesid/error.hpp>
+#include <bayesid/io.hpp>
 #include <bayesid/pipeline.hpp>
 #include <bayesid/registry.hpp>
+#include <charconv>
 #include <iostream>
+#include <limits>
 
 #include "cli.hpp"
 
@@ -35,7 +38,9 @@ void print_overview() {
       version());
   for (const auto& c : commands()) std::cout << fmt::format("  {:<10} {}\n", c.name, c.summary);
   std::cout << "\n'bayesid help COMMAND' describes a command; 'bayesid plugins' lists the components a spec can use.\n"
-               "exit codes: 0 ok, 2 usage or spec error, 3 data error, 4 plugin error, 5 numerical error.\n";
+               "exit codes: 0 ok, 1 internal error (a bug), 2 usage or spec error, 3 data error, 4 plugin error,\n"
+               "  5 numerical error, 6 output error (a result not written: a file or folder that would be lost,\n"
+               "  a write that failed, standard output that failed), 7 out of memory.\n";
 }
 
 int help_command(const po::variables_map& vm) {
@@ -71,10 +76,8 @@ const std::vector<Command>& commands() {
 }
 
 int dispatch(const std::vector<std::string>& args) {
-  if (args.empty()) {
-    print_overview();
-    return static_cast<int>(ExitCode::usage);
-  }
+  if (args.empty())
+    throw UsageError("no command given (commands: fit, explain, plugins, simulate, help; see 'bayesid help')");
   const std::string& first = args.front();
   if (first == "--version" || first == "-V" || first == "version") {
     std::cout << fmt::format("bayesid {} (plugin API {})\n", version(), plugin_api_version);
@@ -99,18 +102,37 @@ int dispatch(const std::vector<std::string>& args) {
 
 }  // namespace
 
+std::uint64_t parse_seed(const std::string& text) {
+  std::uint64_t seed = 0;
+  const char* first = text.data();
+  const char* last = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(first, last, seed);
+  if (text.empty() || text.front() == '-' || text.front() == '+' || ec != std::errc() || ptr != last)
+    throw UsageError(fmt::format("--seed must be an integer from 0 to {}, got '{}'",
+                                 std::numeric_limits<std::uint64_t>::max(), text));
+  return seed;
+}
+
 int run(const std::vector<std::string>& args) {
+  // Every error is one report on stderr (one line; a spec error adds its spec and caret
+  // lines), and every command's standard output is checked before it reports success.
   try {
-    return dispatch(args);
+    const int code = dispatch(args);
+    check_stdout();
+    return code;
   } catch (const Error& e) {
-    std::cout.flush();
+    try {
+      std::cout.flush();
+    } catch (...) {
+    }
     std::cerr << e.report() << "\n";
     return static_cast<int>(e.exit_code());
   } catch (const std::bad_alloc&) {
-    std::cerr << "error: out of memory\n";
-    return static_cast<int>(ExitCode::numerical);
+    std::cerr << "resource error: out of memory (the model or the data are too large for this machine's memory; "
+                 "try a shorter model or record)\n";
+    return static_cast<int>(ExitCode::resources);
   } catch (const std::exception& e) {
-    std::cerr << "internal error: " << e.what() << " (please report it)\n";
+    std::cerr << "internal error: " << escape_control(e.what()) << " (please report it)\n";
     return static_cast<int>(ExitCode::internal);
   }
 }

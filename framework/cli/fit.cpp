@@ -2,11 +2,13 @@
 #include <fmt/format.h>
 
 #include <bayesid/error.hpp>
+#include <bayesid/io.hpp>
 #include <bayesid/pipeline.hpp>
 #include <bayesid/registry.hpp>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
+#include <set>
 
 #include "cli.hpp"
 
@@ -19,11 +21,24 @@ namespace {
 // --- explain ------------------------------------------------------------------
 
 int explain_main(const po::variables_map& vm) {
-  const auto pipeline = Pipeline::build(vm["spec"].as<std::string>(), Registry::instance());
+  // The same build as fit's (the same checks, against the same input and output names).
+  const auto pipeline = Pipeline::build(vm["spec"].as<std::string>(), Registry::instance(),
+                                        Pipeline::shape(split_names(vm["input"].as<std::string>()),
+                                                        split_names(vm["output"].as<std::string>())));
   std::cout << pipeline.explain();
   return 0;
 }
 
+// Input and output names: each chosen once (checked before any data are read).
+void check_columns(const std::vector<std::string>& inputs, const std::vector<std::string>& outputs) {
+  std::set<std::string> used;
+  for (const auto& n : inputs)
+    if (!used.insert(n).second) throw UsageError(fmt::format("--input names column '{}' twice", escape_control(n)));
+  for (const auto& n : outputs)
+    if (!used.insert(n).second)
+      throw UsageError(fmt::format("column '{}' is chosen twice (as input and output, or twice in --output)",
+                                   escape_control(n)));
+}
 
 // --- fit ----------------------------------------------------------------------
 
@@ -91,34 +106,40 @@ std::string summary(const nlohmann::json& result) {
 }
 
 int fit_main(const po::variables_map& vm) {
+  // Every check that needs no data comes first: options, the spec, the output file.
   const std::string format = vm["format"].as<std::string>();
   if (format != "json" && format != "summary")
-    throw UsageError(fmt::format("--format must be json or summary, got '{}'", format));
-  // Check the spec before reading any data: a bad spec is the cheaper error.
-  Registry& registry = Registry::instance();
-  const auto pipeline = Pipeline::build(vm["spec"].as<std::string>(), registry);
-  ReadOptions read;
-  if (vm.count("columns")) read.columns = split_names(vm["columns"].as<std::string>());
-  const std::string file = vm["data"].as<std::string>();
-  const Table table = read_table(file, read);
-  const Dataset data = select(table, split_names(vm["input"].as<std::string>()),
-                              split_names(vm["output"].as<std::string>()));
+    throw UsageError(fmt::format("--format must be json or summary, got '{}'", escape_control(format)));
   RunOptions options;
-  options.seed = vm["seed"].as<std::uint64_t>();
+  options.seed = parse_seed(vm["seed"].as<std::string>());
   options.detrend = vm.count("detrend") > 0;
   if (vm.count("split") && vm.count("validate"))
     throw UsageError("--split and --validate both choose validation data; give one of them");
   if (vm.count("split")) {
     const double f = vm["split"].as<double>();
     if (!(f > 0 && f < 1)) throw UsageError(fmt::format("--split must be a fraction in (0, 1), got {}", f));
+  }
+  const auto inputs = split_names(vm["input"].as<std::string>());
+  const auto outputs = split_names(vm["output"].as<std::string>());
+  check_columns(inputs, outputs);
+  ReadOptions read;
+  if (vm.count("columns")) read.columns = split_names(vm["columns"].as<std::string>());
+  Registry& registry = Registry::instance();
+  const auto pipeline = Pipeline::build(vm["spec"].as<std::string>(), registry, Pipeline::shape(inputs, outputs));
+  const bool to_file = vm.count("out") > 0;
+  if (to_file) check_output_file(vm["out"].as<std::string>());
+
+  const std::string file = vm["data"].as<std::string>();
+  const Table table = read_table(file, read);
+  const Dataset data = select(table, inputs, outputs);
+  if (vm.count("split")) {
+    const double f = vm["split"].as<double>();
     options.validate_from = static_cast<Eigen::Index>(std::floor(f * static_cast<double>(data.samples())));
     if (options.validate_from < 1 || options.validate_from >= data.samples())
       throw DataError(fmt::format("--split {} leaves no rows on one side of a {}-row record", f, data.samples()),
                       data.source);
   }
-  if (vm.count("validate"))
-    options.validation = select(read_table(vm["validate"].as<std::string>(), read),
-                                split_names(vm["input"].as<std::string>()), split_names(vm["output"].as<std::string>()));
+  if (vm.count("validate")) options.validation = select(read_table(vm["validate"].as<std::string>(), read), inputs, outputs);
   if (vm.count("truth")) {
     // Check the truth against the data before the run, naming the truth file.
     const std::string truth_file = vm["truth"].as<std::string>();
@@ -132,23 +153,28 @@ int fit_main(const po::variables_map& vm) {
       if (!(options.truth.col(i).norm() > 0))
         throw DataError("the true impulse response is identically zero: its fit is undefined", truth_file);
   }
+  // Now that the inputs are known: the result must not replace any of them.
+  if (to_file) check_output_file(vm["out"].as<std::string>());
   const nlohmann::json result = pipeline.run(data, options);
-  if (vm.count("out")) {
+  if (to_file) {
     write_json_atomically(vm["out"].as<std::string>(), result);
-    std::cerr << fmt::format("wrote {}\n", vm["out"].as<std::string>());
+    std::cerr << fmt::format("wrote {}\n", escape_control(vm["out"].as<std::string>()));
   }
   if (format == "summary") std::cout << summary(result);
-  else if (!vm.count("out")) std::cout << result.dump(2) << "\n";
+  else if (!to_file) std::cout << result.dump(2) << "\n";
   return 0;
 }
 
 }  // namespace
 
 Command explain_command() {
-  return {"explain", "explain SPEC", "print the canonical spec and each stage with its resolved parameters",
+  return {"explain", "explain SPEC [--input u] [--output y]", "print the canonical spec and each stage with its resolved parameters",
          [] {
            po::options_description d("explain options");
-           d.add_options()("spec", po::value<std::string>()->required(), "pipeline spec");
+           d.add_options()("spec", po::value<std::string>()->required(), "pipeline spec")(
+               "input,i", po::value<std::string>()->default_value("u"),
+               "input column(s) the spec will see (hyperparameter names depend on their number)")(
+               "output,o", po::value<std::string>()->default_value("y"), "output column(s)");
            return d;
          },
          [] { return one_positional("spec"); },
@@ -168,7 +194,7 @@ Command fit_command() {
                "output,o", po::value<std::string>()->default_value("y"), "output column(s), comma-separated")(
                "columns,c", po::value<std::string>(), "names of the columns of a file without a header, e.g. t,u,y")(
                "truth,t", po::value<std::string>(), "CSV with the true impulse response (column g): adds 'fit'")(
-               "seed", po::value<std::uint64_t>()->default_value(0), "seed of every random draw of the run")(
+               "seed", po::value<std::string>()->default_value("0"), "seed of every random draw of the run (0 to 2^64 - 1)")(
                "split", po::value<double>(),
                "estimate on the first fraction of the rows (0 < F < 1) and validate on the rest: adds 'validation'")(
                "validate", po::value<std::string>(), "score the estimate on this record (same columns): adds 'validation'")(

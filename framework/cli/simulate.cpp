@@ -2,6 +2,7 @@
 #include <fmt/format.h>
 
 #include <bayesid/error.hpp>
+#include <bayesid/io.hpp>
 #include <bayesid/pipeline.hpp>
 #include <bayesid/registry.hpp>
 #include <cmath>
@@ -19,13 +20,15 @@ namespace {
 // --- simulate -----------------------------------------------------------------
 
 int simulate_main(const po::variables_map& vm) {
+  // The spec (and the generator's size bounds) and the target folder are checked before
+  // anything is generated; the records are written into a hidden sibling folder that
+  // replaces the target whole at the end (bayesid/io.hpp), so a failed or interrupted
+  // run leaves the target as it was, and no stale records survive a --force.
   Registry& registry = Registry::instance();
   const auto config = registry.bind_text(vm["spec"].as<std::string>(), Kind::dataset);
   const auto generator = registry.create<DatasetGenerator>(*config);
-  const fs::path dir = vm["out"].as<std::string>();
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) throw DataError(fmt::format("cannot create the folder: {}", ec.message()), dir.string());
+  const std::string dir = vm["out"].as<std::string>();
+  AtomicFolder folder(dir, vm.count("force") > 0);
   const std::size_t count = generator->count();
   for (std::size_t i = 0; i < count; ++i) {
     const GeneratedData g = generator->generate(i);
@@ -34,29 +37,32 @@ int simulate_main(const po::variables_map& vm) {
     values << g.data.u, g.data.y;
     std::vector<std::string> names = g.data.input_names;
     names.insert(names.end(), g.data.output_names.begin(), g.data.output_names.end());
-    write_csv(dir / (stem + ".csv"), names, values);
+    write_csv(folder.path() / (stem + ".csv"), names, values);
     if (g.truth.size() > 0) {
       std::vector<std::string> truth_names;
       if (g.truth.cols() == 1) truth_names = {"g"};
       else
         for (const auto& in : g.data.input_names) truth_names.push_back("g_" + in);
-      write_csv(dir / (stem + ".truth.csv"), truth_names, g.truth);
+      write_csv(folder.path() / (stem + ".truth.csv"), truth_names, g.truth);
     }
   }
-  write_file_atomically(dir / "spec.txt", config->canonical() + "\n");
-  std::cerr << fmt::format("wrote {} record{} to {}\n", count, count == 1 ? "" : "s", dir.string());
+  write_file_atomically(folder.path() / "spec.txt", config->canonical() + "\n");
+  folder.commit();
+  std::cerr << fmt::format("wrote {} record{} to {}\n", count, count == 1 ? "" : "s", escape_control(dir));
   return 0;
 }
 
 }  // namespace
 
 Command simulate_command() {
-  return {"simulate", "simulate --spec GENERATOR --out DIR",
+  return {"simulate", "simulate --spec GENERATOR --out DIR [--force]",
          "write generated records (DIR/NNN.csv with u,y and DIR/NNN.truth.csv with g)",
          [] {
            po::options_description d("simulate options");
            d.add_options()("spec,s", po::value<std::string>()->required(), "dataset generator, e.g. \"bank(systems=20)\"")(
-               "out", po::value<std::string>()->required(), "output folder (created when missing)");
+               "out", po::value<std::string>()->required(),
+               "output folder: new or empty (created whole at the end, parents too)")(
+               "force", "replace the content of a non-empty --out folder whole (no stale records survive)");
            return d;
          },
          no_positional, simulate_main};

@@ -11,7 +11,7 @@
 #include <sstream>
 
 #include "bayesid/error.hpp"
-#include "bayesid/pipeline.hpp"
+#include "bayesid/io.hpp"
 #include "text.hpp"
 
 namespace bayesid {
@@ -131,6 +131,9 @@ Table parse_table(std::string_view content, const std::string& source, const Rea
           throw DataError(fmt::format("the file is binary, not text (byte 0x{:02x})", static_cast<unsigned>(uc)),
                           source, number);
       }
+      if (raw.size() > options.max_line_bytes)
+        throw DataError(fmt::format("line is longer than {} bytes (is this a data file?)", options.max_line_bytes),
+                        source, number);
       const std::string_view trimmed = text::trim(raw);
       if (!trimmed.empty() && trimmed.front() != '#') lines.push_back({number, trimmed});
       if (at == std::string_view::npos) break;
@@ -144,7 +147,14 @@ Table parse_table(std::string_view content, const std::string& source, const Rea
   Table table;
   table.source = source;
   std::size_t first_data = 0;
+  const auto check_cells = [&](const std::vector<std::string_view>& row, std::size_t number) {
+    for (std::size_t c = 0; c < row.size(); ++c)
+      if (row[c].size() > options.max_cell_bytes)
+        throw DataError(fmt::format("cell '{}' is longer than {} bytes", shown(row[c]), options.max_cell_bytes), source,
+                        number, c + 1);
+  };
   const auto head = cells(lines.front().text, comma);
+  check_cells(head, lines.front().number);
   // A header line has only names; a data row only numbers (and empty or bad cells,
   // reported below). A first line with both is neither: say so.
   std::size_t first_name = head.size(), first_number = head.size();
@@ -200,6 +210,7 @@ Table parse_table(std::string_view content, const std::string& source, const Rea
   for (std::size_t r = 0; r < nrows; ++r) {
     const Line& line = lines[first_data + r];
     const auto row = cells(line.text, comma);
+    check_cells(row, line.number);
     if (row.size() != ncols)
       throw DataError(fmt::format("ragged row: {} cell{} where the file has {} column{}", row.size(),
                                   row.size() == 1 ? "" : "s", ncols, ncols == 1 ? "" : "s"),
@@ -229,14 +240,7 @@ Table parse_table(std::string_view content, const std::string& source, const Rea
 }
 
 Table read_table(const fs::path& file, const ReadOptions& options) {
-  std::error_code ec;
-  if (fs::is_directory(file, ec)) throw DataError("is a folder, not a data file", file.string());
-  std::ifstream in(file, std::ios::binary);
-  if (!in) throw DataError("cannot open the file (does it exist?)", file.string());
-  std::ostringstream buffer;
-  buffer << in.rdbuf();
-  if (in.bad()) throw DataError("cannot read the file", file.string());
-  return parse_table(buffer.str(), file.string(), options);
+  return parse_table(read_input_file(file, options.max_bytes), file.string(), options);
 }
 
 Dataset select(const Table& table, const std::vector<std::string>& inputs, const std::vector<std::string>& outputs) {

@@ -6,11 +6,30 @@
 
 namespace bayesid {
 
+std::string escape_control(const std::string& text) {
+  std::string out;
+  out.reserve(text.size());
+  for (const char c : text) {
+    const auto uc = static_cast<unsigned char>(c);
+    if (uc >= 0x20 && uc != 0x7f) {
+      out += c;
+      continue;
+    }
+    switch (c) {
+      case '\n': out += "\\n"; break;
+      case '\r': out += "\\r"; break;
+      case '\t': out += "\\t"; break;
+      default: out += fmt::format("\\x{:02x}", static_cast<unsigned>(uc));
+    }
+  }
+  return out;
+}
+
 Error::Error(const std::string& message) : std::runtime_error(message) {}
 Error::~Error() = default;
 ExitCode Error::exit_code() const noexcept { return ExitCode::internal; }
 const char* Error::kind() const noexcept { return "error"; }
-std::string Error::report() const { return fmt::format("{} error: {}", kind(), what()); }
+std::string Error::report() const { return fmt::format("{} error: {}", kind(), escape_control(what())); }
 
 UsageError::~UsageError() = default;
 ExitCode UsageError::exit_code() const noexcept { return ExitCode::usage; }
@@ -44,7 +63,7 @@ std::string SpecError::report() const {
     return n;
   };
   const std::size_t width = std::max<std::size_t>(1, columns(position_, position_ + length_));
-  return fmt::format("spec error: {}\n  {}\n  {}{}", message_, shown, std::string(columns(0, position_), ' '),
+  return fmt::format("spec error: {}\n  {}\n  {}{}", escape_control(message_), shown, std::string(columns(0, position_), ' '),
                      std::string(width, '^'));
 }
 
@@ -66,7 +85,7 @@ DataError::DataError(std::string message, std::string file, std::size_t row, std
 DataError::~DataError() = default;
 ExitCode DataError::exit_code() const noexcept { return ExitCode::data; }
 const char* DataError::kind() const noexcept { return "data"; }
-std::string DataError::report() const { return fmt::format("data error: {}", what()); }
+std::string DataError::report() const { return fmt::format("data error: {}", escape_control(what())); }
 
 PluginError::PluginError(std::string message, std::string file)
     : Error(file.empty() ? message : fmt::format("{}: {}", file, message)), file_(std::move(file)) {}
@@ -79,5 +98,11 @@ NumericalError::NumericalError(std::string message, std::string context)
 NumericalError::~NumericalError() = default;
 ExitCode NumericalError::exit_code() const noexcept { return ExitCode::numerical; }
 const char* NumericalError::kind() const noexcept { return "numerical"; }
+
+OutputError::OutputError(std::string message, std::string file)
+    : Error(file.empty() ? message : fmt::format("{}: {}", file, message)), file_(std::move(file)) {}
+OutputError::~OutputError() = default;
+ExitCode OutputError::exit_code() const noexcept { return ExitCode::output; }
+const char* OutputError::kind() const noexcept { return "output"; }
 
 }  // namespace bayesid

@@ -33,6 +33,23 @@ Stats Model::statistics(const Dataset& data, Eigen::Index output) const {
 }
 
 void Model::report(const Eigen::VectorXd&, const Dataset&, nlohmann::json&) const {}
+bool Model::theta_scale(const Dataset&, const Eigen::VectorXd&, double, Eigen::VectorXd&) const { return false; }
+void Stage::check(const Model&, const Dataset&) const {}
+
+double Workspace::hyper_factor(Eigen::Index j) {
+  if (scaling.theta.size() == 0) return 1.0;
+  const Prior& p = prior();
+  const auto hypers = p.hyperparameters();
+  if (j < 0 || j >= static_cast<Eigen::Index>(hypers.size()) || !hypers[static_cast<std::size_t>(j)].scale) return 1.0;
+  for (const auto& b : p.blocks()) {
+    const auto& g = p.groups()[static_cast<std::size_t>(b.group)];
+    if (j >= g.first && j < g.first + g.count && b.size > 0) {
+      const double f = scaling.theta(b.offset);
+      return f * f;
+    }
+  }
+  return 1.0;
+}
 
 Workspace::Workspace(const Dataset& data, Eigen::Index output, std::uint64_t seed)
     : data_(&data), output_(output), seed_(seed), rng_(seed) {

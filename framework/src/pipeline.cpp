@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <map>
 #include <set>
 
 #include "bayesid/error.hpp"
@@ -66,11 +67,11 @@ void publish_hyperparameters(Workspace& ws, nlohmann::json& out) {
 }
 
 // What every estimate reports, whichever stage produced it (one place, not one per stage).
-void publish_estimate(Workspace& ws, nlohmann::json& out) {
+void publish_estimate(Workspace& ws, nlohmann::json& out, const std::optional<Eigen::VectorXd>& theta_std) {
   const Model& model = ws.model();
   const Eigen::VectorXd& theta = *ws.theta;
   out["theta"] = vector_json(theta);
-  if (ws.covariance) out["theta_std"] = vector_json(ws.covariance->diagonal().cwiseMax(0.0).cwiseSqrt());
+  if (theta_std) out["theta_std"] = vector_json(*theta_std);
   out["g"] = columns_json(model.impulse_response(theta, ws.data(), model.impulse_length()), ws.data());
   publish_hyperparameters(ws, out);
   if (ws.truth) {
@@ -87,6 +88,35 @@ void publish_estimate(Workspace& ws, nlohmann::json& out) {
   model.report(theta, ws.data(), out);
 }
 
+// x_normalised × factor in the user's units (factor = ∏ parts), refused — not rounded to 0
+// or ∞ — when the product leaves the range of a double (1e-602 for the noise variance of
+// data at 1e-300, say): no JSON number can carry it.
+double to_user_units(double x, std::initializer_list<double> parts, const std::string& what) {
+  double y = x, log10_y = std::log10(std::abs(x));
+  for (const double p : parts) {
+    y *= p;
+    log10_y += std::log10(p);
+  }
+  if ((x != 0.0 && (y == 0.0 || !std::isnormal(y))) || !std::isfinite(y))
+    throw NumericalError(fmt::format("{} would be about 1e{:.0f} in the units of the data, beyond the range of a "
+                                     "double: rescale the input or the output",
+                                     what, log10_y));
+  return y;
+}
+
+// The θ factor of hyperparameter j's block when j is a scale (a variance of θ: it converts
+// by the square of this), else 1 — the square root of Workspace::hyper_factor, without
+// forming a square that could overflow.
+double hyper_theta_factor(const Prior& prior, const Eigen::VectorXd& f, Eigen::Index j) {
+  const auto hypers = prior.hyperparameters();
+  if (!hypers[static_cast<std::size_t>(j)].scale) return 1.0;
+  for (const auto& b : prior.blocks()) {
+    const auto& g = prior.groups()[static_cast<std::size_t>(b.group)];
+    if (j >= g.first && j < g.first + g.count && b.size > 0) return std::abs(f(b.offset));
+  }
+  return 1.0;
+}
+
 // Score the estimate on held-out rows [from, N) of `record` (predicting and simulating
 // over the whole record, so that the held-out rows have their true past).
 nlohmann::json validate(const Model& model, const Eigen::VectorXd& theta, const Dataset& record, Eigen::Index from,
@@ -95,11 +125,20 @@ nlohmann::json validate(const Model& model, const Eigen::VectorXd& theta, const 
   const Eigen::VectorXd y = record.y.col(output).tail(rows);
   const Eigen::VectorXd pred = model.predict(theta, record, output).tail(rows);
   const Eigen::VectorXd sim = model.simulate(theta, record, output).tail(rows);
-  return {{"rows", rows},
-          {"source", record.source},
-          {"cod", cod(y, pred)},  // eq. (5.40), one-step-ahead
-          {"prediction_fit", nrmse_fit(y, pred)},
-          {"simulation_fit", nrmse_fit(y, sim)}};
+  try {
+    return {{"rows", rows},
+            {"source", record.source},
+            {"cod", cod(y, pred)},  // eq. (5.40), one-step-ahead
+            {"prediction_fit", nrmse_fit(y, pred)},
+            {"simulation_fit", nrmse_fit(y, sim)}};
+  } catch (const DataError& e) {
+    // Name the record and the rows the scores are computed on.
+    throw DataError(fmt::format("{} (over the {} validation row{} {}of output '{}')", e.message(), rows,
+                                rows == 1 ? "" : "s",
+                                from > 0 ? fmt::format("{}..{} ", from + 1, record.samples()) : std::string(),
+                                record.output_names[static_cast<std::size_t>(output)]),
+                    record.source);
+  }
 }
 
 void subtract_means(Dataset& d, const Eigen::RowVectorXd& u_mean, const Eigen::RowVectorXd& y_mean) {
@@ -107,31 +146,163 @@ void subtract_means(Dataset& d, const Eigen::RowVectorXd& u_mean, const Eigen::R
   d.y.rowwise() -= y_mean;
 }
 
+// RMS of a column without overflow or underflow (the blue norm scales as it sums).
+double rms(const Eigen::Ref<const Eigen::VectorXd>& x) {
+  if (x.size() == 0) return 0.0;
+  return x.blueNorm() / std::sqrt(static_cast<double>(x.size()));
+}
+
+// The normalisation of output channel k: each input and the output to unit RMS when the
+// model converts θ for such scales, else one common scale (the output's), else none. A
+// signal that is identically zero keeps the scale 1. Each block of the prior must get a
+// single θ factor, or its scale hyperparameters could not be converted.
+Workspace::Scaling choose_scaling(const Model& model, const Dataset& data, Eigen::Index k) {
+  // The power of two nearest the RMS: dividing by it is exact in floating point, so the
+  // record seen by the stages is the user's to the last bit (only the exponents move),
+  // records that differ by a power of two normalise identically, and a value in the
+  // user's units (fixed's λ and σ²) converts back and forth without rounding.
+  const auto usable = [](double s) {
+    if (!std::isfinite(s) || !(s > 0)) return 1.0;
+    int e = 0;
+    const double m = std::frexp(s, &e);  // s = m·2^e, m in [0.5, 1)
+    return std::ldexp(1.0, m < std::sqrt(0.5) ? e - 1 : e);
+  };
+  Workspace::Scaling sc;
+  sc.output = usable(rms(data.y.col(k)));
+  sc.inputs.resize(data.inputs());
+  for (Eigen::Index i = 0; i < data.inputs(); ++i) sc.inputs(i) = usable(rms(data.u.col(i)));
+  const Prior prior = model.prior(data);
+  const auto consistent = [&](const Eigen::VectorXd& f) {
+    if (f.size() != model.dim(data) || !f.allFinite() || (f.array() <= 0).any()) return false;
+    for (const auto& b : prior.blocks())
+      for (Eigen::Index i = 0; i < b.size; ++i)
+        if (std::abs(f(b.offset + i) - f(b.offset)) > 1e-12 * f(b.offset)) return false;
+    // Blocks that share hyperparameters (one group) need the same factor too.
+    for (const auto& b : prior.blocks())
+      for (const auto& c : prior.blocks())
+        if (b.group == c.group && b.size > 0 && c.size > 0 &&
+            std::abs(f(b.offset) - f(c.offset)) > 1e-12 * f(b.offset))
+          return false;
+    return true;
+  };
+  Eigen::VectorXd f;
+  const bool converts = model.theta_scale(data, sc.inputs, sc.output, f);
+  if (converts && f.size() > 0 && (!f.allFinite() || (f.array() == 0).any())) {
+    // θ in the user's units would need a factor like 1e320: no double can hold the estimate.
+    Eigen::Index i = 0;
+    for (; i < data.inputs(); ++i)
+      if (!std::isnormal(sc.output / sc.inputs(i))) break;
+    throw NumericalError(fmt::format("the estimate would be about 1e{:.0f} times the normalised one in the units of "
+                                     "the data (output scale / input scale), beyond the range of a double: rescale "
+                                     "the input or the output",
+                                     std::log10(sc.output) - std::log10(sc.inputs(std::min(i, data.inputs() - 1)))));
+  }
+  if (converts && consistent(f)) {
+    sc.theta = f;
+    return sc;
+  }
+  sc.inputs.setConstant(sc.output);
+  if (model.theta_scale(data, sc.inputs, sc.output, f) && consistent(f)) {
+    sc.theta = f;
+    return sc;
+  }
+  return {};
+}
+
+// A record too short for the model, said in terms of what the user chose (--split).
+void check_estimation_rows(const Model& model, const Dataset& data, Eigen::Index from, Eigen::Index record) {
+  if (from > 0 && data.samples() < model.min_samples(data))
+    throw DataError(fmt::format("the model needs at least {} estimation rows; --split leaves {} of the record's {} "
+                                "rows (choose a larger fraction)",
+                                model.min_samples(data), data.samples(), record),
+                    data.source);
+  for (Eigen::Index i = 0; i < data.inputs(); ++i)
+    if (data.u.col(i).cwiseAbs().maxCoeff() == 0.0)
+      throw DataError(fmt::format("input '{}' is zero in every estimation row: the data carry no information about "
+                                  "the system",
+                                  data.input_names[static_cast<std::size_t>(i)]),
+                      data.source);
+  for (Eigen::Index i = 0; i < data.outputs(); ++i)
+    if (data.y.col(i).cwiseAbs().maxCoeff() == 0.0)
+      throw DataError(fmt::format("output '{}' is zero in every estimation row: there is nothing to identify",
+                                  data.output_names[static_cast<std::size_t>(i)]),
+                      data.source);
+}
+
 }  // namespace
 
+Dataset Pipeline::shape(const std::vector<std::string>& inputs, const std::vector<std::string>& outputs) {
+  Dataset d;
+  d.source = "<shape>";
+  d.input_names = inputs;
+  d.output_names = outputs;
+  d.u.resize(0, static_cast<Eigen::Index>(inputs.size()));
+  d.y.resize(0, static_cast<Eigen::Index>(outputs.size()));
+  return d;
+}
+
 Pipeline Pipeline::build(std::string_view spec_text, Registry& registry) {
+  return build(spec_text, registry, shape());
+}
+
+Pipeline Pipeline::build(std::string_view spec_text, Registry& registry, const Dataset& shape) {
   auto spec = std::make_shared<const std::string>(spec_text);
   const ast::Pipeline parsed = ast::parse_pipeline(*spec);
   Pipeline pipeline;
-  std::set<std::string> provided;
+  // capability → the element that provided it (for the structure rules' messages)
+  std::map<std::string, std::string> provided;
+  const ast::Call* model_call = nullptr;
   for (const auto& call : parsed.elements) {
     Element element;
     element.config = registry.bind(call, {Kind::model, Kind::stage}, spec);
     const Schema& schema = *element.config->schema;
+    const auto fail = [&](const std::string& message) {
+      throw SpecError(message, *spec, call.position, call.name.size());
+    };
+    const auto needs = [&](const std::string& c) {
+      return std::find(schema.needs.begin(), schema.needs.end(), c) != schema.needs.end();
+    };
+    if (schema.kind == Kind::model && model_call)
+      fail(fmt::format("a pipeline has one model: '{}' would be a second one after '{}' (run one pipeline per "
+                       "model to compare them)",
+                       schema.name, model_call->name));
     for (const auto& need : schema.needs)
       if (!provided.count(need))
-        throw SpecError(fmt::format("'{}' needs {} before it{}", schema.name,
-                                    need == "model" ? "a model" : need, need_hint(registry, need)),
-                        *spec, call.position, call.name.size());
+        fail(fmt::format("'{}' needs {} before it{}", schema.name, need == "model" ? "a model" : need,
+                         need_hint(registry, need)));
+    if (schema.kind != Kind::model && !model_call)
+      fail(fmt::format("a pipeline starts with its model, e.g. 'fir(n=50) | {}'", schema.name));
+    // Nothing replaces what an earlier stage provided unless it refines it (needs it).
+    for (const auto& p : schema.provides)
+      if (provided.count(p) && !needs(p))
+        fail(fmt::format("'{}' would replace the {} of '{}' before it: a pipeline {} (drop one of them)", schema.name,
+                         p, provided[p],
+                         p == "estimate" ? "ends with one estimate; nothing may follow it but stages that use it"
+                                         : fmt::format("has one source of {}", p)));
+    if (std::find(schema.provides.begin(), schema.provides.end(), "estimate") != schema.provides.end() &&
+        provided.count("hyperparameters") && !needs("hyperparameters"))
+      fail(fmt::format("'{}' does not use the hyperparameters set by '{}' before it, so its estimate would be "
+                       "reported with hyperparameters it ignored (drop '{}', or estimate with a stage that uses "
+                       "them, e.g. 'eb')",
+                       schema.name, provided["hyperparameters"], provided["hyperparameters"]));
     if (schema.kind == Kind::model) {
       element.model = registry.create<Model>(*element.config);
-      provided.insert("model");
+      provided["model"] = schema.name;
+      model_call = &call;
     } else {
       element.stage = registry.create<Stage>(*element.config);
     }
-    for (const auto& p : schema.provides) provided.insert(p);
+    for (const auto& p : schema.provides) provided[p] = schema.name;
     pipeline.elements_.push_back(std::move(element));
   }
+  if (pipeline.elements_.size() == 1 && model_call)
+    throw SpecError(fmt::format("a model alone estimates nothing: follow it with stages, e.g. '{} | ls' or "
+                                "'{} | ml | eb'",
+                                pipeline.elements_[0].config->canonical(), model_call->name),
+                    *spec, model_call->position, model_call->name.size());
+  // The stages' own checks that need no data (fixed: names and ranges of the hyperparameters).
+  for (const auto& e : pipeline.elements_)
+    if (e.stage) e.stage->check(*pipeline.elements_.front().model, shape);
   return pipeline;
 }
 
@@ -188,11 +359,21 @@ nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) co
   }
   const Dataset data = from > 0 ? full.slice(0, from) : full;
   if (from > 0) result["data"]["estimation_rows"] = from;
+  const std::shared_ptr<const Model>& model = elements_.front().model;
+  check_estimation_rows(*model, data, from, full.samples());
   nlohmann::json outputs = nlohmann::json::array();
   for (Eigen::Index k = 0; k < data.outputs(); ++k) {
     const auto channel_start = std::chrono::steady_clock::now();
-    Workspace ws(data, k, options.seed);
-    if (k == 0 && options.truth.size() > 0) ws.truth = options.truth;
+    // The stages see the record in normalised units (docs/algorithms.md, "Scale invariance").
+    const Workspace::Scaling scaling = choose_scaling(*model, data, k);
+    Dataset normalised = data;
+    const bool scaled = scaling.theta.size() > 0;
+    if (scaled) {
+      for (Eigen::Index i = 0; i < normalised.inputs(); ++i) normalised.u.col(i) /= scaling.inputs(i);
+      normalised.y.col(k) /= scaling.output;
+    }
+    Workspace ws(normalised, k, options.seed);
+    ws.scaling = scaling;
     for (const auto& e : elements_) {
       const auto stage_start = std::chrono::steady_clock::now();
       if (e.model)
@@ -201,13 +382,55 @@ nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) co
         e.stage->run(ws);
       ws.add_time("stage." + e.config->name(), seconds_since(stage_start));
     }
+    // Back to the user's units: θ, its covariance, η, σ², the evidence.
+    Workspace out(data, k, options.seed);
+    out.set_model(model);
+    if (k == 0 && options.truth.size() > 0) out.truth = options.truth;
     nlohmann::json channel = ws.result;
-    if (ws.has_model() && ws.theta) {
-      publish_estimate(ws, channel);
-      if (from > 0) channel["validation"] = validate(ws.model(), *ws.theta, full, from, k);
-      else if (separate) channel["validation"] = validate(ws.model(), *ws.theta, *separate, 0, k);
-    } else if (ws.has_model()) {
-      publish_hyperparameters(ws, channel);
+    std::optional<Eigen::VectorXd> theta_std;
+    if (scaled) {
+      const Eigen::VectorXd& f = scaling.theta;
+      if (ws.theta) {
+        Eigen::VectorXd theta(ws.theta->size());
+        for (Eigen::Index i = 0; i < theta.size(); ++i)
+          theta(i) = to_user_units((*ws.theta)(i), {f(i)}, fmt::format("theta[{}]", i));
+        out.theta = theta;
+      }
+      if (ws.covariance) {
+        // Standard deviations scale by f (not f², which could leave the range of a double).
+        Eigen::VectorXd sd = ws.covariance->diagonal().cwiseMax(0.0).cwiseSqrt();
+        for (Eigen::Index i = 0; i < sd.size(); ++i) sd(i) = to_user_units(sd(i), {f(i)}, fmt::format("theta_std[{}]", i));
+        theta_std = sd;
+        out.covariance = f.asDiagonal() * *ws.covariance * f.asDiagonal();
+      }
+      if (ws.eta) {
+        const auto hypers = ws.prior().hyperparameters();
+        Eigen::VectorXd eta = *ws.eta;
+        for (Eigen::Index j = 0; j < eta.size(); ++j)
+          eta(j) = to_user_units(eta(j), {hyper_theta_factor(ws.prior(), f, j), hyper_theta_factor(ws.prior(), f, j)},
+                                 fmt::format("the hyperparameter '{}'", hypers[static_cast<std::size_t>(j)].name));
+        out.eta = eta;
+      }
+      if (ws.sigma2) out.sigma2 = to_user_units(*ws.sigma2, {scaling.output, scaling.output}, "sigma2");
+      // −2 log p(Y): Y = b·Y' has density p'(Y')/b^n, so the value grows by 2 n log b.
+      if (channel.contains("evidence") && channel["evidence"].is_number())
+        channel["evidence"] = channel["evidence"].get<double>() + 2.0 * ws.stats().n * std::log(scaling.output);
+      ws.diagnostics["scaling"] = {
+          {"inputs", std::vector<double>(scaling.inputs.data(), scaling.inputs.data() + scaling.inputs.size())},
+          {"output", scaling.output}};
+    } else {
+      out.theta = ws.theta;
+      out.covariance = ws.covariance;
+      if (ws.covariance) theta_std = ws.covariance->diagonal().cwiseMax(0.0).cwiseSqrt();
+      out.eta = ws.eta;
+      out.sigma2 = ws.sigma2;
+    }
+    if (out.theta) {
+      publish_estimate(out, channel, theta_std);
+      if (from > 0) channel["validation"] = validate(*model, *out.theta, full, from, k);
+      else if (separate) channel["validation"] = validate(*model, *out.theta, *separate, 0, k);
+    } else {
+      publish_hyperparameters(out, channel);
     }
     ws.add_time("total", seconds_since(channel_start));
     channel["timing"] = ws.timing;

@@ -51,6 +51,18 @@ class ArxModel final : public bayesid::Model {
     return prior;
   }
 
+  // w^y maps y to y (no units); w^u from input i has the units of y / u_i. With one kernel
+  // shared by both blocks (shared=true) a single λ covers both, so only a common scale of
+  // every signal converts (then θ does not change at all).
+  bool theta_scale(const Dataset& data, const VectorXd& input_scale, double output_scale,
+                   VectorXd& factor) const override {
+    if (shared_ && ((input_scale.array() != output_scale).any())) return false;
+    factor.resize(dim(data));
+    factor.head(na_).setOnes();
+    for (Index i = 0; i < data.inputs(); ++i) factor.segment(na_ + i * nb_, nb_).setConstant(output_scale / input_scale(i));
+    return true;
+  }
+
   VectorXd predict(const VectorXd& theta, const Dataset& data, Index output) const override {
     const bayesid::Regression reg = bayesid::lagged_regression(signals(data, output), data.y.col(output), 0);
     return reg.phi * theta;

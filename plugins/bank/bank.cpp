@@ -71,6 +71,9 @@ const char* const bank_doc =
     "Thesis experiments: D4 = bank (defaults) with N = 250, 500, 2500; D2 = bank(input=white); §4.2.3 = "
     "bank(order=10, min_order=5, snr=5, N=5000). Banks drawn before method=ct existed: add method=dt.";
 
+// The most samples (records × (N + truth_length)) one bank may have: ~40 GB of CSV.
+constexpr double kMaxBankValues = 1e9;
+
 void register_components(bayesid::Registry& registry) {
   using namespace bayesid;
   Schema schema(Kind::dataset, "bank",
@@ -80,7 +83,7 @@ void register_components(bayesid::Registry& registry) {
   schema.add(param::integer("systems", "number of systems (records) in the bank").def(20).in(Range::closed(1, 1e9)));
   schema.add(param::integer("N", "record length N (rows of u and y), at least 10")
                  .def(500)
-                 .in(Range::closed(10, 1e8)));
+                 .in(Range::closed(10, 1e7)));
   schema.add(param::enumeration("method", {"ct", "dt"},
                                 "ct = random stable continuous-time system (as rss) sampled by ZOH at 3 times its "
                                 "bandwidth, redrawn until every pole is inside radius (the D1–D4 procedure); dt = "
@@ -148,6 +151,15 @@ void register_components(bayesid::Registry& registry) {
     o.snr = c.real("snr");
     o.truth_length = c.integer("truth_length");
     o.seed = static_cast<std::uint64_t>(c.integer("seed"));
+    // A bank is generated record by record, but all of it is written (simulate) or fitted
+    // (studies): bound the total so that a typo cannot start a run of days or terabytes.
+    const double total = static_cast<double>(c.integer("systems")) *
+                         static_cast<double>(o.samples + o.truth_length);
+    if (total > kMaxBankValues)
+      c.fail("systems", fmt::format("systems={} × (N={} + truth_length={}) = {:.3g} samples, more than the {:.0e} a "
+                                    "bank may hold (each sample is about 40 bytes of CSV and a microsecond to "
+                                    "generate); use fewer systems or shorter records",
+                                    c.integer("systems"), o.samples, o.truth_length, total, kMaxBankValues));
     return std::make_unique<BankGenerator>(o, static_cast<std::size_t>(c.integer("systems")), c.canonical());
   });
 }

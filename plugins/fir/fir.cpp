@@ -65,6 +65,15 @@ class FirModel final : public bayesid::Model {
 
   Index impulse_length() const override { return n_; }
 
+  // g from input i to the output has the units of y / u_i: with u_i ÷ a_i and y ÷ b the
+  // block of input i is g ÷ (b / a_i).
+  bool theta_scale(const Dataset& data, const Eigen::VectorXd& input_scale, double output_scale,
+                   Eigen::VectorXd& factor) const override {
+    factor.resize(dim(data));
+    for (Index in = 0; in < data.inputs(); ++in) factor.segment(in * n_, n_).setConstant(output_scale / input_scale(in));
+    return true;
+  }
+
  private:
   Index first() const { return ic_ == Initial::drop ? n_ : 0; }
 

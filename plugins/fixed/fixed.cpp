@@ -8,14 +8,42 @@
 
 namespace {
 
+using bayesid::Dataset;
 using Eigen::Index;
 
 class FixedStage final : public bayesid::Stage {
  public:
   explicit FixedStage(bayesid::Config config) : config_(std::move(config)) {}
 
+  // Names, ranges and completeness need only the prior's hyperparameters, which depend on
+  // the number of inputs, not on the data: checked when the pipeline is built.
+  void check(const bayesid::Model& model, const Dataset& shape) const override {
+    std::vector<bayesid::Hyper> hypers;
+    try {
+      hypers = model.prior(shape).hyperparameters();
+    } catch (const bayesid::DataError&) {
+      return;  // a prior that needs the data: checked when the stage runs
+    }
+    (void)resolve(hypers);
+  }
+
   void run(bayesid::Workspace& ws) const override {
-    const auto hypers = ws.prior().hyperparameters();
+    const Resolved r = resolve(ws.prior().hyperparameters());
+    // The values are in the user's units; the workspace may be normalised (Workspace::scaling).
+    Eigen::VectorXd eta = r.eta;
+    for (Index j = 0; j < eta.size(); ++j) eta(j) /= ws.hyper_factor(j);
+    ws.eta = eta;
+    ws.sigma2 = r.sigma2 ? *r.sigma2 / (ws.scaling.output * ws.scaling.output) : bayesid::least_squares(ws.stats()).sigma2;
+    ws.diagnostics["fixed"] = {{"sigma2", r.sigma2 ? "given" : "ls"}};
+  }
+
+ private:
+  struct Resolved {
+    Eigen::VectorXd eta;
+    std::optional<double> sigma2;
+  };
+
+  Resolved resolve(const std::vector<bayesid::Hyper>& hypers) const {
     std::vector<std::string> names;
     for (const auto& h : hypers) names.push_back(h.name);
     const auto known = [&] {
@@ -23,14 +51,14 @@ class FixedStage final : public bayesid::Stage {
       for (const auto& n : names) s += (s.empty() ? "" : ", ") + n;
       return s.empty() ? std::string("none") : s;
     };
-    Eigen::VectorXd eta(static_cast<Index>(hypers.size()));
+    Resolved out;
+    out.eta.resize(static_cast<Index>(hypers.size()));
     std::vector<bool> given(hypers.size(), false);
-    std::optional<double> sigma2;
     for (const auto& [name, value] : config_.extras) {
       const double x = value.as_real();
       if (name == "sigma2") {
         if (!(x > 0)) config_.fail_at(value.where, "sigma2 must be positive");
-        sigma2 = x;
+        out.sigma2 = x;
         continue;
       }
       const auto it = std::find(names.begin(), names.end(), name);
@@ -41,7 +69,7 @@ class FixedStage final : public bayesid::Stage {
       if (!(x >= hypers[j].lower && x <= hypers[j].upper))
         config_.fail_at(value.where, fmt::format("{} = {} is outside its range [{}, {}]", name, x, hypers[j].lower,
                                                  hypers[j].upper));
-      eta(static_cast<Index>(j)) = x;
+      out.eta(static_cast<Index>(j)) = x;
       given[j] = true;
     }
     std::vector<std::string> missing;
@@ -52,12 +80,9 @@ class FixedStage final : public bayesid::Stage {
       for (const auto& m : missing) list += (list.empty() ? "" : ", ") + m;
       config_.fail("", fmt::format("fixed must set every hyperparameter of the prior; missing: {}", list));
     }
-    ws.eta = eta;
-    ws.sigma2 = sigma2 ? *sigma2 : bayesid::least_squares(ws.stats()).sigma2;
-    ws.diagnostics["fixed"] = {{"sigma2", sigma2 ? "given" : "ls"}};
+    return out;
   }
 
- private:
   bayesid::Config config_;
 };
 

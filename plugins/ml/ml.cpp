@@ -97,6 +97,17 @@ class MlStage final : public bayesid::Stage {
       throw bayesid::NumericalError("the marginal likelihood could not be evaluated at any grid point", "ml");
     std::sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
 
+    // Diagnostics and warnings speak the user's units: the workspace may hold a normalised
+    // record (Workspace::scaling), whose −2 log p(Y) differs by 2 n log b and whose η, σ²
+    // differ by the hyperparameters' factors.
+    const double out_scale = ws.scaling.output;
+    const double shift = 2.0 * stats.n * std::log(out_scale);
+    const auto user_point = [&](const VectorXd& x) {
+      VectorXd y = x;
+      for (Index j = 0; j < h; ++j) y(j) *= ws.hyper_factor(j);
+      if (sigma2_hyper_) y(h) *= out_scale * out_scale;
+      return to_json(y);
+    };
     nlohmann::json runs = nlohmann::json::array();
     std::optional<bayesid::OptimizeResult> best;
     int iterations = 0;
@@ -106,13 +117,13 @@ class MlStage final : public bayesid::Stage {
       try {
         r = optimizer_->minimize(objective, scored[i].second);
       } catch (const bayesid::NumericalError& e) {
-        runs.push_back({{"start", to_json(scored[i].second)}, {"failed", e.what()}});
+        runs.push_back({{"start", user_point(scored[i].second)}, {"failed", e.what()}});
         continue;
       }
       iterations += r.iterations;
-      runs.push_back({{"start", to_json(scored[i].second)},
-                      {"start_value", scored[i].first},
-                      {"value", r.value},
+      runs.push_back({{"start", user_point(scored[i].second)},
+                      {"start_value", scored[i].first + shift},
+                      {"value", r.value + shift},
                       {"iterations", r.iterations},
                       {"converged", r.converged}});
       // Guard against an optimiser that reports a point worse than its start.
@@ -150,6 +161,7 @@ class MlStage final : public bayesid::Stage {
       for (Index j = g.first; j < g.first + g.count; ++j) {
         const auto& hy = hypers[static_cast<std::size_t>(j)];
         const double x = (*ws.eta)(j);
+        const double shown = x * ws.hyper_factor(j);  // in the user's units
         const auto near = [&](double bound) {
           return std::isfinite(bound) && std::abs(x - bound) <= 1e-6 * std::max(1.0, std::abs(bound));
         };
@@ -157,9 +169,9 @@ class MlStage final : public bayesid::Stage {
           if (influence <= 1e-6)
             ws.warn(fmt::format("ml: {} is 0 at the optimum ({} = {:.3g}, prior variance × information / σ² = "
                                 "{:.3g}): the prior forces that block of θ to zero",
-                                hy.name, hy.name, x, influence));
+                                hy.name, hy.name, shown, influence));
         } else if (near(hy.lower) || near(hy.upper)) {
-          ws.warn(fmt::format("ml: {} = {} is on the boundary of its range [{}, {}]", hy.name, x, hy.lower, hy.upper));
+          ws.warn(fmt::format("ml: {} = {} is on the boundary of its range [{}, {}]", hy.name, shown, hy.lower, hy.upper));
         }
       }
     }
@@ -168,7 +180,7 @@ class MlStage final : public bayesid::Stage {
     if (sigma2_hyper_ && *ws.sigma2 <= 1e-12 * stats.yy / std::max(1.0, stats.n))
       ws.warn(fmt::format("ml: sigma2 = {:.3g} is 0 at the optimum relative to the output power yᵀy/N = {:.3g}: "
                           "the data are fitted exactly (noise-free?) and the evidence has no minimum",
-                          *ws.sigma2, stats.yy / std::max(1.0, stats.n)));
+                          *ws.sigma2 * out_scale * out_scale, stats.yy / std::max(1.0, stats.n) * out_scale * out_scale));
     if (!best->converged) ws.warn(fmt::format("ml: the best run did not report convergence ({})", best->message));
 
     // The summary the result format promises at the top of diagnostics, details in diagnostics.ml.

@@ -1,1 +1,2 @@
 bayesid_add_test(test_cli SOURCES test_cli.cpp DEPENDS bayesid_fixture_plugins)
+bayesid_add_test(test_cli_table SOURCES test_cli_table.cpp)

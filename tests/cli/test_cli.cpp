@@ -155,7 +155,9 @@ TEST_CASE("help lists the commands and the exit codes, and help fit describes fi
   CHECK(r.code == 0);
   CHECK(r.err.empty());
   for (const char* c : {"fit", "explain", "plugins", "simulate", "help"}) CHECK(contains(r.out, fmt::format("  {} ", c)));
-  CHECK(contains(r.out, "2 usage or spec error, 3 data error, 4 plugin error, 5 numerical error"));
+  CHECK(contains(r.out, "2 usage or spec error, 3 data error, 4 plugin error"));
+  CHECK(contains(r.out, "5 numerical error, 6 output error"));
+  CHECK(contains(r.out, "7 out of memory"));
 
   const auto f = run_cli({"help", "fit"});
   CHECK(f.code == 0);
@@ -165,10 +167,10 @@ TEST_CASE("help lists the commands and the exit codes, and help fit describes fi
   // `fit --help` is the same text.
   CHECK(run_cli({"fit", "--help"}).out == f.out);
 
-  // No command at all: the overview, and the usage exit code.
+  // No command at all: a usage error, one line on stderr pointing at help.
   const auto none = run_cli({});
-  CHECK(none.code == 2);
-  CHECK(contains(none.out, "usage: bayesid COMMAND"));
+  CHECK(contains(one_line_error(none, 2), "see 'bayesid help'"));
+  CHECK(none.out.empty());
 }
 
 TEST_CASE("usage errors: exit 2 and one line on stderr") {
@@ -415,21 +417,21 @@ TEST_CASE("fit --out writes the result file whole, and a failed run leaves an ol
   // No temporary file is left beside it.
   CHECK(files_in(dir) == std::vector<fs::path>{"data.csv", "ragged.csv", "result.json", "short.csv"});
 
-  // --out naming an existing folder: a data error with the real reason.
+  // --out naming an existing folder: an output error (exit 6) with the real reason.
   const fs::path folder = dir / "a-folder";
   fs::create_directories(folder);
   const std::string onto_folder = one_line_error(
-      run_cli({"fit", "--spec", "fir(n=10)|ls", "--data", data.string(), "--out", folder.string()}), 3);
+      run_cli({"fit", "--spec", "fir(n=10)|ls", "--data", data.string(), "--out", folder.string()}), 6);
   CHECK(contains(onto_folder, folder.string()));
-  CHECK(contains(onto_folder, "cannot move the finished file into place: Is a directory"));
+  CHECK(contains(onto_folder, "is a folder"));
   CHECK(fs::is_directory(folder));
   CHECK(files_in(dir) == std::vector<fs::path>{"a-folder", "data.csv", "ragged.csv", "result.json", "short.csv"});
 
-  // A folder that does not exist: a data error naming the file, nothing written.
+  // A folder that does not exist: an output error naming the file, nothing written.
   const fs::path nowhere = dir / "missing-folder" / "r.json";
   CHECK(contains(one_line_error(run_cli({"fit", "--spec", "fir(n=10)|ls", "--data", data.string(), "--out",
                                          nowhere.string()}),
-                                3),
+                                6),
                  nowhere.string()));
 }
 
@@ -599,7 +601,7 @@ TEST_CASE("a bad plugin folder on BAYESID_PLUGIN_PATH: exit 4 naming the file") 
     const std::string e = one_line_error(r, 4);
     CHECK(e.rfind("plugin error: ", 0) == 0);
     CHECK(contains(e, file));
-    CHECK(contains(e, "was built for plugin API 999, this bayesid speaks 1"));
+    CHECK(contains(e, fmt::format("was built for plugin API 999, this bayesid speaks {}", bayesid::plugin_api_version)));
   }
   // Other bad folders, each one line with its file.
   for (const char* folder : {"throws", "dup_builtin", "not_plugin", "undefined", "bad_schema_doc"}) {

@@ -3,6 +3,9 @@
 // lines) and the column; good files of every accepted shape read exactly.
 #include <bayesid/dataset.hpp>
 #include <bayesid/error.hpp>
+#include <bayesid/io.hpp>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <bit>
 #include <cmath>
@@ -81,7 +84,9 @@ const std::vector<BadCase>& bad_cases() {
        {"non-numeric cell 'x'"}},
       {"CRLF line numbers", "u,y\r\n1,2\r\n3,z\r\n", {}, 3, 2, {"non-numeric cell 'z'"}},
       {"CR-only line numbers", "u,y\r1,2\r\r3,w\r", {}, 4, 2, {"non-numeric cell 'w'"}},
-      {"a long bad cell is shortened", "u,y\n1," + string(1000, 'q') + "\n", {}, 2, 2, {"non-numeric cell 'qqqq", "...'"}},
+      {"a long bad cell is shortened", "u,y\n1," + string(200, 'q') + "\n", {}, 2, 2, {"non-numeric cell 'qqqq", "...'"}},
+      {"a cell beyond the cell bound", "u,y\n1," + string(1000, '1') + "\n", {}, 2, 2, {"longer than 256 bytes"}},
+      {"a header name beyond the cell bound", "u," + string(300, 'y') + "\n1,2\n", {}, 1, 2, {"longer than 256 bytes"}},
   };
   return cases;
 }
@@ -329,9 +334,9 @@ TEST_CASE("write_csv never leaves a partial file") {
   const fs::path dir = test::temp_dir("write-csv-fail");
   Eigen::MatrixXd values(2, 2);
   values << 1, 2, 3, 4;
-  // Into a folder that does not exist: DataError, and nothing is created.
+  // Into a folder that does not exist: OutputError, and nothing is created.
   const fs::path missing = dir / "no-such-folder" / "out.csv";
-  CHECK_THROWS_AS(write_csv(missing, {"u", "y"}, values), DataError);
+  CHECK_THROWS_AS(write_csv(missing, {"u", "y"}, values), OutputError);
   CHECK_FALSE(fs::exists(missing.parent_path()));
   CHECK(files_in(dir).empty());
   // A non-finite value: an error before anything is written; an existing file stays as it was.
@@ -355,8 +360,116 @@ TEST_CASE("write_csv never leaves a partial file") {
   CHECK(files_in(dir) == std::vector<string>{"out.csv"});
   // Writing over a folder fails cleanly too.
   fs::create_directory(dir / "folder.csv");
-  CHECK_THROWS_AS(write_csv(dir / "folder.csv", {"u", "y"}, values), DataError);
+  CHECK_THROWS_AS(write_csv(dir / "folder.csv", {"u", "y"}, values), OutputError);
   CHECK(files_in(dir) == std::vector<string>{"folder.csv", "out.csv"});
+}
+
+// ------------------------------------------------------------------ the guarantees of bayesid/io.hpp
+
+TEST_CASE("reader bounds: a line or the whole file beyond its bound is a DataError at file:row") {
+  ReadOptions small;
+  small.max_line_bytes = 16;
+  const string text = "u,y\n1,2\n" + string(17, '3') + ",4\n";
+  try {
+    (void)parse_table(text, "f.csv", small);
+    FAIL("no error");
+  } catch (const DataError& e) {
+    CHECK(e.row() == 3);
+    CHECK(e.message().find("longer than 16 bytes") != string::npos);
+  }
+  const fs::path dir = test::temp_dir("read-bounds");
+  test::write_file(dir / "d.csv", "u,y\n1,2\n3,4\n");
+  small.max_line_bytes = 1024;
+  small.max_bytes = 10;
+  CHECK_THROWS_WITH_AS((void)read_table(dir / "d.csv", small), doctest::Contains("more than the 10 bytes"), DataError);
+  // Non-regular files are refused before they are opened (a FIFO would block, /dev/zero never ends).
+  REQUIRE(::mkfifo((dir / "pipe").c_str(), 0644) == 0);
+  CHECK_THROWS_WITH_AS((void)read_table(dir / "pipe"), doctest::Contains("is a FIFO"), DataError);
+  CHECK_THROWS_WITH_AS((void)read_table("/dev/zero"), doctest::Contains("is a character device"), DataError);
+  CHECK_THROWS_WITH_AS((void)read_table(dir), doctest::Contains("is a folder"), DataError);
+}
+
+TEST_CASE("every writer refuses to replace a file the process read, by device and inode") {
+  const fs::path dir = test::temp_dir("write-guard");
+  const string text = "u,y\n1,2\n3,4\n";
+  test::write_file(dir / "in.csv", text);
+  fs::create_hard_link(dir / "in.csv", dir / "alias.csv");
+  Eigen::MatrixXd values(1, 2);
+  values << 5, 6;
+  // Before it is read, the file may be replaced ...
+  CHECK(input_named_by(dir / "alias.csv").empty());
+  (void)read_table(dir / "in.csv");
+  // ... after, no writer replaces it under any of its names.
+  CHECK(input_named_by(dir / "alias.csv") == (dir / "in.csv").string());
+  for (const fs::path& target : {dir / "in.csv", dir / "alias.csv", dir / "." / "in.csv"}) {
+    CAPTURE(target);
+    CHECK_THROWS_WITH_AS(write_csv(target, {"u", "y"}, values), doctest::Contains("input"), OutputError);
+    CHECK_THROWS_AS(write_file_atomically(target, "x"), OutputError);
+    CHECK_THROWS_AS(write_json_atomically(target, nlohmann::json::object()), OutputError);
+    CHECK_THROWS_AS(check_output_file(target), OutputError);
+  }
+  CHECK(test::read_file(dir / "in.csv") == text);
+  CHECK(files_in(dir) == std::vector<string>{"alias.csv", "in.csv"});
+}
+
+TEST_CASE("writers: only regular files or new names, and an existing file keeps its mode") {
+  const fs::path dir = test::temp_dir("write-kinds");
+  test::write_file(dir / "target", "old");
+  fs::create_symlink("target", dir / "link");
+  REQUIRE(::mkfifo((dir / "pipe").c_str(), 0644) == 0);
+  CHECK_THROWS_WITH_AS(write_file_atomically(dir / "link", "new"), doctest::Contains("symbolic link"), OutputError);
+  CHECK_THROWS_WITH_AS(write_file_atomically(dir / "pipe", "new"), doctest::Contains("FIFO"), OutputError);
+  CHECK_THROWS_WITH_AS(write_file_atomically("/dev/null", "new"), doctest::Contains("character device"), OutputError);
+  CHECK(fs::is_symlink(dir / "link"));
+  CHECK(fs::is_fifo(dir / "pipe"));
+  CHECK(test::read_file(dir / "target") == "old");
+  // Modes survive the replacement (the temporary file is renamed over the old one).
+  fs::permissions(dir / "target", fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read);
+  write_file_atomically(dir / "target", "new");
+  CHECK(test::read_file(dir / "target") == "new");
+  CHECK(fs::status(dir / "target").permissions() == (fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read));
+  // A read-only file: refused unless the process may write it (root may: then its mode is kept).
+  fs::permissions(dir / "target", fs::perms::owner_read);
+  if (::geteuid() != 0) {
+    CHECK_THROWS_WITH_AS(write_file_atomically(dir / "target", "newer"), doctest::Contains("not writable"), OutputError);
+    CHECK(test::read_file(dir / "target") == "new");
+  } else {
+    write_file_atomically(dir / "target", "newer");
+    CHECK(fs::status(dir / "target").permissions() == fs::perms::owner_read);
+  }
+  CHECK(files_in(dir) == std::vector<string>{"link", "pipe", "target"});
+}
+
+TEST_CASE("AtomicFolder: whole or nothing, a non-empty target only with replace, and then replaced whole") {
+  const fs::path dir = test::temp_dir("atomic-folder");
+  const fs::path out = dir / "bank";
+  {
+    AtomicFolder f(out, false);
+    write_file_atomically(f.path() / "a.txt", "a");
+    CHECK_FALSE(fs::exists(out));  // nothing visible before commit
+    f.commit();
+  }
+  CHECK(test::read_file(out / "a.txt") == "a");
+  CHECK_THROWS_WITH_AS(AtomicFolder(out, false), doctest::Contains("not empty"), OutputError);
+  {
+    AtomicFolder f(out, true);
+    write_file_atomically(f.path() / "b.txt", "b");
+    // An exception before commit: the old folder stays as it was, the temporary goes.
+  }
+  CHECK(files_in(out) == std::vector<string>{"a.txt"});
+  CHECK(files_in(dir) == std::vector<string>{"bank"});
+  {
+    AtomicFolder f(out, true);
+    write_file_atomically(f.path() / "b.txt", "b");
+    f.commit();
+  }
+  CHECK(files_in(out) == std::vector<string>{"b.txt"});  // no stale a.txt
+  CHECK(files_in(dir) == std::vector<string>{"bank"});
+  // A folder that holds an input of the run is never replaced.
+  (void)read_table((test::write_file(out / "in.csv", "u,y\n1,2\n"), out / "in.csv"));
+  CHECK_THROWS_WITH_AS(AtomicFolder(out, true), doctest::Contains("an input of this run"), OutputError);
+  test::write_file(dir / "file", "x");
+  CHECK_THROWS_WITH_AS(AtomicFolder(dir / "file", true), doctest::Contains("not a folder"), OutputError);
 }
 
 TEST_CASE("split_names") {

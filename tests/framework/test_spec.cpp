@@ -847,7 +847,7 @@ TEST_CASE("a factory's Config::fail reaches the user as a caret in the pipeline 
   expect_error(build, "pm(n=«999», kernel=tc)", {"n = 999 is reserved"});
   expect_error(build, "«pm»(n=998, kernel=tc)", {"pm cannot do 998"});
   expect_error(build, "mdl | ls | fx(1, beta=0, lambda=«-1»)", {"'lambda' must not be negative"});
-  CHECK_NOTHROW((void)Pipeline::build("pm(kernel=picky(level=1, items=[0, 2]))", reg()));
+  CHECK_NOTHROW((void)Pipeline::build("pm(kernel=picky(level=1, items=[0, 2])) | ls", reg()));
 }
 
 // ------------------------------------------------------------------ needs and provides
@@ -1137,16 +1137,25 @@ class Generator {
     return "?";
   }
 
-  // A pipeline: a model, then stages whose needs are met.
+  // A pipeline: a model, then one to three stages whose needs are met and that keep the
+  // structure rules (nothing replaces what an earlier stage provided unless it needs it).
   Out pipeline() {
     Out out = call(Kind::model, 0);
     std::set<string> provided = {"model"};
     for (const auto& p : pick(entries(Kind::model, 0))->schema.provides) (void)p;
-    for (std::size_t k = below(4); k > 0; --k) {
+    for (std::size_t k = 1 + below(3); k > 0; --k) {
       std::vector<const Registry::Entry*> ready;
-      for (const auto* e : entries(Kind::stage, 0))
-        if (std::all_of(e->schema.needs.begin(), e->schema.needs.end(), [&](const string& n) { return provided.count(n) > 0; }))
-          ready.push_back(e);
+      for (const auto* e : entries(Kind::stage, 0)) {
+        const auto& needs = e->schema.needs;
+        const auto needs_it = [&](const string& n) { return std::find(needs.begin(), needs.end(), n) != needs.end(); };
+        const bool met = std::all_of(needs.begin(), needs.end(), [&](const string& n) { return provided.count(n) > 0; });
+        const bool replaces = std::any_of(e->schema.provides.begin(), e->schema.provides.end(),
+                                          [&](const string& p) { return provided.count(p) > 0 && !needs_it(p); });
+        const bool estimates = std::find(e->schema.provides.begin(), e->schema.provides.end(), "estimate") !=
+                               e->schema.provides.end();
+        const bool ignores = estimates && provided.count("hyperparameters") > 0 && !needs_it("hyperparameters");
+        if (met && !replaces && !ignores) ready.push_back(e);
+      }
       if (ready.empty()) break;
       const auto* e = pick(ready);
       const Out stage = call(*e, 0);
@@ -1245,7 +1254,7 @@ TEST_CASE("the real components (tc, fir, ls, ...) round-trip") {
   }
   // And whole pipelines of the framework's own plugins.
   for (const char* spec : {"fir | ls", "fir(20, tc, drop) | ls(1e-9)", " fir ( n = 3 ,) |ls ( ) ",
-                           "fir(kernel=tc, n=+007)"}) {
+                           "fir(kernel=tc, n=+007) | ls"}) {
     CAPTURE(spec);
     const auto p = Pipeline::build(spec, real);
     const auto q = Pipeline::build(p.canonical(), real);

@@ -41,13 +41,21 @@ struct ReadOptions {
   /// Names for the columns of a file without a header (`--columns t,u,y`). Empty:
   /// the file must have a header line.
   std::vector<std::string> columns;
+  /// Bounds on what a reader accepts (DataError with file:row:col beyond them): the whole
+  /// file, one line, one cell. A number needs a few dozen bytes; these leave ample room
+  /// while keeping a runaway input (a binary file, an endless line) from using all memory.
+  std::uintmax_t max_bytes = std::uintmax_t{4} << 30;
+  std::size_t max_line_bytes = std::size_t{1} << 20;
+  std::size_t max_cell_bytes = 256;
 };
 
 /// Read a numeric table. Accepts a CSV file with a header line (comma-separated) or a
 /// whitespace/comma-separated file without one (then `options.columns` names the
 /// columns). Lines starting with '#' and blank lines are skipped. Throws DataError
 /// (file, line, column) for an empty file, ragged rows, non-numeric cells, NaN/Inf,
-/// duplicate or missing column names.
+/// duplicate or missing column names, a line or cell beyond the bounds of `options`, and
+/// a file that is not a regular file (a FIFO, /dev/zero: see read_input_file). The file
+/// is recorded as an input of the run, so no writer of this process replaces it.
 [[nodiscard]] Table read_table(const std::filesystem::path& file, const ReadOptions& options = {});
 /// The same, for text already in memory (`source` names it in messages).
 [[nodiscard]] Table parse_table(std::string_view text, const std::string& source, const ReadOptions& options = {});

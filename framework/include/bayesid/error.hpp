@@ -19,7 +19,13 @@ enum class ExitCode : int {
   data = 3,       ///< unreadable or invalid data file
   plugin = 4,     ///< a plugin could not be loaded or registered
   numerical = 5,  ///< a numerical failure that could not be recovered
+  output = 6,     ///< a result could not be written (or would not be written safely), or stdout failed
+  resources = 7,  ///< out of memory
 };
+
+/// `text` with every control character (and DEL) written as an escape (\n, \t, \x1b, ...),
+/// so that a file name or message fits on one line of a report.
+[[nodiscard]] std::string escape_control(const std::string& text);
 
 class Error : public std::runtime_error {
  public:
@@ -111,6 +117,21 @@ class NumericalError : public Error {
 
  private:
   std::string context_;
+};
+
+/// A result that could not be written, or that bayesid refuses to write because it would
+/// destroy something (an input of the run, a symbolic link, a device, a non-empty folder);
+/// also a failed write to standard output. Names the file.
+class OutputError : public Error {
+ public:
+  OutputError(std::string message, std::string file = {});
+  ~OutputError() override;
+  [[nodiscard]] ExitCode exit_code() const noexcept override;
+  [[nodiscard]] const char* kind() const noexcept override;
+  [[nodiscard]] const std::string& file() const noexcept { return file_; }
+
+ private:
+  std::string file_;
 };
 
 }  // namespace bayesid

@@ -87,6 +87,15 @@ class Model {
   [[nodiscard]] virtual Eigen::Index impulse_length() const = 0;
   /// Model-specific result fields (ARX: w^y, w^u, h, ...). Default: nothing.
   virtual void report(const Eigen::VectorXd& theta, const Dataset& data, nlohmann::json& out) const;
+  /// Scale normalisation (docs/algorithms.md, "Scale invariance"). The pipeline runs the
+  /// stages on the record with input i divided by input_scale(i) and the output by
+  /// output_scale. Fill `factor` (dim θ) so that θ of the original record is factor ∘ θ of
+  /// the normalised one, and return true; return false when θ does not convert that way
+  /// for these scales (the pipeline then tries one common scale for every signal, then
+  /// none). Each block of the prior must get a single factor (its scale hyperparameters
+  /// then convert by its square). Default: false, the record is not normalised.
+  virtual bool theta_scale(const Dataset& data, const Eigen::VectorXd& input_scale, double output_scale,
+                           Eigen::VectorXd& factor) const;
 };
 
 // ---------------------------------------------------------------- optimizer
@@ -180,6 +189,21 @@ class Workspace {
   /// Seconds per phase ("statistics", "tuning", ...).
   nlohmann::json timing = nlohmann::json::object();
 
+  /// The normalisation of data() (docs/algorithms.md, "Scale invariance"): data() is the
+  /// record with input i divided by inputs(i) and the output by `output`, and θ in the
+  /// user's units is theta ∘ θ. Empty vectors and 1: not normalised. A stage that takes
+  /// values in the user's units (fixed: λ, σ²) converts them with user_to_internal; the
+  /// pipeline converts θ, its covariance, η, σ² and the "evidence" field back.
+  struct Scaling {
+    Eigen::VectorXd inputs;
+    double output = 1.0;
+    Eigen::VectorXd theta;
+  };
+  Scaling scaling;
+  /// Hyperparameter j (prior order) in the user's units ÷ the same in data()'s units: the
+  /// square of its block's θ factor for a scale hyperparameter (a variance of θ), else 1.
+  [[nodiscard]] double hyper_factor(Eigen::Index j);
+
   void warn(const std::string& message);
   /// Add `seconds` to timing[phase].
   void add_time(const std::string& phase, double seconds);
@@ -200,6 +224,12 @@ class Stage {
  public:
   virtual ~Stage();
   virtual void run(Workspace& workspace) const = 0;
+  /// The checks that need no data, run by Pipeline::build for `explain`, `fit` and every
+  /// other command alike, before any data are read: `model` is the pipeline's model and
+  /// `shape` a record with the run's input and output names and no rows (for the prior's
+  /// hyperparameter names, which depend on the number of inputs). Throw SpecError
+  /// (Config::fail_at) for a bad parameter. Default: nothing to check.
+  virtual void check(const Model& model, const Dataset& shape) const;
 };
 
 // ---------------------------------------------------------------- dataset

@@ -13,6 +13,7 @@
 #include "bayesid/config.hpp"
 #include "bayesid/dataset.hpp"
 #include "bayesid/interfaces.hpp"
+#include "bayesid/io.hpp"
 
 namespace bayesid {
 
@@ -43,10 +44,18 @@ class Pipeline {
     std::shared_ptr<const Stage> stage;  ///< set for a stage element
   };
 
-  /// Parse, bind and check a spec: names, types, ranges, and that each element's
-  /// needs (e.g. a model before `ls`) are provided by the elements before it.
-  /// Throws SpecError.
+  /// Parse, bind and check a spec: names, types, ranges, that each element's needs (e.g.
+  /// a model before `ls`) are provided by the elements before it, the structure rules
+  /// (docs/spec-language.md: one model, first; at least one stage after it; nothing
+  /// replaces what an earlier stage provided — a second estimate, second hyperparameters,
+  /// or an estimate that ignores the hyperparameters before it), and every stage's own
+  /// check (Stage::check) against `shape`: a record with the run's input and output
+  /// names and no rows. Every check that needs no data is here. Throws SpecError.
   [[nodiscard]] static Pipeline build(std::string_view spec, Registry& registry);
+  [[nodiscard]] static Pipeline build(std::string_view spec, Registry& registry, const Dataset& shape);
+  /// The default shape: one input "u", one output "y".
+  [[nodiscard]] static Dataset shape(const std::vector<std::string>& inputs = {"u"},
+                                     const std::vector<std::string>& outputs = {"y"});
 
   /// The canonical spec: every parameter named, defaults filled in. Parses back to
   /// an identical pipeline.
@@ -58,16 +67,16 @@ class Pipeline {
   /// Run the chain over `data`, once per output channel. The result records the
   /// canonical spec, the seed and the library version; with one output the stage
   /// fields are at the top level, with several they are in "outputs" (one object each).
+  /// The stages see the record normalised to unit RMS per signal when the model allows
+  /// it (Model::theta_scale); the estimate, η, σ² and the evidence are converted back,
+  /// so results do not depend on the units of u and y (docs/algorithms.md).
   [[nodiscard]] nlohmann::json run(const Dataset& data, const RunOptions& options = {}) const;
 
  private:
   std::vector<Element> elements_;
 };
 
-/// Write JSON to `file` whole or not at all (temporary in the same folder, then rename).
-void write_json_atomically(const std::filesystem::path& file, const nlohmann::json& json);
-/// Write text the same way.
-void write_file_atomically(const std::filesystem::path& file, const std::string& text);
+// write_json_atomically and write_file_atomically: bayesid/io.hpp (included above).
 
 /// "0.1.0"
 [[nodiscard]] const char* version() noexcept;
