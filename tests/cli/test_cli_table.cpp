@@ -8,7 +8,10 @@
 // first and `setup` makes what text cannot (FIFOs, links, read-only files).
 #include <fmt/format.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
+
+#include <csignal>
 
 #include <algorithm>
 #include <cmath>
@@ -387,4 +390,51 @@ TEST_CASE("the CLI table: exit codes, one-line errors, nothing created or change
     }
     fs::remove_all(dir);
   }
+}
+
+TEST_CASE("simulate --force replaces a larger earlier bank whole: no stale records") {
+  const fs::path dir = temp_dir("simulate-force");
+  const std::string out = (dir / "bank").string();
+  const auto first = run_cli({"simulate", "--spec", "bank(systems=5, N=30)", "--out", out});
+  REQUIRE(first.code == 0);
+  CHECK(fs::exists(dir / "bank" / "005.truth.csv"));
+  // Without --force a non-empty folder is refused and left as it was.
+  const auto before = snapshot(dir);
+  const auto refused = run_cli({"simulate", "--spec", "bank(systems=2, N=30)", "--out", out});
+  CHECK(refused.code == 6);
+  CHECK(refused.err.find("--force") != std::string::npos);
+  CHECK(snapshot(dir) == before);
+  // With --force: exactly the new bank, and nothing hidden left beside it.
+  const auto second = run_cli({"simulate", "--spec", "bank(systems=2, N=30)", "--out", out, "--force"});
+  REQUIRE(second.code == 0);
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir / "bank")) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  CHECK(names == std::vector<std::string>{"001.csv", "001.truth.csv", "002.csv", "002.truth.csv", "spec.txt"});
+  CHECK(read_file(dir / "bank" / "spec.txt").find("systems=2") != std::string::npos);
+  std::vector<std::string> top;
+  for (const auto& e : fs::directory_iterator(dir)) top.push_back(e.path().filename().string());
+  CHECK(top == std::vector<std::string>{"bank"});
+}
+
+TEST_CASE("a simulate killed halfway leaves the target folder as it was") {
+  const fs::path dir = temp_dir("simulate-killed");
+  const fs::path out = dir / "bank";
+  REQUIRE(run_cli({"simulate", "--spec", "bank(systems=1, N=20)", "--out", out.string()}).code == 0);
+  const auto before = snapshot(out);
+  // A bank that takes seconds to write, killed after a moment.
+  const pid_t pid = ::fork();
+  REQUIRE(pid >= 0);
+  if (pid == 0) {
+    const std::string spec = "bank(systems=2000, N=5000)";
+    ::execl(BAYESID_CLI, BAYESID_CLI, "simulate", "--spec", spec.c_str(), "--out", out.c_str(), "--force",
+            static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  ::usleep(400000);
+  ::kill(pid, SIGKILL);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  CHECK(WIFSIGNALED(status));
+  CHECK(snapshot(out) == before);
 }
