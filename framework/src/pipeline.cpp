@@ -210,7 +210,9 @@ Workspace::Scaling choose_scaling(const Model& model, const Dataset& data, Eigen
 }
 
 // A record too short for the model, said in terms of what the user chose (--split).
-void check_estimation_rows(const Model& model, const Dataset& data, Eigen::Index from, Eigen::Index record) {
+void check_estimation_rows(const Model& model, const Dataset& data, Eigen::Index from, Eigen::Index record,
+                           bool detrended) {
+  const char* after = detrended ? " (after --detrend: it is constant)" : "";
   if (from > 0 && data.samples() < model.min_samples(data))
     throw DataError(fmt::format("the model needs at least {} estimation rows; --split leaves {} of the record's {} "
                                 "rows (choose a larger fraction)",
@@ -218,14 +220,14 @@ void check_estimation_rows(const Model& model, const Dataset& data, Eigen::Index
                     data.source);
   for (Eigen::Index i = 0; i < data.inputs(); ++i)
     if (data.u.col(i).cwiseAbs().maxCoeff() == 0.0)
-      throw DataError(fmt::format("input '{}' is zero in every estimation row: the data carry no information about "
+      throw DataError(fmt::format("input '{}' is zero in every estimation row{}: the data carry no information about "
                                   "the system",
-                                  data.input_names[static_cast<std::size_t>(i)]),
+                                  data.input_names[static_cast<std::size_t>(i)], after),
                       data.source);
   for (Eigen::Index i = 0; i < data.outputs(); ++i)
     if (data.y.col(i).cwiseAbs().maxCoeff() == 0.0)
-      throw DataError(fmt::format("output '{}' is zero in every estimation row: there is nothing to identify",
-                                  data.output_names[static_cast<std::size_t>(i)]),
+      throw DataError(fmt::format("output '{}' is zero in every estimation row{}: there is nothing to identify",
+                                  data.output_names[static_cast<std::size_t>(i)], after),
                       data.source);
 }
 
@@ -360,7 +362,7 @@ nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) co
   const Dataset data = from > 0 ? full.slice(0, from) : full;
   if (from > 0) result["data"]["estimation_rows"] = from;
   const std::shared_ptr<const Model>& model = elements_.front().model;
-  check_estimation_rows(*model, data, from, full.samples());
+  check_estimation_rows(*model, data, from, full.samples(), options.detrend);
   nlohmann::json outputs = nlohmann::json::array();
   for (Eigen::Index k = 0; k < data.outputs(); ++k) {
     const auto channel_start = std::chrono::steady_clock::now();

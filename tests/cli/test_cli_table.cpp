@@ -438,3 +438,20 @@ TEST_CASE("a simulate killed halfway leaves the target folder as it was") {
   CHECK(WIFSIGNALED(status));
   CHECK(snapshot(out) == before);
 }
+
+TEST_CASE("out of memory is exit 7 with one line that says so") {
+  // fir(n=5000): R alone is 5000² doubles (200 MB); allow the process 600 MB of address space.
+  const fs::path dir = temp_dir("oom");
+  write_file(dir / "d.csv", fir_csv(6000));
+  const std::string command = "ulimit -v 600000; exec " + shell_quote(BAYESID_CLI) + " fit --spec 'fir(n=5000) | ls' --data " +
+                              shell_quote((dir / "d.csv").string());
+  const CliResult r = run_program("/bin/sh", {"-c", command});
+  if (r.err.find("Sanitizer") != std::string::npos) {
+    MESSAGE("skipped: a sanitizer build cannot run under ulimit -v");
+    return;
+  }
+  INFO("stderr: " << r.err);
+  CHECK(r.code == 7);
+  CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
+  CHECK(r.err.rfind("resource error: out of memory", 0) == 0);
+}
