@@ -7,6 +7,7 @@
 
 #include "bayesid/error.hpp"
 #include "bayesid/interfaces.hpp"
+#include "prior_scratch.hpp"
 
 namespace bayesid {
 
@@ -106,33 +107,75 @@ Eigen::VectorXd Prior::initial() const {
 }
 
 void Prior::matrix(const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const {
-  if (eta.size() != hyper_count_)
-    throw std::invalid_argument(fmt::format("bayesid::Prior: {} hyperparameters given, {} expected", eta.size(), hyper_count_));
-  K.setZero(dim_, dim_);
-  Eigen::MatrixXd block;
-  for (const auto& b : blocks_) {
-    const Group& g = groups_[static_cast<std::size_t>(b.group)];
-    b.kernel->matrix(b.size, eta.segment(g.first, g.count), block);
-    K.block(b.offset, b.offset, b.size, b.size) = block;
-  }
+  Scratch scratch;
+  matrix(eta, K, scratch);
 }
 
 bool Prior::tridiagonal_inverse(const Eigen::VectorXd& eta, TridiagonalInverse& out) const {
-  if (eta.size() != hyper_count_)
-    throw std::invalid_argument(fmt::format("bayesid::Prior: {} hyperparameters given, {} expected", eta.size(), hyper_count_));
-  // One block (FIR SISO, the common case): the kernel's answer is the prior's.
-  if (blocks_.size() == 1) return blocks_[0].kernel->tridiagonal_inverse(blocks_[0].size, eta, out);
+  Scratch scratch;
+  return tridiagonal_inverse(eta, out, scratch);
+}
+
+void Prior::gradient(const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK) const {
+  Scratch scratch;
+  gradient(eta, dK, scratch);
+}
+
+namespace {
+void check_eta(const Eigen::VectorXd& eta, Eigen::Index expected) {
+  if (eta.size() != expected)
+    throw std::invalid_argument(fmt::format("bayesid::Prior: {} hyperparameters given, {} expected", eta.size(), expected));
+}
+
+// Resize a list of vectors/matrices to `count` entries of the given size, keeping the
+// storage of entries that have it already (no allocation once the sizes are set).
+void shape(std::vector<Eigen::VectorXd>& v, std::size_t count, Eigen::Index n) {
+  v.resize(count);
+  for (auto& x : v) x.setZero(n);
+}
+
+// Whether the prior is one block covering θ (FIR SISO, the common case): the kernel's
+// answer is then the prior's, without copies.
+bool single_block(const std::vector<Prior::Block>& blocks, Eigen::Index dim) {
+  return blocks.size() == 1 && blocks[0].size == dim;
+}
+}  // namespace
+
+
+void Prior::matrix(const Eigen::VectorXd& eta, Eigen::MatrixXd& K, Scratch& scratch) const {
+  check_eta(eta, hyper_count_);
+  if (single_block(blocks_, dim_)) {
+    blocks_[0].kernel->matrix(blocks_[0].size, eta, K);
+    return;
+  }
+  K.setZero(dim_, dim_);
+  scratch.size_for(blocks_.size());
+  for (std::size_t i = 0; i < blocks_.size(); ++i) {
+    const Block& b = blocks_[i];
+    const Group& g = groups_[static_cast<std::size_t>(b.group)];
+    scratch.eta[i] = eta.segment(g.first, g.count);
+    b.kernel->matrix(b.size, scratch.eta[i], scratch.block[i]);
+    K.block(b.offset, b.offset, b.size, b.size) = scratch.block[i];
+  }
+}
+
+bool Prior::tridiagonal_inverse(const Eigen::VectorXd& eta, TridiagonalInverse& out, Scratch& scratch) const {
+  check_eta(eta, hyper_count_);
+  if (single_block(blocks_, dim_)) return blocks_[0].kernel->tridiagonal_inverse(blocks_[0].size, eta, out);
   const Eigen::Index c = dim_, h = hyper_count_, cs = std::max<Eigen::Index>(c - 1, 0);
   out.diag.setZero(c);
   out.sub.setZero(cs);
   out.logdet = 0;
-  out.ddiag.assign(static_cast<std::size_t>(h), Eigen::VectorXd::Zero(c));
-  out.dsub.assign(static_cast<std::size_t>(h), Eigen::VectorXd::Zero(cs));
+  shape(out.ddiag, static_cast<std::size_t>(h), c);
+  shape(out.dsub, static_cast<std::size_t>(h), cs);
   out.dlogdet.setZero(h);
-  TridiagonalInverse local;
-  for (const auto& b : blocks_) {
+  scratch.size_for(blocks_.size());
+  for (std::size_t i = 0; i < blocks_.size(); ++i) {
+    const Block& b = blocks_[i];
     const Group& g = groups_[static_cast<std::size_t>(b.group)];
-    if (!b.kernel->tridiagonal_inverse(b.size, eta.segment(g.first, g.count), local)) return false;
+    TridiagonalInverse& local = scratch.local[i];
+    scratch.eta[i] = eta.segment(g.first, g.count);
+    if (!b.kernel->tridiagonal_inverse(b.size, scratch.eta[i], local)) return false;
     out.diag.segment(b.offset, b.size) = local.diag;
     if (b.size > 1) out.sub.segment(b.offset, b.size - 1) = local.sub;
     out.logdet += local.logdet;
@@ -146,24 +189,34 @@ bool Prior::tridiagonal_inverse(const Eigen::VectorXd& eta, TridiagonalInverse& 
   return true;
 }
 
+void Prior::gradient(const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK, Scratch& scratch) const {
+  check_eta(eta, hyper_count_);
+  if (single_block(blocks_, dim_)) {
+    blocks_[0].kernel->gradient(blocks_[0].size, eta, dK);
+    if (dK.size() != static_cast<std::size_t>(hyper_count_))
+      throw std::logic_error(fmt::format("bayesid::Prior: a kernel returned {} derivatives for {} hyperparameters",
+                                         dK.size(), hyper_count_));
+    return;
+  }
+  dK.resize(static_cast<std::size_t>(hyper_count_));
+  for (auto& m : dK) m.setZero(dim_, dim_);
+  scratch.size_for(blocks_.size());
+  for (std::size_t i = 0; i < blocks_.size(); ++i) {
+    const Block& b = blocks_[i];
+    const Group& g = groups_[static_cast<std::size_t>(b.group)];
+    scratch.eta[i] = eta.segment(g.first, g.count);
+    b.kernel->gradient(b.size, scratch.eta[i], scratch.local_dK[i]);
+    for (Eigen::Index j = 0; j < g.count; ++j)
+      dK[static_cast<std::size_t>(g.first + j)].block(b.offset, b.offset, b.size, b.size) =
+          scratch.local_dK[i][static_cast<std::size_t>(j)];
+  }
+}
+
 bool Prior::contains(const Eigen::VectorXd& eta) const {
   if (eta.size() != hyper_count_) return false;
   for (Eigen::Index i = 0; i < hyper_count_; ++i)
     if (!(eta(i) >= lower_(i) && eta(i) <= upper_(i))) return false;
   return true;
-}
-
-void Prior::gradient(const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK) const {
-  if (eta.size() != hyper_count_)
-    throw std::invalid_argument(fmt::format("bayesid::Prior: {} hyperparameters given, {} expected", eta.size(), hyper_count_));
-  dK.assign(static_cast<std::size_t>(hyper_count_), Eigen::MatrixXd::Zero(dim_, dim_));
-  std::vector<Eigen::MatrixXd> local;
-  for (const auto& b : blocks_) {
-    const Group& g = groups_[static_cast<std::size_t>(b.group)];
-    b.kernel->gradient(b.size, eta.segment(g.first, g.count), local);
-    for (Eigen::Index j = 0; j < g.count; ++j)
-      dK[static_cast<std::size_t>(g.first + j)].block(b.offset, b.offset, b.size, b.size) = local[static_cast<std::size_t>(j)];
-  }
 }
 
 }  // namespace bayesid

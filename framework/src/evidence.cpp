@@ -13,6 +13,7 @@
 #include "bayesid/core.hpp"
 #include "bayesid/error.hpp"
 #include "bayesid/interfaces.hpp"
+#include "prior_scratch.hpp"
 
 namespace bayesid {
 
@@ -26,7 +27,9 @@ constexpr double log_2pi = 1.8378770664093454835606594728112;  // log(2π)
 
 // X = L⁻¹ for lower-triangular L, by recursive blocking so that the work is
 // BLAS-3 products (n³/3 flops): inv([A 0; B C]) = [A⁻¹ 0; −C⁻¹BA⁻¹ C⁻¹].
-void lower_inverse(const Eigen::Ref<const MatrixXd>& L, Eigen::Ref<MatrixXd> X) {
+// `work` (at least n/2+1 square) holds the product BA⁻¹; the recursive calls are done
+// with it before it is written, so one workspace serves every level.
+void lower_inverse(const Eigen::Ref<const MatrixXd>& L, Eigen::Ref<MatrixXd> X, Eigen::Ref<MatrixXd> work) {
   const Index n = L.rows();
   if (n <= 48) {
     X.setIdentity();
@@ -35,10 +38,12 @@ void lower_inverse(const Eigen::Ref<const MatrixXd>& L, Eigen::Ref<MatrixXd> X) 
     return;
   }
   const Index n1 = n / 2, n2 = n - n1;
-  lower_inverse(L.topLeftCorner(n1, n1), X.topLeftCorner(n1, n1));
-  lower_inverse(L.bottomRightCorner(n2, n2), X.bottomRightCorner(n2, n2));
-  MatrixXd tmp = L.bottomLeftCorner(n2, n1) * X.topLeftCorner(n1, n1).triangularView<Eigen::Lower>();
-  X.bottomLeftCorner(n2, n1).noalias() = -(X.bottomRightCorner(n2, n2).triangularView<Eigen::Lower>() * tmp);
+  lower_inverse(L.topLeftCorner(n1, n1), X.topLeftCorner(n1, n1), work);
+  lower_inverse(L.bottomRightCorner(n2, n2), X.bottomRightCorner(n2, n2), work);
+  auto tmp = work.topLeftCorner(n2, n1);
+  tmp.noalias() = L.bottomLeftCorner(n2, n1) * X.topLeftCorner(n1, n1).triangularView<Eigen::Lower>();
+  tmp = -tmp;  // (negating the product below instead would make Eigen evaluate it into a temporary)
+  X.bottomLeftCorner(n2, n1).noalias() = X.bottomRightCorner(n2, n2).triangularView<Eigen::Lower>() * tmp;
   X.topRightCorner(n1, n2).setZero();
 }
 
@@ -58,23 +63,39 @@ double tridiagonal_form(const VectorXd& x, const VectorXd& d, const VectorXd& s)
 
 }  // namespace
 
+// Every c- and c×c-sized buffer of both paths, sized once in the constructor, so
+// that an evaluation allocates nothing after the first call (the first call lets
+// the kernels size their outputs: TridiagonalInverse, K, ∂K). Eigen's products and
+// factorisations then run in place; their packing buffers are on the stack up to
+// EIGEN_STACK_ALLOCATION_LIMIT (128 KiB: c ≲ 120 for one c×c panel), beyond which
+// Eigen allocates them per product (O(1) allocations against O(c³) flops).
 struct MarginalLikelihood::Buffers {
+  explicit Buffers(Index c, Index h)
+      : eta(h), M(c, c), Linv(c, c), work(c / 2 + 1, c / 2 + 1), zdiag(c), zsub(std::max<Index>(c - 1, 0)), alpha(c),
+        K(c, c), Lt(c, c), RL(c, c), S(c, c), X(c, c), Q(c, c), Cinv(c, c), d(c), w(c), v(c), u(c), bvec(c),
+        vp(c), tmp(c), ldlt(c), llt(c) {}
+  VectorXd eta;     // the evaluation point, copied (callers may pass a segment)
   TridiagonalInverse tri;
+  Prior::Scratch prior;
   MatrixXd M;       // σ²T + R, then its Cholesky factor (lower)
   MatrixXd Linv;    // L⁻¹
+  MatrixXd work;    // lower_inverse's workspace
   VectorXd zdiag, zsub, alpha;
   // generic path
-  MatrixXd K, Lt, RL, S, X;
+  MatrixXd K, Lt, RL, S, X, Q, Cinv;
+  VectorXd d, w, v, u, bvec, vp, tmp;
   std::vector<MatrixXd> dK;
   Eigen::LDLT<MatrixXd> ldlt;
+  Eigen::LLT<MatrixXd> llt;
 };
 
 MarginalLikelihood::MarginalLikelihood(const Stats& stats, const Prior& prior)
-    : stats_(&stats), prior_(&prior), buffers_(std::make_unique<Buffers>()) {
+    : stats_(&stats), prior_(&prior) {
   if (stats.dim() != prior.dim())
     throw std::invalid_argument(fmt::format("bayesid::MarginalLikelihood: statistics of dimension {} but a prior of "
                                             "dimension {}",
                                             stats.dim(), prior.dim()));
+  buffers_ = std::make_unique<Buffers>(stats.dim(), prior.hyper_count());
 }
 
 MarginalLikelihood::~MarginalLikelihood() = default;
@@ -91,17 +112,35 @@ void MarginalLikelihood::check(const VectorXd& eta, double sigma2) const {
 }
 
 Evidence MarginalLikelihood::evaluate(const VectorXd& eta, double sigma2, bool gradient) {
-  check(eta, sigma2);
   Evidence out;
+  evaluate(eta, sigma2, gradient, out);
+  return out;
+}
+
+void MarginalLikelihood::evaluate(const Eigen::Ref<const VectorXd>& eta_in, double sigma2, bool gradient,
+                                  Evidence& out) {
+  Buffers& b = *buffers_;
+  if (eta_in.size() != b.eta.size())
+    throw NumericalError(fmt::format("{} hyperparameters given, the prior has {}", eta_in.size(), prior_->hyper_count()),
+                         "evidence");
+  b.eta = eta_in;
+  const VectorXd& eta = b.eta;
+  check(eta, sigma2);
+  out.value = 0.0;
+  out.d_sigma2 = 0.0;
+  out.fast_path = false;
+  out.clamped = false;
+  // Without a gradient d_eta keeps its storage (no reallocation when calls alternate)
+  // but holds NaN, never a stale gradient.
+  if (!gradient) out.d_eta.setConstant(std::numeric_limits<double>::quiet_NaN());
   if (force_generic_ || !fast(eta, sigma2, gradient, out)) generic(eta, sigma2, gradient, out);
   if (!std::isfinite(out.value) || (gradient && (!out.d_eta.allFinite() || !std::isfinite(out.d_sigma2))))
     throw NumericalError(fmt::format("the marginal likelihood is not finite at this η (σ² = {})", sigma2), "evidence");
-  return out;
 }
 
 bool MarginalLikelihood::fast(const VectorXd& eta, double sigma2, bool gradient, Evidence& out) {
   Buffers& b = *buffers_;
-  if (!prior_->tridiagonal_inverse(eta, b.tri)) return false;
+  if (!prior_->tridiagonal_inverse(eta, b.tri, b.prior)) return false;
   const Stats& st = *stats_;
   const Index c = st.dim();
   // M = σ²T + R (lower triangle suffices for the Cholesky).
@@ -113,7 +152,8 @@ bool MarginalLikelihood::fast(const VectorXd& eta, double sigma2, bool gradient,
   double logdet_m = 0;
   for (Index i = 0; i < c; ++i) logdet_m += std::log(b.M(i, i));
   logdet_m *= 2;
-  b.alpha = llt.solve(st.r);
+  b.alpha = st.r;
+  llt.solveInPlace(b.alpha);
   const double quad = std::max(0.0, st.yy - st.r.dot(b.alpha));
   out.fast_path = true;
   out.value = st.n * log_2pi - st.logdet_w + (st.n - static_cast<double>(c)) * std::log(sigma2) + b.tri.logdet +
@@ -121,10 +161,7 @@ bool MarginalLikelihood::fast(const VectorXd& eta, double sigma2, bool gradient,
   if (!gradient) return true;
 
   // Band of M⁻¹ = L⁻ᵀL⁻¹ from L⁻¹: Z_ii = ‖L⁻¹ e_i‖², Z_{i+1,i} = (L⁻¹e_{i+1})·(L⁻¹e_i).
-  b.Linv.resize(c, c);
-  lower_inverse(b.M, b.Linv);
-  b.zdiag.resize(c);
-  b.zsub.resize(std::max<Index>(c - 1, 0));
+  lower_inverse(b.M, b.Linv, b.work);
   for (Index i = 0; i < c; ++i) b.zdiag(i) = b.Linv.col(i).tail(c - i).squaredNorm();
   for (Index i = 0; i + 1 < c; ++i) b.zsub(i) = b.Linv.col(i + 1).tail(c - i - 1).dot(b.Linv.col(i).tail(c - i - 1));
 
@@ -144,11 +181,12 @@ void MarginalLikelihood::generic(const VectorXd& eta, double sigma2, bool gradie
   Buffers& b = *buffers_;
   const Stats& st = *stats_;
   const Index c = st.dim();
-  prior_->matrix(eta, b.K);
+  prior_->matrix(eta, b.K, b.prior);
   // K = L̃L̃ᵀ with L̃ = Pᵀ L D^{1/2} from the pivoted LDLᵀ; pivots below c·ε·max are
   // rounding noise of a (numerically) singular K and are set to zero.
   b.ldlt.compute(b.K);
-  VectorXd d = b.ldlt.vectorD();
+  VectorXd& d = b.d;
+  d = b.ldlt.vectorD();
   const double dmax = d.size() ? d.maxCoeff() : 0.0;
   const double floor = static_cast<double>(c) * std::numeric_limits<double>::epsilon() * std::max(dmax, 0.0);
   for (Index i = 0; i < c; ++i)
@@ -157,44 +195,52 @@ void MarginalLikelihood::generic(const VectorXd& eta, double sigma2, bool gradie
       d(i) = 0.0;
     }
   b.Lt = b.ldlt.matrixL();
-  b.Lt = b.Lt * d.cwiseSqrt().asDiagonal();
+  d = d.cwiseSqrt();
+  b.Lt = b.Lt * d.asDiagonal();
   b.Lt = b.ldlt.transpositionsP().transpose() * b.Lt;
 
   b.RL.noalias() = st.R * b.Lt;
   b.S.noalias() = b.Lt.transpose() * b.RL;
   b.S.diagonal().array() += sigma2;
-  Eigen::LLT<MatrixXd> llt(b.S);
+  Eigen::LLT<MatrixXd>& llt = b.llt;
+  llt.compute(b.S);
   if (llt.info() != Eigen::Success) throw NumericalError("σ²I + LᵀRL is not positive definite", "evidence");
   const MatrixXd& C = llt.matrixLLT();
   double logdet_s = 0;
   for (Index i = 0; i < c; ++i) logdet_s += std::log(C(i, i));
   logdet_s *= 2;
-  const VectorXd w = b.Lt.transpose() * st.r;
-  const VectorXd v = llt.matrixL().solve(w);
-  const double quad = std::max(0.0, st.yy - v.squaredNorm());
+  b.w.noalias() = b.Lt.transpose() * st.r;
+  b.v = b.w;
+  llt.matrixL().solveInPlace(b.v);
+  const double quad = std::max(0.0, st.yy - b.v.squaredNorm());
   out.value = st.n * log_2pi - st.logdet_w + (st.n - static_cast<double>(c)) * std::log(sigma2) + logdet_s + quad / sigma2;
   if (!gradient) return;
 
   // Q = ΦᵀΣ⁻¹Φ = (R − RL̃ S⁻¹ L̃ᵀR)/σ²,  bvec = ΦᵀΣ⁻¹Y = (r − RL̃ u)/σ²,  u = S⁻¹L̃ᵀr.
-  const VectorXd u = llt.solve(w);
-  b.X = llt.matrixL().solve(b.RL.transpose());  // C⁻¹ L̃ᵀR
-  MatrixXd Q = st.R;
-  Q.noalias() -= b.X.transpose() * b.X;
-  Q /= sigma2;
-  const VectorXd bvec = (st.r - b.RL * u) / sigma2;
-  prior_->gradient(eta, b.dK);
+  b.u = b.w;
+  llt.solveInPlace(b.u);
+  b.X = b.RL.transpose();
+  llt.matrixL().solveInPlace(b.X);  // C⁻¹ L̃ᵀR
+  b.Q = st.R;
+  b.Q.noalias() -= b.X.transpose() * b.X;
+  b.Q /= sigma2;
+  b.bvec = st.r;
+  b.bvec.noalias() -= b.RL * b.u;
+  b.bvec /= sigma2;
+  prior_->gradient(eta, b.dK, b.prior);
   const Index h = prior_->hyper_count();
   out.d_eta.resize(h);
   for (Index j = 0; j < h; ++j) {
     const MatrixXd& dK = b.dK[static_cast<std::size_t>(j)];
-    out.d_eta(j) = Q.cwiseProduct(dK).sum() - bvec.dot(dK * bvec);
+    b.tmp.noalias() = dK * b.bvec;
+    out.d_eta(j) = b.Q.cwiseProduct(dK).sum() - b.bvec.dot(b.tmp);
   }
   // ∂/∂σ²: tr(Σ⁻¹W⁻¹) − YᵀΣ⁻¹W⁻¹Σ⁻¹Y, with tr(S⁻¹) = ‖C⁻¹‖²_F and v' = L̃u.
-  MatrixXd Cinv(c, c);
-  lower_inverse(C, Cinv);
-  const double trace_sinv = Cinv.squaredNorm();
-  const VectorXd vp = b.Lt * u;
-  const double resid = std::max(0.0, st.yy - 2.0 * st.r.dot(vp) + vp.dot(st.R * vp));
+  lower_inverse(C, b.Cinv, b.work);
+  const double trace_sinv = b.Cinv.squaredNorm();
+  b.vp.noalias() = b.Lt * b.u;
+  b.tmp.noalias() = st.R * b.vp;
+  const double resid = std::max(0.0, st.yy - 2.0 * st.r.dot(b.vp) + b.vp.dot(b.tmp));
   out.d_sigma2 = (st.n - static_cast<double>(c) + sigma2 * trace_sinv) / sigma2 - resid / (sigma2 * sigma2);
 }
 
@@ -204,7 +250,7 @@ Posterior MarginalLikelihood::posterior(const VectorXd& eta, double sigma2, bool
   const Stats& st = *stats_;
   const Index c = st.dim();
   Posterior post;
-  if (!force_generic_ && prior_->tridiagonal_inverse(eta, b.tri)) {
+  if (!force_generic_ && prior_->tridiagonal_inverse(eta, b.tri, b.prior)) {
     b.M = st.R;
     b.M.diagonal() += sigma2 * b.tri.diag;
     if (c > 1) b.M.diagonal(-1) += sigma2 * b.tri.sub;
@@ -212,8 +258,7 @@ Posterior MarginalLikelihood::posterior(const VectorXd& eta, double sigma2, bool
     if (llt.info() == Eigen::Success) {
       post.mean = llt.solve(st.r);  // (R + σ²K⁻¹)⁻¹ r, eq. (2.59)
       if (covariance) {
-        b.Linv.resize(c, c);
-        lower_inverse(b.M, b.Linv);
+        lower_inverse(b.M, b.Linv, b.work);
         post.covariance.noalias() = sigma2 * (b.Linv.transpose() * b.Linv);  // σ² M⁻¹
       }
       if (!post.mean.allFinite()) throw NumericalError("the posterior mean is not finite", "posterior");
@@ -223,7 +268,7 @@ Posterior MarginalLikelihood::posterior(const VectorXd& eta, double sigma2, bool
   // Generic: mean = L̃ S⁻¹ L̃ᵀ r, covariance = σ² L̃ S⁻¹ L̃ᵀ (valid for singular K too).
   Evidence scratch;
   generic(eta, sigma2, false, scratch);
-  Eigen::LLT<MatrixXd> llt(b.S);
+  const Eigen::LLT<MatrixXd>& llt = b.llt;  // of b.S, from generic()
   const VectorXd u = llt.solve(b.Lt.transpose() * st.r);
   post.mean = b.Lt * u;
   if (covariance) {

@@ -9,6 +9,7 @@
 //     (K⁻¹)_kk = (T⁻¹)_kk / (c λ^k),   (K⁻¹)_{k+1,k} = −ρ/(1−ρ²) / (c λ^{k+½}),
 //     log det K = n log c + n(n+1)/2 · log λ + (n−1) log(1−ρ²).
 #include <bayesid/plugin.hpp>
+#include <array>
 #include <cmath>
 
 namespace {
@@ -23,6 +24,16 @@ using Eigen::Index;
 // to n = 487, λ = 0.9 up to n = 3196).
 constexpr double kMaxMagnitude = 1e150;
 
+// Per-thread scratch vectors that only grow: scratch(slot, n) is the first n entries
+// of one, so that the evidence loop, which calls this kernel thousands of times (with
+// blocks of different sizes), allocates nothing (core.hpp).
+Eigen::VectorBlock<Eigen::VectorXd> scratch(std::size_t slot, Index n) {
+  thread_local std::array<Eigen::VectorXd, 2> vectors;
+  Eigen::VectorXd& v = vectors[slot];
+  if (v.size() < n) v.resize(n);
+  return v.head(n);
+}
+
 
 class DcKernel final : public bayesid::Kernel {
  public:
@@ -35,8 +46,8 @@ class DcKernel final : public bayesid::Kernel {
 
   void matrix(Index n, const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const override {
     const double c = eta(0), lambda = eta(1), rho = eta(2);
-    const Eigen::VectorXd h = half_powers(n, lambda);  // h(k) = λ^{k/2}, k = 0..2n
-    const Eigen::VectorXd r = powers(n, rho);          // r(k) = ρ^k, k = 0..n−1
+    const auto h = half_powers(n, lambda);  // h(k) = λ^{k/2}, k = 0..2n
+    const auto r = powers(n, rho);          // r(k) = ρ^k, k = 0..n−1
     K.resize(n, n);
     for (Index j = 0; j < n; ++j)
       for (Index i = 0; i < n; ++i) K(i, j) = c * r(std::abs(i - j)) * h(i + j + 2);
@@ -44,8 +55,8 @@ class DcKernel final : public bayesid::Kernel {
 
   void gradient(Index n, const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK) const override {
     const double c = eta(0), lambda = eta(1), rho = eta(2);
-    const Eigen::VectorXd h = half_powers(n, lambda);
-    const Eigen::VectorXd r = powers(n, rho);
+    const auto h = half_powers(n, lambda);
+    const auto r = powers(n, rho);
     dK.resize(3);
     for (auto& d : dK) d.resize(n, n);  // keeps the caller's storage across calls
     for (Index j = 0; j < n; ++j)
@@ -85,8 +96,10 @@ class DcKernel final : public bayesid::Kernel {
 
     out.diag.resize(n);
     out.sub.resize(n - 1);
-    out.ddiag.assign(3, Eigen::VectorXd(n));
-    out.dsub.assign(3, Eigen::VectorXd(n - 1));
+    out.ddiag.resize(3);  // keeps the caller's storage across calls
+    out.dsub.resize(3);
+    for (auto& v : out.ddiag) v.resize(n);
+    for (auto& v : out.dsub) v.resize(n - 1);
     for (Index k = 1; k <= n; ++k) {
       const double kd = static_cast<double>(k);
       const double w = std::exp(-(log_c + kd * log_lambda));  // 1/(c λ^k)
@@ -113,8 +126,9 @@ class DcKernel final : public bayesid::Kernel {
 
  private:
   // h(k) = λ^{k/2} for k = 0..2n: even k by repeated multiplication, odd k as λ^{(k−1)/2}·√λ.
-  static Eigen::VectorXd half_powers(Index n, double lambda) {
-    Eigen::VectorXd h(2 * n + 1);
+  // (Both return per-thread storage, valid until the next call.)
+  static Eigen::VectorBlock<Eigen::VectorXd> half_powers(Index n, double lambda) {
+    auto h = scratch(0, 2 * n + 1);
     const double root = std::sqrt(lambda);
     double x = 1.0;
     for (Index k = 0; k <= n; ++k) {
@@ -125,8 +139,8 @@ class DcKernel final : public bayesid::Kernel {
     return h;
   }
   // r(k) = ρ^k for k = 0..n−1 (ρ^0 = 1, also for ρ = 0)
-  static Eigen::VectorXd powers(Index n, double rho) {
-    Eigen::VectorXd r(n);
+  static Eigen::VectorBlock<Eigen::VectorXd> powers(Index n, double rho) {
+    auto r = scratch(1, n);
     double x = 1.0;
     for (Index k = 0; k < n; ++k) {
       r(k) = x;

@@ -36,8 +36,10 @@ class DiagKernel final : public bayesid::Kernel {
     out.diag = Eigen::VectorXd::Constant(n, inv);
     out.sub = Eigen::VectorXd::Zero(n - 1);
     out.logdet = nd * std::log(lambda);
-    out.ddiag.assign(1, Eigen::VectorXd::Constant(n, dinv));
-    out.dsub.assign(1, Eigen::VectorXd::Zero(n - 1));
+    out.ddiag.resize(1);  // keeps the caller's storage across calls
+    out.dsub.resize(1);
+    out.ddiag[0].setConstant(n, dinv);
+    out.dsub[0].setZero(n - 1);
     out.dlogdet = Eigen::VectorXd::Constant(1, nd * inv);
     return true;
   }

@@ -21,7 +21,7 @@ class SsKernel final : public bayesid::Kernel {
 
   void matrix(Index n, const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const override {
     const double lambda = eta(0);
-    const Eigen::VectorXd p = powers(n, eta(1));
+    const auto p = powers(n, eta(1));
     K.resize(n, n);
     for (Index j = 0; j < n; ++j)
       for (Index i = 0; i < n; ++i) {
@@ -32,7 +32,7 @@ class SsKernel final : public bayesid::Kernel {
 
   void gradient(Index n, const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK) const override {
     const double lambda = eta(0);
-    const Eigen::VectorXd p = powers(n, eta(1));
+    const auto p = powers(n, eta(1));
     dK.resize(2);
     for (auto& d : dK) d.resize(n, n);  // keeps the caller's storage across calls
     for (Index j = 0; j < n; ++j)
@@ -46,9 +46,13 @@ class SsKernel final : public bayesid::Kernel {
   }
 
  private:
-  // p(k) = β^k for k = 0..3n
-  static Eigen::VectorXd powers(Index n, double beta) {
-    Eigen::VectorXd p(3 * n + 1);
+  // p(k) = β^k for k = 0..3n, in per-thread storage (valid until the next call): the
+  // evidence loop calls this kernel thousands of times and must not allocate (core.hpp).
+  // The storage only grows (blocks of different sizes share it).
+  static Eigen::VectorBlock<Eigen::VectorXd> powers(Index n, double beta) {
+    thread_local Eigen::VectorXd storage;
+    if (storage.size() < 3 * n + 1) storage.resize(3 * n + 1);
+    auto p = storage.head(3 * n + 1);
     double x = 1.0;
     for (Index k = 0; k <= 3 * n; ++k) {
       p(k) = x;

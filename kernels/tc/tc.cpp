@@ -9,6 +9,7 @@
 //     K⁻¹ = Bᵀ D⁻¹ B:  (K⁻¹)_11 = 1/D_1,  (K⁻¹)_ii = 1/D_i + 1/D_{i−1},  (K⁻¹)_{i,i+1} = −1/D_i,
 //     log det K = Σ_k log D_k.
 #include <bayesid/plugin.hpp>
+#include <array>
 #include <cmath>
 
 namespace {
@@ -28,6 +29,16 @@ using Eigen::Index;
 // accepted up to n = 487, β = 0.9 up to n = 3173, β = 0.01 up to n = 73).
 constexpr double kMaxMagnitude = 1e150;
 
+// Per-thread scratch vectors that only grow: scratch(slot, n) is the first n entries
+// of one, so that the evidence loop, which calls this kernel thousands of times (with
+// blocks of different sizes), allocates nothing (core.hpp).
+Eigen::VectorBlock<Eigen::VectorXd> scratch(std::size_t slot, Index n) {
+  thread_local std::array<Eigen::VectorXd, 4> vectors;
+  Eigen::VectorXd& v = vectors[slot];
+  if (v.size() < n) v.resize(n);
+  return v.head(n);
+}
+
 
 class TcKernel final : public bayesid::Kernel {
  public:
@@ -38,7 +49,7 @@ class TcKernel final : public bayesid::Kernel {
 
   void matrix(Index n, const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const override {
     const double lambda = eta(0), beta = eta(1);
-    Eigen::VectorXd p = powers(n, beta);
+    const auto p = powers(n, beta);
     K.resize(n, n);
     for (Index j = 0; j < n; ++j)
       for (Index i = 0; i < n; ++i) K(i, j) = lambda * p(std::max(i, j));
@@ -46,9 +57,9 @@ class TcKernel final : public bayesid::Kernel {
 
   void gradient(Index n, const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK) const override {
     const double lambda = eta(0), beta = eta(1);
-    Eigen::VectorXd p = powers(n, beta);
+    const auto p = powers(n, beta);
     // d/dβ β^k = k β^(k-1); β^(k-1) is p(k-2) for k ≥ 2 and 1 for k = 1.
-    Eigen::VectorXd dp(n);
+    auto dp = scratch(1, n);
     for (Index k = 1; k <= n; ++k) dp(k - 1) = static_cast<double>(k) * (k == 1 ? 1.0 : p(k - 2));
     dK.resize(2);
     for (auto& d : dK) d.resize(n, n);  // keeps the caller's storage across calls
@@ -69,7 +80,8 @@ class TcKernel final : public bayesid::Kernel {
     const double log_lambda = std::log(lambda), log_beta = std::log(beta);
     const double log_1mb = n > 1 ? std::log1p(-beta) : 0.0;
     // inv(k-1) = 1/D_k and its logarithmic derivatives ∂ log D_k / ∂β.
-    Eigen::VectorXd inv(n), dlog_beta(n);
+    auto inv = scratch(0, n);
+    auto dlog_beta = scratch(1, n);
     double logdet = 0.0;
     for (Index k = 1; k <= n; ++k) {
       const bool last = k == n;
@@ -80,17 +92,19 @@ class TcKernel final : public bayesid::Kernel {
       dlog_beta(k - 1) = kd / beta - (last ? 0.0 : 1.0 / (1.0 - beta));
     }
     // ∂(1/D_k)/∂λ = −(1/D_k)/λ,  ∂(1/D_k)/∂β = −(1/D_k) ∂ log D_k/∂β.
-    const Eigen::VectorXd dinv_lambda = -inv / lambda;
-    const Eigen::VectorXd dinv_beta = -inv.cwiseProduct(dlog_beta);
+    auto dinv_lambda = scratch(2, n);
+    dinv_lambda = -inv / lambda;
+    auto dinv_beta = scratch(3, n);
+    dinv_beta = -inv.cwiseProduct(dlog_beta);
 
     // diag_i = 1/D_i + 1/D_{i−1}, sub_i = −1/D_i (the map is linear, so it applies to derivatives too)
-    auto assemble = [n](const Eigen::VectorXd& v, Eigen::VectorXd& diag, Eigen::VectorXd& sub) {
+    auto assemble = [n](const Eigen::Ref<const Eigen::VectorXd>& v, Eigen::VectorXd& diag, Eigen::VectorXd& sub) {
       diag = v;
       diag.tail(n - 1) += v.head(n - 1);
       sub = -v.head(n - 1);
     };
-    out.ddiag.assign(2, Eigen::VectorXd());
-    out.dsub.assign(2, Eigen::VectorXd());
+    out.ddiag.resize(2);  // keeps the caller's storage across calls
+    out.dsub.resize(2);
     assemble(inv, out.diag, out.sub);
     assemble(dinv_lambda, out.ddiag[0], out.dsub[0]);
     assemble(dinv_beta, out.ddiag[1], out.dsub[1]);
@@ -104,9 +118,9 @@ class TcKernel final : public bayesid::Kernel {
   }
 
  private:
-  // p(k-1) = β^k for k = 1..n
-  static Eigen::VectorXd powers(Index n, double beta) {
-    Eigen::VectorXd p(n);
+  // p(k-1) = β^k for k = 1..n (per-thread storage, valid until the next call)
+  static Eigen::VectorBlock<Eigen::VectorXd> powers(Index n, double beta) {
+    auto p = scratch(0, n);
     double x = 1.0;
     for (Index k = 0; k < n; ++k) p(k) = (x *= beta);
     return p;

@@ -67,17 +67,18 @@ class MlStage final : public bayesid::Stage {
     bayesid::MarginalLikelihood ml(stats, prior);
     int evaluations = 0;
     bool fast_path = false;
+    bayesid::Evidence ev;  // reused: the evaluation allocates nothing after the first call
     objective.evaluate = [&](const VectorXd& x, VectorXd* gradient) {
       ++evaluations;
       const double sigma2 = sigma2_hyper_ ? x(h) : ls.sigma2;
-      const bayesid::Evidence e = ml.evaluate(x.head(h), sigma2, gradient != nullptr);
-      fast_path = e.fast_path;
+      ml.evaluate(x.head(h), sigma2, gradient != nullptr, ev);
+      fast_path = ev.fast_path;
       if (gradient) {
         gradient->resize(d);
-        gradient->head(h) = e.d_eta;
-        if (sigma2_hyper_) (*gradient)(h) = e.d_sigma2;
+        gradient->head(h) = ev.d_eta;
+        if (sigma2_hyper_) (*gradient)(h) = ev.d_sigma2;
       }
-      return e.value;
+      return ev.value;
     };
 
     // The grid: one axis per coordinate, then (at most max_grid of) their product.

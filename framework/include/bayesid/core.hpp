@@ -120,6 +120,14 @@ class Prior {
   void gradient(const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK) const;
 
  private:
+  friend class MarginalLikelihood;
+  /// Per-caller workspace of the three functions above (framework/src/prior_scratch.hpp):
+  /// with it they allocate nothing once the sizes are set.
+  struct Scratch;
+  void matrix(const Eigen::VectorXd& eta, Eigen::MatrixXd& K, Scratch& scratch) const;
+  bool tridiagonal_inverse(const Eigen::VectorXd& eta, TridiagonalInverse& out, Scratch& scratch) const;
+  void gradient(const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK, Scratch& scratch) const;
+
   std::vector<Block> blocks_;
   std::vector<Group> groups_;
   Eigen::Index dim_ = 0;
@@ -149,7 +157,10 @@ struct Posterior {
 };
 
 /// Evaluates the marginal likelihood of one Stats/Prior pair many times (an
-/// optimiser's inner loop) with preallocated c×c buffers. Not thread-safe.
+/// optimiser's inner loop) with c×c buffers preallocated at construction: after the
+/// first call, `evaluate(eta, sigma2, gradient, out)` allocates nothing (when the
+/// kernels' own functions do not; the bundled tc, dc, ss and diag do not) — a fresh
+/// process pays a page fault per allocation. Not thread-safe.
 ///
 /// Fast path (every kernel has a closed-form tridiagonal K⁻¹ = T and K is not
 /// singular): one Cholesky M = σ²T + R = LLᵀ,
@@ -170,6 +181,9 @@ class MarginalLikelihood {
 
   /// Throws NumericalError for σ² ≤ 0, non-finite or out-of-box η, or a failed factorisation.
   Evidence evaluate(const Eigen::VectorXd& eta, double sigma2, bool gradient = true);
+  /// The same into `out` (its d_eta keeps its storage): the allocation-free form for
+  /// inner loops. `eta` may be a segment (it is copied into a preallocated buffer).
+  void evaluate(const Eigen::Ref<const Eigen::VectorXd>& eta, double sigma2, bool gradient, Evidence& out);
   Posterior posterior(const Eigen::VectorXd& eta, double sigma2, bool covariance = true);
   /// Use only the generic path (for tests of the fast path against it).
   void force_generic(bool on) noexcept { force_generic_ = on; }
