@@ -127,18 +127,33 @@ int plugins_main(const po::variables_map& vm) {
     }
   }
   if (entries.empty()) std::cout << "no components registered\n";
+  if (vm.count("verbose")) {
+    // What was searched and what was found there (the plugins, then the files skipped).
+    std::cout << "\n== search path ==\n";
+    for (const auto& folder : Registry::default_search_path()) std::cout << "  " << folder.string() << "\n";
+    const auto cache = Registry::default_cache_file();
+    std::cout << "registry cache: " << (cache ? cache->string() : std::string("off (every plugin is loaded)")) << "\n";
+    std::cout << "\n== plugin files ==\n";
+    for (const auto& p : registry.plugins())
+      std::cout << fmt::format("  {}  {} {} ({} component{})\n", p.file, p.name, p.version, p.components.size(),
+                               p.components.size() == 1 ? "" : "s");
+    std::cout << "\n== skipped files (not plugins) ==\n";
+    if (registry.skipped().empty()) std::cout << "  (none)\n";
+    for (const auto& f : registry.skipped()) std::cout << fmt::format("  {}: {}\n", f.file, f.reason);
+  }
   return 0;
 }
 
 }  // namespace
 
 Command plugins_command() {
-  return {"plugins", "plugins [NAME] [--kind K] [--json]", "list every registered component with its parameters",
+  return {"plugins", "plugins [NAME] [--kind K] [--json] [--verbose]", "list every registered component with its parameters",
          [] {
            po::options_description d("plugins options");
            d.add_options()("kind,k", po::value<std::string>(), "only this kind (kernel, model, optimizer, sampler, stage, dataset)")(
                "json", "print a JSON array of {kind, name, summary, params: [{name, type, default, range, doc}]}")(
-               "name", po::value<std::string>(), "only this component (also shows its long description)");
+               "name", po::value<std::string>(), "only this component (also shows its long description)")(
+               "verbose,v", "also list the search path, the plugin files and the .so files skipped as not plugins");
            return d;
          },
          [] { return one_positional("name"); },

@@ -602,13 +602,15 @@ TEST_CASE("a bad plugin folder on BAYESID_PLUGIN_PATH: exit 4 naming the file") 
     CHECK(contains(e, "was built for plugin API 999, this bayesid speaks 1"));
   }
   // Other bad folders, each one line with its file.
-  for (const char* folder : {"throws", "dup_builtin", "not_plugin", "undefined", "bad_schema_doc"}) {
+  // (A library without the plugin symbol is skipped instead: see test_registry.)
+  for (const char* folder : {"throws", "dup_builtin", "undefined", "bad_schema_doc"}) {
     const auto r = run_cli({"plugins"}, {{"BAYESID_PLUGIN_PATH", (fixture_dir() / folder).string()}});
     CAPTURE(folder);
     CHECK(contains(one_line_error(r, 4), (fixture_dir() / folder).string() + "/"));
   }
-  // A folder that does not exist is skipped, and --version never loads plugins.
-  CHECK(run_cli({"plugins"}, {{"BAYESID_PLUGIN_PATH", "/no/such/folder"}}).code == 0);
+  // A folder that does not exist is a plugin error too, and --version never loads plugins.
+  CHECK(contains(one_line_error(run_cli({"plugins"}, {{"BAYESID_PLUGIN_PATH", "/no/such/folder"}}), 4),
+                 "BAYESID_PLUGIN_PATH entry '/no/such/folder' does not exist"));
   CHECK(run_cli({"--version"}, {{"BAYESID_PLUGIN_PATH", bad.string()}}).code == 0);
 }
 
@@ -629,7 +631,8 @@ TEST_CASE("a plugin folder on BAYESID_PLUGIN_PATH: the spec fails before and run
 
   // Folders are searched in order; several folders separated by ':'.
   const auto two = run_cli({"plugins", "--kind", "stage"},
-                           {{"BAYESID_PLUGIN_PATH", "/no/such:" + (fixture_dir() / "good").string()}});
+                           {{"BAYESID_PLUGIN_PATH", (fixture_dir() / "not_plugin").string() + ":" +
+                                                        (fixture_dir() / "good").string()}});
   CHECK(two.code == 0);
   CHECK(contains(two.out, "\nfixture_trace — "));
 }

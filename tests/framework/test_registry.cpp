@@ -4,7 +4,10 @@
 #include <bayesid/interfaces.hpp>
 #include <bayesid/pipeline.hpp>
 #include <bayesid/registry.hpp>
+#include <algorithm>
 #include <cstdlib>
+#include <functional>
+#include <map>
 #include <optional>
 #include <random>
 #include <string>
@@ -153,19 +156,42 @@ TEST_CASE("entries, names and suggest") {
 
 TEST_CASE("default_search_path: the build plugin folder first, then BAYESID_PLUGIN_PATH in order") {
   {
-    ScopedEnv env("BAYESID_PLUGIN_PATH", "/first/folder:/second::relative/third:");
+    const fs::path dir = bayesid::test::temp_dir("registry-search-path");
+    fs::create_directories(dir / "first");
+    fs::create_directories(dir / "second");
+    const fs::path cwd = fs::current_path();
+    fs::current_path(dir);
+    ScopedEnv env("BAYESID_PLUGIN_PATH", (dir / "first").string() + ":" + (dir / "second").string() + "::second:");
     const auto path = Registry::default_search_path();
+    fs::current_path(cwd);
     REQUIRE(path.size() == 4);
     CHECK(fs::equivalent(path[0], plugin_build_dir()));
-    CHECK(path[1] == fs::path("/first/folder"));
-    CHECK(path[2] == fs::path("/second"));
-    CHECK(path[3] == fs::path("relative/third"));
+    CHECK(path[1] == dir / "first");
+    CHECK(path[2] == dir / "second");
+    CHECK(path[3] == fs::path("second"));  // relative entries stay relative; empty ones are ignored
   }
   {
     ScopedEnv env("BAYESID_PLUGIN_PATH", "");
     const auto path = Registry::default_search_path();
     REQUIRE(path.size() == 1);
     CHECK(fs::equivalent(path[0], plugin_build_dir()));
+  }
+}
+
+TEST_CASE("a BAYESID_PLUGIN_PATH entry that does not exist or is a file is a PluginError naming it") {
+  const fs::path dir = bayesid::test::temp_dir("registry-bad-entries");
+  bayesid::test::write_file(dir / "plugin.so", "a file, not a folder");
+  for (const auto& [entry, words] : std::vector<std::pair<fs::path, std::string>>{
+           {dir / "missing", "does not exist"}, {dir / "plugin.so", "is not a folder"}}) {
+    CAPTURE(entry);
+    ScopedEnv env("BAYESID_PLUGIN_PATH", plugin_build_dir().string() + ":" + entry.string());
+    try {
+      (void)Registry::default_search_path();
+      FAIL("no error for " << entry.string());
+    } catch (const PluginError& e) {
+      CHECK(e.file() == entry.string());
+      CHECK(contains(e.what(), "BAYESID_PLUGIN_PATH entry '" + entry.string() + "' " + words));
+    }
   }
 }
 
@@ -282,16 +308,35 @@ TEST_CASE("(c) two plugins in one folder registering the same name: the second i
   CHECK(registry.plugins().front().name == "dup-a");
 }
 
-TEST_CASE("(d) a shared library without the plugin symbol is refused") {
-  Registry registry;
+TEST_CASE("(d) a shared library without the plugin symbol is skipped on the path, refused by load_file") {
   const fs::path file = fixture_dir() / "not_plugin" / "libfixture_not_plugin.so";
   REQUIRE(fs::exists(file));
-  const PluginError e = load_error(registry, {file.parent_path()});
-  CHECK(fs::equivalent(e.file(), file));
-  CHECK(contains(e.what(), file.string()));
-  CHECK(contains(e.what(), "not a bayesid plugin"));
-  CHECK(contains(e.what(), "bayesid_plugin"));
-  CHECK(registry.plugins().empty());
+  {
+    // A folder with a helper library next to a plugin: the plugin loads, the helper is
+    // listed as skipped (and never opened: its symbol table is read from the file).
+    const fs::path dir = bayesid::test::temp_dir("registry-helper-lib");
+    fs::copy_file(file, dir / "libhelper.so");
+    fs::copy_file(fixture_file("good", "fixture_good"), dir / "bayesid_fixture_good.so");
+    Registry registry;
+    CHECK_NOTHROW(registry.load_path({dir}));
+    CHECK(registry.find(Kind::kernel, "fixture_white") != nullptr);
+    REQUIRE(registry.skipped().size() == 1);
+    CHECK(fs::path(registry.skipped()[0].file).filename() == "libhelper.so");
+    CHECK(contains(registry.skipped()[0].reason, "bayesid_plugin"));
+    CHECK(registry.plugins().size() == 1);
+  }
+  {
+    Registry registry;
+    try {
+      registry.load_file(file);
+      FAIL("load_file accepted a library that is no plugin");
+    } catch (const PluginError& e) {
+      CHECK(fs::equivalent(e.file(), file));
+      CHECK(contains(e.what(), "not a bayesid plugin"));
+      CHECK(contains(e.what(), "bayesid_plugin"));
+    }
+    CHECK(registry.plugins().empty());
+  }
 }
 
 TEST_CASE("(e) a file named .so that is not a shared library is refused") {
@@ -453,4 +498,162 @@ TEST_CASE("a component registered in-process (not from a file) is 'builtin'") {
                                [](const bayesid::Config&) -> std::unique_ptr<bayesid::Stage> { return nullptr; });
   CHECK(registry.find(Kind::stage, "inline_stage") != nullptr);
   CHECK(registry.find(Kind::kernel, "inline_stage") == nullptr);
+}
+
+// ------------------------------------------------------------------ the registry cache
+
+namespace {
+
+/// A plugin folder: a copy of the good fixture plugin and a helper library (no plugin).
+fs::path cache_folder(const std::string& name) {
+  const fs::path dir = bayesid::test::temp_dir(name);
+  fs::copy_file(fixture_file("good", "fixture_good"), dir / "bayesid_fixture_good.so");
+  fs::copy_file(fixture_dir() / "not_plugin" / "libfixture_not_plugin.so", dir / "libhelper.so");
+  return dir;
+}
+
+bool loaded(const Registry& registry, const std::string& filename) {
+  for (const auto& p : registry.loaded())
+    if (fs::path(p.file).filename() == filename) return true;
+  return false;
+}
+
+}  // namespace
+
+TEST_CASE("registry cache: a later registry loads only the plugins its lookups need") {
+  const fs::path dir = cache_folder("registry-cache-lazy");
+  const fs::path cache = dir / "cache" / "registry.json";
+  std::size_t all = 0;
+  {
+    Registry first;  // no cache yet: everything is loaded and recorded
+    first.load_path_cached({plugin_build_dir(), dir}, cache);
+    all = first.loaded().size();
+    CHECK(all >= 10);
+    CHECK(fs::exists(cache));
+    REQUIRE(first.skipped().size() == 1);
+  }
+  Registry registry;
+  registry.load_path_cached({plugin_build_dir(), dir}, cache);
+  CHECK(registry.loaded().empty());
+  // The helper library is known as "not a plugin" from its record.
+  REQUIRE(registry.skipped().size() == 1);
+  CHECK(fs::path(registry.skipped()[0].file).filename() == "libhelper.so");
+  // Names and suggestions come from the records, without loading anything.
+  const auto kernels = registry.names(Kind::kernel);
+  CHECK(std::find(kernels.begin(), kernels.end(), "fixture_white") != kernels.end());
+  CHECK(std::find(kernels.begin(), kernels.end(), "tc") != kernels.end());
+  CHECK(registry.suggest("fixture_whit", {Kind::kernel}).front() == "fixture_white");
+  CHECK(registry.loaded().empty());
+  // A lookup loads the one file that provides the name.
+  const auto* tc = registry.find(Kind::kernel, "tc");
+  REQUIRE(tc);
+  CHECK(registry.loaded().size() == 1);
+  CHECK(loaded(registry, "bayesid_kernel_tc.so"));
+  CHECK(registry.find(Kind::model, "tc") == nullptr);  // per kind, still
+  CHECK(registry.find(Kind::kernel, "no_such_kernel") == nullptr);
+  CHECK(registry.loaded().size() == 1);
+  // A pipeline loads what it names (and the defaults it binds): fir, ls — not ipopt.
+  const auto pipeline = bayesid::Pipeline::build("fir(n=6, kernel=fixture_white) | ls", registry);
+  CHECK(loaded(registry, "bayesid_fixture_good.so"));
+  CHECK(loaded(registry, "bayesid_model_fir.so"));
+  CHECK_FALSE(loaded(registry, "bayesid_optimizer_ipopt.so"));
+  CHECK(pipeline.run(fir_record(100, 3)).contains("g"));
+  // Listing loads the rest.
+  CHECK(registry.plugins().size() == all);
+  CHECK(registry.entries().size() >= all);
+}
+
+TEST_CASE("registry cache: a bad cache means full loading, an unwritable one changes nothing") {
+  const fs::path dir = cache_folder("registry-cache-bad");
+  const fs::path cache = dir / "registry.json";
+  bayesid::test::write_file(cache, "{ this is not json");
+  {
+    Registry r;
+    CHECK_NOTHROW(r.load_path_cached({dir}, cache));
+    CHECK(r.loaded().size() == 1);  // everything loaded, as without a cache
+    CHECK(r.skipped().size() == 1);
+  }
+  CHECK(bayesid::test::read_file(cache).find("fixture_white") != std::string::npos);  // and rewritten whole
+  {
+    Registry r;  // a cache for another plugin API is ignored the same way
+    bayesid::test::write_file(cache, R"({"format": 1, "api": 999999, "files": {}})");
+    r.load_path_cached({dir}, cache);
+    CHECK(r.loaded().size() == 1);
+  }
+  {
+    Registry r;  // its folder is a file: it cannot be written
+    CHECK_NOTHROW(r.load_path_cached({dir}, dir / "libhelper.so" / "registry.json"));
+    CHECK(r.find(Kind::kernel, "fixture_white") != nullptr);
+  }
+}
+
+TEST_CASE("registry cache: a file that changed between runs is loaded and recorded again") {
+  // Separate processes (the CLI): within one, a path stays bound to the library first loaded.
+  const fs::path dir = cache_folder("registry-cache-change");
+  const std::map<std::string, std::string> env{{"BAYESID_PLUGIN_PATH", dir.string()},
+                                               {"BAYESID_REGISTRY_CACHE", (dir / "cache.json").string()}};
+  const std::vector<std::string> list{"plugins", "--kind", "kernel"};
+  auto first = bayesid::test::run_cli(list, env);
+  REQUIRE(first.code == 0);
+  CHECK(contains(first.out, "fixture_white"));
+  // Replace the plugin by another one under the same name: its stamp changes.
+  fs::remove(dir / "bayesid_fixture_good.so");
+  fs::copy_file(fixture_file("dup_pair", "fixture_dup_a"), dir / "bayesid_fixture_good.so");
+  for (int run = 0; run < 2; ++run) {  // reloaded and recorded; then trusted from the new record
+    CAPTURE(run);
+    const auto explain = bayesid::test::run_cli({"explain", "--spec", "fir(n=5, kernel=fixture_same) | ls"}, env);
+    CHECK(explain.code == 0);
+    const auto gone = bayesid::test::run_cli({"explain", "--spec", "fir(n=5, kernel=fixture_white) | ls"}, env);
+    CHECK(gone.code == 2);
+    CHECK(contains(gone.err, "unknown kernel 'fixture_white'"));
+  }
+  CHECK(bayesid::test::read_file(dir / "cache.json").find("fixture_same") != std::string::npos);
+}
+
+TEST_CASE("the same plugin installed and in a folder on the path: the duplicate error says what to do") {
+  const fs::path a = cache_folder("registry-dup-installed");
+  const fs::path b = cache_folder("registry-dup-build");
+  const fs::path cache = a / "registry.json";
+  const auto check = [&](const std::function<void(Registry&)>& load) {
+    Registry registry;
+    try {
+      load(registry);
+      FAIL("no duplicate error");
+    } catch (const PluginError& e) {
+      CHECK(contains(e.what(), "already provided by"));
+      CHECK(contains(e.what(), "the same plugin is on the search path twice"));
+      CHECK(contains(e.what(), "remove '" + b.string() + "' from BAYESID_PLUGIN_PATH"));
+      CHECK(fs::equivalent(e.file(), b / "bayesid_fixture_good.so"));
+    }
+  };
+  check([&](Registry& r) { r.load_path({a, b}); });  // eager
+  { Registry r; r.load_path_cached({a}, cache); }  // a recorded: b is new, loaded against a's record
+  check([&](Registry& r) { r.load_path_cached({a, b}, cache); });
+  { Registry r; r.load_path_cached({b}, cache); }  // both recorded: found from the records alone
+  check([&](Registry& r) { r.load_path_cached({a, b}, cache); });
+}
+
+TEST_CASE("CLI: plugins --verbose lists the skipped file, fits and spec hints work from the cache") {
+  const fs::path dir = cache_folder("registry-cli");
+  const std::map<std::string, std::string> env{{"BAYESID_PLUGIN_PATH", dir.string()},
+                                               {"BAYESID_REGISTRY_CACHE", (dir / "cache.json").string()}};
+  for (int run = 0; run < 2; ++run) {  // the first run records, the second uses the records
+    CAPTURE(run);
+    const auto listing = bayesid::test::run_cli({"plugins", "--verbose"}, env);
+    CHECK(listing.code == 0);
+    CHECK(contains(listing.out, "== skipped files (not plugins) =="));
+    CHECK(contains(listing.out, (dir / "libhelper.so").string()));
+    CHECK(contains(listing.out, "fixture_white"));
+    const auto hint = bayesid::test::run_cli({"explain", "--spec", "fir(n=5, kernel=fixture_whit) | ls"}, env);
+    CHECK(hint.code == 2);
+    CHECK(contains(hint.err, "did you mean 'fixture_white'?"));
+    const auto ok = bayesid::test::run_cli({"explain", "--spec", "fir(n=5, kernel=fixture_white) | ls"}, env);
+    CHECK(ok.code == 0);
+  }
+  const auto missing = bayesid::test::run_cli({"plugins"}, {{"BAYESID_PLUGIN_PATH", (dir / "nope").string()}});
+  CHECK(missing.code == 4);
+  CHECK(contains(missing.err, "BAYESID_PLUGIN_PATH entry '" + (dir / "nope").string() + "' does not exist"));
+  const auto file = bayesid::test::run_cli({"plugins"}, {{"BAYESID_PLUGIN_PATH", (dir / "libhelper.so").string()}});
+  CHECK(file.code == 4);
+  CHECK(contains(file.err, "is not a folder"));
 }

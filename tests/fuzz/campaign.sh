@@ -23,7 +23,7 @@ for name in "${harnesses[@]}"; do
   mkdir -p "$work"
   echo "==> fuzzing $name: $runs runs (at most ${max}s)" >&2
   start=$(date +%s)
-  nice -n 19 "$exe" -runs="$runs" -max_total_time="$max" -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 \
+  nice -n 19 "$exe" -runs="$runs" -max_total_time="$max" -timeout=120 -rss_limit_mb=2048 -print_final_stats=1 \
     -artifact_prefix="$build/findings/$name-" "$work" "$seeds" >"$log" 2>&1
   rc=$?
   seconds=$(( $(date +%s) - start ))

@@ -6,6 +6,7 @@
 #include <doctest/doctest.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <string_view>
 
 namespace {
@@ -46,6 +47,9 @@ bool has_test_case_filter(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // The registry cache of the build tree, not the user's ~/.cache (unless one is given):
+  // every test and every CLI it runs use the cached, lazy loading users get.
+  ::setenv("BAYESID_REGISTRY_CACHE", BAYESID_BINARY_DIR "/tests/registry-cache.json", 0);
   doctest::Context context(argc, argv);
   const int rc = context.run();
   if (context.shouldExit()) return rc;

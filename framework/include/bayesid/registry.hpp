@@ -42,6 +42,13 @@ struct PluginRecord {
   std::vector<std::pair<Kind, std::string>> components;
 };
 
+/// A `.so` file on the search path that is not a bayesid plugin (it does not export
+/// `bayesid_plugin`): skipped, never opened, and listed by `bayesid plugins --verbose`.
+struct SkippedFile {
+  std::string file;
+  std::string reason;
+};
+
 class Registry {
  public:
   using AnyFactory = std::variant<Factory<Kernel>, Factory<Model>, Factory<Optimizer>, Factory<Sampler>,
@@ -77,22 +84,45 @@ class Registry {
 
   /// The default search path: the plugin folder beside libbayesid.so
   /// (build tree: build/lib/bayesid/plugins; installed: PREFIX/lib/bayesid/plugins),
-  /// then every folder of BAYESID_PLUGIN_PATH (colon-separated), in order.
+  /// then every folder of BAYESID_PLUGIN_PATH (colon-separated, empty items ignored),
+  /// in order. Throws PluginError naming a BAYESID_PLUGIN_PATH entry that does not
+  /// exist or is not a folder.
   [[nodiscard]] static std::vector<std::filesystem::path> default_search_path();
   /// Load every plugin file (suffix .so) in the folders, in order; a folder that does
-  /// not exist is skipped. Throws PluginError at the first bad plugin.
+  /// not exist is skipped, a `.so` that is not a plugin too (see skipped()). Throws
+  /// PluginError at the first bad plugin.
   void load_path(const std::vector<std::filesystem::path>& folders);
+  /// The same, lazily, through the registry cache `cache` (what each plugin file
+  /// provides, keyed by path, size, mtime and inode): a file with a current record is
+  /// not opened until one of its components is looked up (find) or every component
+  /// is listed (entries, plugins); a new or changed file is loaded now and recorded.
+  /// Duplicates are found from the records, before anything is loaded. A cache that
+  /// cannot be read counts as empty; one that cannot be written is left alone.
+  void load_path_cached(const std::vector<std::filesystem::path>& folders, const std::filesystem::path& cache);
+  /// The registry cache of the process registry: $BAYESID_REGISTRY_CACHE when set
+  /// ("" or "off": none, every plugin is loaded), else $XDG_CACHE_HOME/bayesid/registry.json,
+  /// else ~/.cache/bayesid/registry.json; nullopt when there is none.
+  [[nodiscard]] static std::optional<std::filesystem::path> default_cache_file();
   /// Load one plugin file. Registration is all-or-nothing: when it fails, nothing
-  /// the plugin added stays. Loading the same file twice is a no-op.
+  /// the plugin added stays. Loading the same file twice is a no-op. A file without
+  /// the `bayesid_plugin` symbol is a PluginError here (load_path skips it).
   void load_file(const std::filesystem::path& file);
-  /// Plugins loaded so far.
-  [[nodiscard]] const std::vector<PluginRecord>& plugins() const noexcept { return plugins_; }
+  /// Every plugin on the path (loading those not loaded yet).
+  [[nodiscard]] const std::vector<PluginRecord>& plugins() const;
+  /// The plugins loaded so far (loading nothing).
+  [[nodiscard]] const std::vector<PluginRecord>& loaded() const noexcept { return plugins_; }
+  /// The `.so` files on the path that are not plugins.
+  [[nodiscard]] const std::vector<SkippedFile>& skipped() const noexcept;
 
   // --- lookup -----------------------------------------------------------------
 
-  [[nodiscard]] const Entry* find(Kind kind, std::string_view name) const noexcept;
+  /// The entry, or nullptr. A component of a plugin that is known from the registry
+  /// cache but not loaded yet is loaded now (so this may throw PluginError).
+  [[nodiscard]] const Entry* find(Kind kind, std::string_view name) const;
+  /// Every registered name of a kind, loaded or not, sorted.
   [[nodiscard]] std::vector<std::string> names(Kind kind) const;
-  /// All entries of a kind (or of every kind), sorted by kind then name.
+  /// All entries of a kind (or of every kind), sorted by kind then name (the plugins
+  /// that provide them are loaded first).
   [[nodiscard]] std::vector<const Entry*> entries(std::optional<Kind> kind = std::nullopt) const;
   /// Registered names closest to `name` (edit distance), best first.
   [[nodiscard]] std::vector<std::string> suggest(std::string_view name, const std::vector<Kind>& kinds) const;
@@ -117,6 +147,11 @@ class Registry {
  private:
   void add_entry(Schema schema, AnyFactory factory);
   [[nodiscard]] const Entry& entry_for(const Config& config, Kind kind) const;
+  // The loader's steps (registry.cpp): open and identify one file; load the plugins
+  // known from the cache that provide `kind` (every kind: nullopt).
+  void load_checked(const std::filesystem::path& file);
+  void load_recorded(const std::string& file);
+  void load_pending(std::optional<Kind> kind) const;
 
   template <class T>
   static std::shared_ptr<T> own(std::unique_ptr<T> object, const std::shared_ptr<void>& library) {
@@ -129,6 +164,8 @@ class Registry {
   std::map<std::pair<Kind, std::string>, Entry, std::less<>> entries_;
   std::vector<PluginRecord> plugins_;
   Loading* loading_ = nullptr;
+  struct Lazy;  // what the registry cache says about files not loaded yet, the skipped files
+  std::unique_ptr<Lazy> lazy_;
 };
 
 template <class T>
