@@ -2,3 +2,10 @@
 add_executable(bench_batch bench_batch.cpp)
 target_link_libraries(bench_batch PRIVATE bayesid bayesid_warnings)
 add_dependencies(bench_batch bayesid_all_plugins)
+
+# The Table 3.1-size study through the real CLI (and mpirun when built with MPI).
+add_executable(bench_study bench_study.cpp)
+target_link_libraries(bench_study PRIVATE bayesid bayesid_warnings)
+add_dependencies(bench_study bayesid_all_plugins bayesid_cli)
+target_compile_definitions(bench_study PRIVATE BAYESID_CLI="$<TARGET_FILE:bayesid_cli>"
+  BAYESID_MPIEXEC="$<$<BOOL:${BAYESID_MPI}>:${MPIEXEC_EXECUTABLE}>")

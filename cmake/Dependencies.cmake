@@ -9,3 +9,11 @@ find_package(doctest REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
 find_package(Threads REQUIRED)
+# MPI for distributed studies (`mpirun -np R bayesid study`): optional; without it a
+# study runs on threads in one process (and --shard/--merge spread it by hand).
+set(MPI_CXX_SKIP_MPICXX ON)  # the C API only (the C++ bindings are deprecated)
+find_package(MPI COMPONENTS CXX QUIET)
+option(BAYESID_MPI "Distribute studies over MPI ranks (needs libopenmpi-dev)" ${MPI_CXX_FOUND})
+if(BAYESID_MPI AND NOT MPI_CXX_FOUND)
+  message(FATAL_ERROR "BAYESID_MPI is ON but no MPI was found (Debian: libopenmpi-dev openmpi-bin)")
+endif()

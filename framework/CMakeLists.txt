@@ -15,6 +15,10 @@ add_library(bayesid SHARED
   src/io.cpp
   src/metrics.cpp
   src/text.cpp
+  src/study.cpp
+  src/study_run.cpp
+  src/study_summary.cpp
+  src/study_mpi.cpp
 )
 add_library(bayesid::bayesid ALIAS bayesid)
 target_include_directories(bayesid PUBLIC
@@ -24,6 +28,13 @@ target_link_libraries(bayesid
   PUBLIC Eigen3::Eigen Boost::headers fmt::fmt nlohmann_json::nlohmann_json
   PRIVATE Boost::filesystem ${CMAKE_DL_LIBS} bayesid_warnings)
 target_compile_definitions(bayesid PRIVATE BAYESID_VERSION="${PROJECT_VERSION}")
+# Distributed studies (study_mpi.cpp): with MPI when it was found (cmake/Dependencies.cmake).
+if(BAYESID_MPI)
+  target_link_libraries(bayesid PRIVATE MPI::MPI_CXX Threads::Threads)
+  target_compile_definitions(bayesid PRIVATE BAYESID_HAVE_MPI=1)
+else()
+  target_link_libraries(bayesid PRIVATE Threads::Threads)
+endif()
 set_target_properties(bayesid PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
 install(TARGETS bayesid EXPORT bayesidTargets LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/bayesid DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

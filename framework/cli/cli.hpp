@@ -33,5 +33,7 @@ Command fit_command();
 Command explain_command();
 Command plugins_command();
 Command simulate_command();
+Command study_command();
+Command plot_command();
 
 }  // namespace bayesid::cli

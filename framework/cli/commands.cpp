@@ -35,7 +35,8 @@ void print_overview() {
       version());
   for (const auto& c : commands()) std::cout << fmt::format("  {:<10} {}\n", c.name, c.summary);
   std::cout << "\n'bayesid help COMMAND' describes a command; 'bayesid plugins' lists the components a spec can use.\n"
-               "exit codes: 0 ok, 2 usage or spec error, 3 data error, 4 plugin error, 5 numerical error.\n";
+               "exit codes: 0 ok, 2 usage or spec error, 3 data error, 4 plugin error, 5 numerical error;\n"
+               "study: 6 completed with failed runs, 7 interrupted or incomplete.\n";
 }
 
 int help_command(const po::variables_map& vm) {
@@ -58,6 +59,8 @@ const std::vector<Command>& commands() {
       explain_command(),
       plugins_command(),
       simulate_command(),
+      study_command(),
+      plot_command(),
       {"help", "help [COMMAND]", "describe the commands, or one of them",
        [] {
          po::options_description d("help options");
@@ -94,7 +97,7 @@ int dispatch(const std::vector<std::string>& args) {
       }
     return c.action(parse(c, rest));
   }
-  throw UsageError(fmt::format("unknown command '{}' (commands: fit, explain, plugins, simulate, help)", first));
+  throw UsageError(fmt::format("unknown command '{}' (commands: fit, explain, plugins, simulate, study, plot, help)", first));
 }
 
 }  // namespace

@@ -52,7 +52,7 @@ int plugins_main(const po::variables_map& vm) {
   if (vm.count("kind")) {
     const std::string k = vm["kind"].as<std::string>();
     kind = kind_from_string(k);
-    if (!kind) throw UsageError(fmt::format("unknown kind '{}' (kinds: kernel, model, optimizer, sampler, stage, dataset)", k));
+    if (!kind) throw UsageError(fmt::format("unknown kind '{}' (kinds: kernel, model, optimizer, sampler, stage, dataset, metric)", k));
   }
   std::vector<const Registry::Entry*> entries = registry.entries(kind);
   if (vm.count("name")) {
@@ -136,7 +136,7 @@ Command plugins_command() {
   return {"plugins", "plugins [NAME] [--kind K] [--json]", "list every registered component with its parameters",
          [] {
            po::options_description d("plugins options");
-           d.add_options()("kind,k", po::value<std::string>(), "only this kind (kernel, model, optimizer, sampler, stage, dataset)")(
+           d.add_options()("kind,k", po::value<std::string>(), "only this kind (kernel, model, optimizer, sampler, stage, dataset, metric)")(
                "json", "print a JSON array of {kind, name, summary, params: [{name, type, default, range, doc}]}")(
                "name", po::value<std::string>(), "only this component (also shows its long description)");
            return d;

@@ -27,6 +27,7 @@ Optimizer::~Optimizer() = default;
 Sampler::~Sampler() = default;
 Stage::~Stage() = default;
 DatasetGenerator::~DatasetGenerator() = default;
+Metric::~Metric() = default;
 
 Stats Model::statistics(const Dataset& data, Eigen::Index output) const {
   return Stats::from_regression(regression(data, output));

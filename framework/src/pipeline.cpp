@@ -102,6 +102,14 @@ nlohmann::json validate(const Model& model, const Eigen::VectorXd& theta, const 
           {"simulation_fit", nrmse_fit(y, sim)}};
 }
 
+std::uint64_t channel_seed(std::uint64_t seed, Eigen::Index channel) {
+  if (channel == 0) return seed;
+  std::uint64_t z = seed + 0x9e3779b97f4a7c15ULL * static_cast<std::uint64_t>(channel);
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+
 void subtract_means(Dataset& d, const Eigen::RowVectorXd& u_mean, const Eigen::RowVectorXd& y_mean) {
   d.u.rowwise() -= u_mean;
   d.y.rowwise() -= y_mean;
@@ -191,7 +199,10 @@ nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) co
   nlohmann::json outputs = nlohmann::json::array();
   for (Eigen::Index k = 0; k < data.outputs(); ++k) {
     const auto channel_start = std::chrono::steady_clock::now();
-    Workspace ws(data, k, options.seed);
+    // Each output channel draws its own random numbers: channel 0 keeps the run's seed
+    // (single-output results are unchanged), channel k > 0 gets a splitmix64 step of
+    // seed + k, so that no two channels share a stream.
+    Workspace ws(data, k, channel_seed(options.seed, k));
     if (k == 0 && options.truth.size() > 0) ws.truth = options.truth;
     for (const auto& e : elements_) {
       const auto stage_start = std::chrono::steady_clock::now();

@@ -16,6 +16,7 @@ std::string_view to_string(Kind kind) noexcept {
     case Kind::sampler: return "sampler";
     case Kind::stage: return "stage";
     case Kind::dataset: return "dataset";
+    case Kind::metric: return "metric";
   }
   return "?";
 }

@@ -219,6 +219,30 @@ class DatasetGenerator {
   [[nodiscard]] virtual GeneratedData generate(std::size_t index) const = 0;
 };
 
+// ---------------------------------------------------------------- metric
+
+/// What a metric scores: one run of a study (or of `bayesid fit`) — the pipeline's
+/// result JSON and what the caller knows about the record.
+struct MetricInput {
+  const nlohmann::json& result;  ///< Pipeline::run's result
+  const Dataset& data;           ///< the whole record (estimation and held-out rows)
+  /// The true impulse response (length × nu); empty when the record has none.
+  const Eigen::MatrixXd& truth;
+  /// Rows [validate_from, N) of `data` were held out and scored (0: none); a separate
+  /// validation record, when there was one, shows in result["validation"].
+  Eigen::Index validate_from = 0;
+};
+
+/// A score of one run ("fit", "time", ...), looked up by name like every component.
+class Metric {
+ public:
+  virtual ~Metric();
+  /// Whether this run has what the metric needs (a truth, a validation part, ...).
+  [[nodiscard]] virtual bool supports(const MetricInput& input) const = 0;
+  /// The score, finite; throws DataError or NumericalError when it cannot be computed.
+  [[nodiscard]] virtual double score(const MetricInput& input) const = 0;
+};
+
 // ---------------------------------------------------------------- kind traits
 
 template <class T>
@@ -229,6 +253,7 @@ template <> struct kind_of<Optimizer> { static constexpr Kind value = Kind::opti
 template <> struct kind_of<Sampler> { static constexpr Kind value = Kind::sampler; };
 template <> struct kind_of<Stage> { static constexpr Kind value = Kind::stage; };
 template <> struct kind_of<DatasetGenerator> { static constexpr Kind value = Kind::dataset; };
+template <> struct kind_of<Metric> { static constexpr Kind value = Kind::metric; };
 
 /// Wall-clock seconds since `start`.
 [[nodiscard]] inline double seconds_since(std::chrono::steady_clock::time_point start) {

@@ -28,7 +28,7 @@ struct Call;
 
 /// The plugin API this build of bayesid speaks. A plugin built for another
 /// version is refused. Bump on any change to the SDK headers' ABI.
-inline constexpr std::uint32_t plugin_api_version = 1;
+inline constexpr std::uint32_t plugin_api_version = 2;
 
 /// A component factory: builds the component from its bound configuration.
 template <class T>
@@ -45,7 +45,7 @@ struct PluginRecord {
 class Registry {
  public:
   using AnyFactory = std::variant<Factory<Kernel>, Factory<Model>, Factory<Optimizer>, Factory<Sampler>,
-                                  Factory<Stage>, Factory<DatasetGenerator>>;
+                                  Factory<Stage>, Factory<DatasetGenerator>, Factory<Metric>>;
 
   struct Entry {
     /// Keeps the plugin's code mapped while the entry lives (declared first: destroyed last).

@@ -14,10 +14,10 @@
 namespace bayesid {
 
 /// The component kinds the registry knows.
-enum class Kind { kernel, model, optimizer, sampler, stage, dataset };
+enum class Kind { kernel, model, optimizer, sampler, stage, dataset, metric };
 
-inline constexpr Kind all_kinds[] = {Kind::kernel, Kind::model,  Kind::optimizer,
-                                     Kind::sampler, Kind::stage, Kind::dataset};
+inline constexpr Kind all_kinds[] = {Kind::kernel, Kind::model,  Kind::optimizer, Kind::sampler,
+                                     Kind::stage,  Kind::dataset, Kind::metric};
 
 [[nodiscard]] std::string_view to_string(Kind kind) noexcept;
 [[nodiscard]] std::optional<Kind> kind_from_string(std::string_view text) noexcept;

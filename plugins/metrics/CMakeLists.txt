@@ -1,0 +1,1 @@
+bayesid_add_plugin(metrics SOURCES metrics.cpp)
