@@ -153,6 +153,7 @@ int study_main(const po::variables_map& vm) {
   StudyOptions options;
   options.out = vm["out"].as<std::string>();
   options.jobs = vm["jobs"].as<int>();
+  options.workers = vm["workers"].as<std::string>();
   if (options.jobs < 0) throw UsageError("--jobs must be at least 1 (0: the number of cores)");
   options.plot = plot;
   options.resume = vm.count("resume") > 0;
@@ -197,7 +198,9 @@ Command study_command() {
                 "a metric, repeatable (default: every metric a run supports; 'bayesid plugins --kind metric')")(
                 "study", po::value<std::string>(), "the study as a JSON file (as OUT/study.json)")(
                 "out,o", po::value<std::string>(), "the study folder (created; rerunning it resumes)")(
-                "jobs,j", po::value<int>()->default_value(0), "worker threads (0: the cores; per MPI rank)")(
+                "jobs,j", po::value<int>()->default_value(0), "workers (0: the cores; per MPI rank)")(
+                "workers", po::value<std::string>()->default_value("processes"),
+                "processes (each worker its own plugin state: safe for any plugin) or threads; MPI ranks use threads")(
                 "seed", po::value<std::uint64_t>()->default_value(0), "study seed; each run's seed derives from it")(
                 "split", po::value<double>(), "estimate on the first fraction F of each record, validate on the rest")(
                 "detrend", "subtract the estimation rows' means first")(

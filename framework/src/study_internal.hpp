@@ -59,6 +59,9 @@ class Folder {
 /// The runs of this shard, grouped by record.
 [[nodiscard]] std::vector<Unit> units_of(const StudyPlan& plan, const std::set<std::size_t>& skip);
 
+/// Run the pending estimators of one unit (the record loaded once), handing each run to `done`.
+void run_unit(const StudyKit& kit, const Unit& unit, const std::function<void(const nlohmann::json&)>& done);
+
 /// Worker threads, each with its own StudyKit, taking units from `next` (which returns
 /// false when there is nothing more) and handing each finished run to `done`.
 void run_workers(const StudyPlan& plan, int jobs, const std::function<bool(Unit&)>& next,

@@ -7,7 +7,13 @@
 // and read_runs drops it (and cuts it off the file before appending more).
 #include <fcntl.h>
 #include <fmt/format.h>
+#include <poll.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
 #include <unistd.h>
+
+#include <csignal>
+#include <cstdio>
 
 #include <algorithm>
 #include <atomic>
@@ -83,6 +89,31 @@ int default_jobs(bool mpi) noexcept {
   return cores;
 }
 
+void run_unit(const StudyKit& kit, const Unit& unit, const std::function<void(const json&)>& done) {
+  const auto start = std::chrono::steady_clock::now();
+  StudyRecord record;
+  bool load_failed = false;
+  try {
+    record = kit.load(unit.source, unit.record);
+  } catch (const Error&) {
+    load_failed = true;  // each run records the error itself (below)
+  }
+  // The record is generated or read once for all its runs; each run is charged its share.
+  const double load_seconds = seconds_since(start) / static_cast<double>(unit.estimators.size());
+  for (auto e : unit.estimators) {
+    const StudyPlan::RunKey key{unit.source, unit.record, e};
+    json line;
+    if (load_failed) {
+      line = kit.run(key);  // loads again and records the load error in the run
+    } else {
+      line = kit.run(key, record);
+      line["timing"]["load"] = load_seconds;
+      line["timing"]["run"] = line["timing"]["run"].get<double>() + load_seconds;
+    }
+    done(line);
+  }
+}
+
 void run_workers(const StudyPlan& plan, int jobs, const std::function<bool(Unit&)>& next,
                  const std::function<void(const json&)>& done) {
   // Kits are built here, one per worker, before any thread starts (binding reads the registry).
@@ -93,29 +124,7 @@ void run_workers(const StudyPlan& plan, int jobs, const std::function<bool(Unit&
   const auto work = [&](const StudyKit& kit) {
     try {
       Unit unit;
-      while (next(unit)) {
-        const auto start = std::chrono::steady_clock::now();
-        StudyRecord record;
-        std::optional<json> load_error;
-        try {
-          record = kit.load(unit.source, unit.record);
-        } catch (const Error&) {
-          load_error.emplace();  // each run records the error itself (below)
-        }
-        const double load_seconds = seconds_since(start) / static_cast<double>(unit.estimators.size());
-        for (auto e : unit.estimators) {
-          const StudyPlan::RunKey key{unit.source, unit.record, e};
-          json line;
-          if (load_error) {
-            line = kit.run(key);  // loads again and records the load error in the run
-          } else {
-            line = kit.run(key, record);
-            line["timing"]["load"] = load_seconds;
-            line["timing"]["run"] = line["timing"]["run"].get<double>() + load_seconds;
-          }
-          done(line);
-        }
-      }
+      while (next(unit)) run_unit(kit, unit, done);
     } catch (...) {
       const std::lock_guard<std::mutex> lock(failure_mutex);
       if (!failure) failure = std::current_exception();
@@ -314,29 +323,238 @@ std::vector<json> read_runs(const fs::path& runs_file, bool repair) {
 
 // ------------------------------------------------------------------ run
 
+namespace study_detail {
+namespace {
+
+// ------------------------------------------------------------------ worker processes
+//
+// --workers processes: each worker is a forked process with its own copy of every
+// plugin's global state, so a component that is not thread-safe (Ipopt with Debian's
+// sequential MUMPS, which its maintainers say is not: coin-or/Ipopt#733) cannot
+// serialise or corrupt the study. The parent forks before it starts any thread; it
+// sends a worker the index of a unit (8 bytes) on a pipe, the worker answers with one
+// runs.jsonl line per run and a line "." when the unit is done. A worker that dies
+// (a crash in a plugin) has its unit's runs recorded as failed and is replaced.
+
+struct Child {
+  pid_t pid = -1;
+  int to = -1;    // unit indexes, parent → child
+  int from = -1;  // lines, child → parent
+  std::string pending;
+  std::optional<std::size_t> unit;  // in flight
+};
+
+bool write_all(int fd, const char* p, std::size_t n) {
+  while (n > 0) {
+    const ssize_t w = ::write(fd, p, n);
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0) return false;
+    p += w;
+    n -= static_cast<std::size_t>(w);
+  }
+  return true;
+}
+
+[[noreturn]] void child_main(const StudyPlan& plan, const std::vector<Unit>& units, int in, int out) {
+  ::prctl(PR_SET_PDEATHSIG, SIGKILL);  // never outlive a killed parent
+  std::signal(SIGINT, SIG_IGN);        // the parent decides when to stop; the unit in flight finishes
+  std::signal(SIGTERM, SIG_IGN);
+  std::signal(SIGPIPE, SIG_DFL);
+  int code = 0;
+  try {
+    const StudyKit kit(plan);
+    std::uint64_t index = 0;
+    for (;;) {
+      std::size_t got = 0;
+      while (got < sizeof index) {
+        const ssize_t r = ::read(in, reinterpret_cast<char*>(&index) + got, sizeof index - got);
+        if (r < 0 && errno == EINTR) continue;
+        if (r <= 0) ::_exit(0);  // the parent closed the pipe: no more work
+        got += static_cast<std::size_t>(r);
+      }
+      const Unit& unit = units.at(index);
+      std::string text;
+      run_unit(kit, unit, [&](const json& run) { text += run.dump() + "\n"; });
+      text += ".\n";
+      if (!write_all(out, text.data(), text.size())) ::_exit(3);
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "study worker: %s\n", e.what());
+    code = 1;
+  }
+  ::_exit(code);
+}
+
+Child spawn(const StudyPlan& plan, const std::vector<Unit>& units, const std::vector<Child>& others) {
+  int to[2], from[2];
+  if (::pipe2(to, O_CLOEXEC) != 0 || ::pipe2(from, O_CLOEXEC) != 0)
+    throw DataError(fmt::format("cannot create a pipe for a worker: {}", std::strerror(errno)));
+  std::fflush(nullptr);
+  const pid_t pid = ::fork();
+  if (pid < 0) throw DataError(fmt::format("cannot start a worker process: {}", std::strerror(errno)));
+  if (pid == 0) {
+    ::close(to[1]);
+    ::close(from[0]);
+    for (const auto& c : others) {
+      ::close(c.to);
+      ::close(c.from);
+    }
+    child_main(plan, units, to[0], from[1]);
+  }
+  ::close(to[0]);
+  ::close(from[1]);
+  Child c;
+  c.pid = pid;
+  c.to = to[1];
+  c.from = from[0];
+  return c;
+}
+
+// The runs of a unit whose worker died, as failed runs.
+void record_lost(const StudyPlan& plan, const Unit& unit, const std::set<std::string>& written, int status,
+                 Folder& folder) {
+  const std::string why = WIFSIGNALED(status) ? fmt::format("the worker process died (signal {})", WTERMSIG(status))
+                                              : fmt::format("the worker process exited ({})", WEXITSTATUS(status));
+  for (auto e : unit.estimators) {
+    const StudyPlan::RunKey key{unit.source, unit.record, e};
+    const std::string id = plan.id(key);
+    if (written.count(id)) continue;
+    const Study& s = plan.study();
+    folder.append({{"id", id},
+                   {"data", s.data[key.source].label},
+                   {"record", key.record},
+                   {"estimator", s.estimators[e].name},
+                   {"seed", study_run_seed(s.seed, s.data[key.source].label, key.record, s.estimators[e].name)},
+                   {"status", "internal"},
+                   {"error", why},
+                   {"metrics", json::object()},
+                   {"timing", json::object()}});
+  }
+}
+
+bool run_processes(const StudyPlan& plan, int jobs, const std::vector<Unit>& units, Folder& folder,
+                   const std::atomic<bool>* stop) {
+  std::vector<Child> children;
+  std::size_t next = 0;
+  bool stopped = false;
+  const auto stopping = [&] {
+    if (stop && stop->load()) stopped = true;
+    return stopped;
+  };
+  const auto give = [&](Child& c) {
+    if (stopping() || next >= units.size()) {
+      if (c.to >= 0) ::close(c.to);  // EOF: the worker exits
+      c.to = -1;
+      return;
+    }
+    const std::uint64_t index = next++;
+    c.unit = index;
+    if (!write_all(c.to, reinterpret_cast<const char*>(&index), sizeof index)) {
+      ::close(c.to);
+      c.to = -1;
+    }
+  };
+  std::signal(SIGPIPE, SIG_IGN);  // a dead worker's pipe: handled by its EOF
+  for (int j = 0; j < jobs; ++j) children.push_back(spawn(plan, units, children));
+  for (auto& c : children) give(c);
+  std::vector<std::set<std::string>> written(children.size());  // ids of the unit in flight already written
+  std::vector<pollfd> fds;
+  char buf[65536];
+  for (;;) {
+    fds.clear();
+    for (const auto& c : children) fds.push_back({c.from, POLLIN, 0});
+    bool any = false;
+    for (const auto& c : children) any = any || c.from >= 0;
+    if (!any) break;
+    const int ready = ::poll(fds.data(), fds.size(), 200);
+    if (ready < 0 && errno != EINTR) throw DataError(fmt::format("poll: {}", std::strerror(errno)));
+    for (std::size_t k = 0; k < children.size(); ++k) {
+      Child& c = children[k];
+      if (c.from < 0) continue;
+      if (!(fds[k].revents & (POLLIN | POLLHUP | POLLERR))) {
+        if (stopping() && !c.unit && c.to >= 0) give(c);  // idle worker, stop: let it go
+        continue;
+      }
+      const ssize_t n = ::read(c.from, buf, sizeof buf);
+      if (n < 0 && errno == EINTR) continue;
+      if (n > 0) {
+        c.pending.append(buf, static_cast<std::size_t>(n));
+        std::size_t nl = 0;
+        while ((nl = c.pending.find('\n')) != std::string::npos) {
+          const std::string line = c.pending.substr(0, nl);
+          c.pending.erase(0, nl + 1);
+          if (line == ".") {
+            c.unit.reset();
+            written[k].clear();
+            give(c);
+          } else {
+            folder.append_line(line);
+            written[k].insert(json::parse(line)["id"].get<std::string>());
+          }
+        }
+        continue;
+      }
+      // EOF: the worker is gone.
+      ::close(c.from);
+      c.from = -1;
+      int status = 0;
+      ::waitpid(c.pid, &status, 0);
+      if (c.unit) {
+        record_lost(plan, units[*c.unit], written[k], status, folder);
+        c.unit.reset();
+        written[k].clear();
+        if (c.to >= 0) ::close(c.to);
+        c.to = -1;
+        if (!stopping() && next < units.size()) {  // replace it
+          Child fresh = spawn(plan, units, children);
+          c = fresh;
+          give(c);
+        }
+      } else if (c.to >= 0) {
+        ::close(c.to);
+        c.to = -1;
+      }
+    }
+  }
+  for (auto& c : children) {
+    if (c.to >= 0) ::close(c.to);
+  }
+  std::signal(SIGPIPE, SIG_DFL);
+  return stopped;
+}
+
+}  // namespace
+}  // namespace study_detail
+
 StudyOutcome run_study(const StudyPlan& plan, const StudyOptions& options) {
   if (options.mpi) return study_detail::run_study_mpi(plan, options);
+  if (options.workers != "threads" && options.workers != "processes")
+    throw UsageError(fmt::format("--workers must be threads or processes, got '{}'", options.workers));
   study_detail::Folder folder(plan, options);
   const std::vector<study_detail::Unit> units = folder.pending();
   const int jobs = std::max(1, std::min(options.jobs > 0 ? options.jobs : study_detail::default_jobs(false),
                                         static_cast<int>(std::max<std::size_t>(1, units.size()))));
-  std::atomic<std::size_t> next{0};
   bool stopped = false;
-  std::mutex stop_mutex;
-  study_detail::run_workers(
-      plan, jobs,
-      [&](study_detail::Unit& unit) {
-        if (options.stop && options.stop->load()) {
-          const std::lock_guard<std::mutex> lock(stop_mutex);
-          stopped = true;
-          return false;
-        }
-        const std::size_t i = next.fetch_add(1);
-        if (i >= units.size()) return false;
-        unit = units[i];
-        return true;
-      },
-      [&](const json& run) { folder.append(run); });
+  if (options.workers == "processes" && jobs > 1) {
+    stopped = study_detail::run_processes(plan, jobs, units, folder, options.stop);
+  } else {
+    std::atomic<std::size_t> next{0};
+    std::mutex stop_mutex;
+    study_detail::run_workers(
+        plan, jobs,
+        [&](study_detail::Unit& unit) {
+          if (options.stop && options.stop->load()) {
+            const std::lock_guard<std::mutex> lock(stop_mutex);
+            stopped = true;
+            return false;
+          }
+          const std::size_t i = next.fetch_add(1);
+          if (i >= units.size()) return false;
+          unit = units[i];
+          return true;
+        },
+        [&](const json& run) { folder.append(run); });
+  }
   StudyOutcome outcome = folder.outcome();
   outcome.interrupted = stopped && outcome.done < outcome.total;
   write_summary(plan, options.out, options.plot);

@@ -27,8 +27,15 @@
 // at the same point: a trial point whose gradient fails is then rejected in the line
 // search rather than after it was accepted.
 //
-// Solves are serialised by a process-wide mutex (Debian's sequential MUMPS is not
-// thread-safe); the objective is evaluated under that lock.
+// Threads: Ipopt 3.11 and Debian's sequential MUMPS (libseq's MPI stub, Fortran SAVE
+// state) are not documented thread-safe, so Ipopt's own work runs under one
+// process-wide mutex — but the objective, where the time goes (a Cholesky of the
+// n×n evidence matrix per evaluation against Ipopt's O(d²) work on a few
+// hyperparameters), is evaluated with that lock released: eval_f/eval_grad_f unlock
+// it on entry and take it back before returning to Ipopt. Ipopt is single-threaded,
+// so the thread in a callback is the one holding the lock. Several studies' workers
+// therefore tune in parallel and only queue for Ipopt's bookkeeping (measured in
+// docs/studies.md: a 2-worker EB study with ml(optimizer=ipopt)).
 #include <IpIpoptApplication.hpp>
 #include <IpSolveStatistics.hpp>
 #include <IpTNLP.hpp>
@@ -49,12 +56,28 @@ using Ipopt::Number;
 
 constexpr double ipopt_infinity = 2e19;  // beyond Ipopt's nlp_{lower,upper}_bound_inf (∓1e19)
 
-// Debian's Ipopt uses the sequential MUMPS, which keeps global state and is not
-// thread-safe: one Ipopt solve at a time per process.
-std::recursive_mutex& ipopt_mutex() {
-  static std::recursive_mutex m;
+// Debian's Ipopt uses the sequential MUMPS, which keeps global state: Ipopt's own
+// work runs one solve at a time per process (the objective does not: see above).
+std::mutex& ipopt_mutex() {
+  static std::mutex m;
   return m;
 }
+
+/// Releases the Ipopt lock for the lifetime of this object (an objective evaluation).
+class Unlocked {
+ public:
+  explicit Unlocked(std::unique_lock<std::mutex>* lock) : lock_(lock && lock->owns_lock() ? lock : nullptr) {
+    if (lock_) lock_->unlock();
+  }
+  ~Unlocked() {
+    if (lock_) lock_->lock();
+  }
+  Unlocked(const Unlocked&) = delete;
+  Unlocked& operator=(const Unlocked&) = delete;
+
+ private:
+  std::unique_lock<std::mutex>* lock_;
+};
 
 struct Settings {
   int max_iterations = 500;
@@ -144,13 +167,18 @@ class BoxNlp final : public Ipopt::TNLP {
     return true;
   }
 
+  /// The lock Ipopt runs under, released while the objective is evaluated.
+  void set_lock(std::unique_lock<std::mutex>* lock) noexcept { lock_ = lock; }
+
   bool eval_f(Ipopt::Index n, const Number* x, bool /*new_x*/, Number& obj_value) override {
+    const Unlocked unlocked(lock_);
     if (!evaluate(n, x)) return false;
     obj_value = cache_f_;
     return true;
   }
 
   bool eval_grad_f(Ipopt::Index n, const Number* x, bool /*new_x*/, Number* grad_f) override {
+    const Unlocked unlocked(lock_);
     if (!evaluate(n, x)) return false;
     std::copy_n(cache_g_.data(), n, grad_f);
     return true;
@@ -225,6 +253,7 @@ class BoxNlp final : public Ipopt::TNLP {
  private:
   const bayesid::Objective& objective_;
   VectorXd start_;
+  std::unique_lock<std::mutex>* lock_ = nullptr;
   VectorXd cache_x_, cache_g_;
   double cache_f_ = 0.0;
   bool cache_valid_ = false;
@@ -260,7 +289,8 @@ class IpoptOptimizer final : public bayesid::Optimizer {
       throw bayesid::NumericalError("the objective failed at the start point: " + nlp->last_failure(), "ipopt");
     }
 
-    const std::lock_guard<std::recursive_mutex> lock(ipopt_mutex());
+    std::unique_lock<std::mutex> lock(ipopt_mutex());
+    nlp->set_lock(&lock);
     Ipopt::SmartPtr<Ipopt::IpoptApplication> app = IpoptApplicationFactory();
     Ipopt::SmartPtr<Ipopt::OptionsList> options = app->Options();
     bool ok = options->SetIntegerValue("print_level", 0) && options->SetStringValue("sb", "yes") &&

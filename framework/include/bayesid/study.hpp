@@ -160,6 +160,10 @@ struct StudyOptions {
   std::filesystem::path out;
   /// Worker threads (per MPI rank); 0: the number of cores (divided among the ranks of one node).
   int jobs = 0;
+  /// "processes" (default): with jobs > 1 each worker is a forked process with its own
+  /// plugin state, so components that are not thread-safe (Ipopt's MUMPS) run in
+  /// parallel too; "threads": worker threads in this process.
+  std::string workers = "processes";
   /// Boxplots: "png", "svg" or "none".
   std::string plot = "png";
   /// Require OUT to hold this study already (--resume).
