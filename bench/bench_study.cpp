@@ -7,7 +7,10 @@
 // 2. the CLI with --jobs 1, --jobs 2 and (with MPI) mpirun -np 2 --jobs 1: wall time,
 //    runs/s, speed-up over --jobs 1, and the harness overhead against the bare fits:
 //    (wall·workers − Σ bare) / Σ bare, which includes process start-up, plugin loading,
-//    generating the records, scoring, and one fdatasync'd line per run.
+//    generating the records, scoring, and one fdatasync'd line per run; and the same
+//    without generating the records (which any study must do: the bare loop did it
+//    outside its clock). harness_per_run_ms: a run's own seconds beyond its fit and
+//    its share of the record's generation (scoring, the runs.jsonl line).
 // Medians over --repeats (default 1: the study is long). Prints JSON.
 //   bench_study [--systems S] [--repeats R] [--quick]   (--quick: 20 systems)
 #include <fcntl.h>
@@ -63,7 +66,7 @@ int spawn_wait(const std::vector<std::string>& args) {
 }
 
 struct StudyTiming {
-  double wall = 0, fit_sum = 0, overhead_run_median = 0;
+  double wall = 0, fit_sum = 0, load_sum = 0, overhead_run_median = 0, load_run_median = 0;
   std::size_t runs = 0, failed = 0;
 };
 
@@ -82,7 +85,7 @@ StudyTiming run_cli_study(const std::vector<std::string>& prefix, const std::vec
     throw std::runtime_error(fmt::format("the study exited with {}", code));
   std::ifstream in(out / "runs.jsonl");
   std::string line;
-  std::vector<double> overhead;
+  std::vector<double> overhead, loads;
   while (std::getline(in, line)) {
     const json r = json::parse(line);
     ++t.runs;
@@ -90,11 +93,14 @@ StudyTiming run_cli_study(const std::vector<std::string>& prefix, const std::vec
       ++t.failed;
       continue;
     }
-    const double fit = r["timing"]["fit"].get<double>();
+    const double fit = r["timing"]["fit"].get<double>(), load = r["timing"]["load"].get<double>();
     t.fit_sum += fit;
-    overhead.push_back(r["timing"]["run"].get<double>() - fit);
+    t.load_sum += load;
+    overhead.push_back(r["timing"]["run"].get<double>() - fit - load);
+    loads.push_back(load);
   }
   if (!overhead.empty()) t.overhead_run_median = median(overhead);
+  if (!loads.empty()) t.load_run_median = median(loads);
   return t;
 }
 
@@ -167,7 +173,7 @@ int main(int argc, char** argv) {
   out["bare_fit"] = {{"seconds", bare_s}, {"per_run_ms", 1e3 * bare_s / static_cast<double>(total)}};
   double jobs1_wall = 0;
   for (const auto& c : configs) {
-    std::vector<double> wall, fit_sum, over_run;
+    std::vector<double> wall, fit_sum, load_sum, over_run, load_run;
     std::size_t failed = 0;
     for (int rep = 0; rep < repeats; ++rep) {
       const StudyTiming t = run_cli_study(c.prefix, data, "EB=" + estimator_spec, c.jobs, work / c.name);
@@ -175,6 +181,8 @@ int main(int argc, char** argv) {
       wall.push_back(t.wall);
       fit_sum.push_back(t.fit_sum);
       over_run.push_back(t.overhead_run_median);
+      load_sum.push_back(t.load_sum);
+      load_run.push_back(t.load_run_median);
       failed = t.failed;
     }
     const double w = median(wall);
@@ -186,6 +194,8 @@ int main(int argc, char** argv) {
         {"fit_sum_s", median(fit_sum)},
         {"overhead_vs_bare_pct", 100.0 * (w * c.workers - bare_s) / bare_s},
         {"overhead_vs_own_fits_pct", 100.0 * (w * c.workers - median(fit_sum)) / median(fit_sum)},
+        {"overhead_vs_bare_excl_generation_pct", 100.0 * (w * c.workers - bare_s - median(load_sum)) / bare_s},
+        {"generation_per_run_ms_median", 1e3 * median(load_run)},
         {"harness_per_run_ms_median", 1e3 * median(over_run)},
         {"failed", failed}};
   }

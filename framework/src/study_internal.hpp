@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <set>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "bayesid/study.hpp"
@@ -44,12 +45,20 @@ class Folder {
   void append(const nlohmann::json& run);
   void append_line(const std::string& line);
   [[nodiscard]] StudyOutcome outcome() const;
+  /// Wait until every appended line is on disk (fdatasync); stops the syncer.
+  void sync();
 
  private:
+  void syncer();  // fdatasync's every appended line, off the workers' path (group commit)
   const StudyPlan& plan_;
   StudyOptions options_;
   std::set<std::size_t> done_;  // run indexes in runs.jsonl
   std::mutex mutex_;
+  std::condition_variable wake_;
+  std::thread syncer_;
+  std::size_t written_ = 0, synced_ = 0;
+  bool closing_ = false;
+  std::string sync_error_;
   int fd_ = -1;
   StudyProgress progress_;
   std::size_t next_report_ = 0;

@@ -145,6 +145,7 @@ StudyOutcome serve(const StudyPlan& plan, const StudyOptions& options, int size,
   }
   local.join();
   if (local_failure) std::rethrow_exception(local_failure);
+  folder->sync();
   StudyOutcome outcome = folder->outcome();
   outcome.interrupted = stopped && outcome.done < outcome.total;
   return outcome;

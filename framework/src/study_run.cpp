@@ -2,9 +2,12 @@
 // and the single-process scheduler. See study_mpi.cpp for ranks.
 //
 // Durability: each finished run is one line, written by a single write(2) on an
-// O_APPEND descriptor and followed by fdatasync, so a SIGKILL at any moment leaves
-// every earlier line whole; at worst the last line is torn (no newline, or not JSON),
-// and read_runs drops it (and cuts it off the file before appending more).
+// O_APPEND descriptor as soon as the run ends, so a SIGKILL at any moment leaves every
+// earlier line whole; at worst the last line is torn (no newline, or not JSON), and
+// read_runs drops it (and cuts it off the file before appending more). A syncer
+// thread fdatasync's the file after every append (coalescing appends that arrive
+// during one fdatasync: group commit), so a machine crash loses at most the runs of
+// the last fdatasync; the study syncs once more before its summary.
 #include <fcntl.h>
 #include <fmt/format.h>
 #include <poll.h>
@@ -223,7 +226,40 @@ Folder::Folder(const StudyPlan& plan, const StudyOptions& options)
 }
 
 Folder::~Folder() {
+  try {
+    sync();
+  } catch (const std::exception&) {
+    // a destructor cannot report; sync() is called explicitly on every normal path
+  }
   if (fd_ >= 0) ::close(fd_);
+}
+
+void Folder::syncer() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  for (;;) {
+    wake_.wait(lock, [&] { return written_ > synced_ || closing_; });
+    if (written_ == synced_ && closing_) return;
+    const std::size_t target = written_;
+    lock.unlock();
+    const bool ok = ::fdatasync(fd_) == 0 || errno == EINVAL;
+    const int error = errno;
+    lock.lock();
+    if (!ok && sync_error_.empty()) sync_error_ = std::strerror(error);
+    synced_ = target;
+    wake_.notify_all();
+  }
+}
+
+void Folder::sync() {
+  {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    closing_ = true;
+  }
+  wake_.notify_all();
+  if (syncer_.joinable()) syncer_.join();
+  const std::lock_guard<std::mutex> lock(mutex_);
+  if (!sync_error_.empty())
+    throw DataError(fmt::format("cannot sync: {}", sync_error_), (options_.out / "runs.jsonl").string());
 }
 
 std::vector<Unit> Folder::pending() const { return units_of(plan_, done_); }
@@ -244,8 +280,12 @@ void Folder::append_line(const std::string& text) {
     p += n;
     left -= static_cast<std::size_t>(n);
   }
-  if (::fdatasync(fd_) != 0 && errno != EINVAL)
-    throw DataError(fmt::format("cannot sync: {}", std::strerror(errno)), (options_.out / "runs.jsonl").string());
+  // The line is in the file now (a SIGKILL cannot lose it: the page cache outlives the
+  // process); the syncer makes it durable against a machine crash, without holding up
+  // the workers for the fdatasync (5 ms on the build machine).
+  ++written_;
+  if (!syncer_.joinable() && !closing_) syncer_ = std::thread([this] { syncer(); });
+  wake_.notify_all();
   done_.insert(plan_.index(plan_.parse_id(run["id"].get<std::string>())));
   ++progress_.done;
   if (run["status"] != "ok") ++progress_.failed;
@@ -555,6 +595,7 @@ StudyOutcome run_study(const StudyPlan& plan, const StudyOptions& options) {
         },
         [&](const json& run) { folder.append(run); });
   }
+  folder.sync();
   StudyOutcome outcome = folder.outcome();
   outcome.interrupted = stopped && outcome.done < outcome.total;
   write_summary(plan, options.out, options.plot);

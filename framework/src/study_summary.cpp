@@ -275,7 +275,7 @@ std::string boxplot_script(const std::string& metric, const StudyPlan& plan, con
     std::string note;
     if (below) note += fmt::format("{} run{} below", below, below == 1 ? "" : "s");
     if (above) note += fmt::format("{}{} run{} above", note.empty() ? "" : ", ", above, above == 1 ? "" : "s");
-    s += fmt::format("set label 1 {} at graph 0.01, graph 0.97 left front\n",
+    s += fmt::format("set bmargin 4\nset label 1 {} at screen 0.01, screen 0.03 left front\n",
                      gp_quote(note + " the axis range (min " + fmt::format("{:.4g}", lo) + ", max " +
                               fmt::format("{:.4g}", hi) + ")"));
   }

@@ -170,8 +170,7 @@ TEST_CASE("study: SIGKILL at a random moment, then resuming, gives the runs of a
                        << " lines survived");
     // On a loaded machine the study may finish before the signal lands; the comparison
     // below holds either way.
-    if (!WIFSIGNALED(status)) MESSAGE("the study finished before SIGKILL arrived");
-    else CHECK(kept < 48);
+    if (!WIFSIGNALED(status) || kept == 48) MESSAGE("every run had finished before SIGKILL arrived");
     // A run torn by a kill (here made certain: half a line, no newline) is dropped on resume.
     std::ofstream(out / "runs.jsonl", std::ios::app) << R"({"id": "N=120/1/LS", "status": "o)";
     auto resumed = study(out);
