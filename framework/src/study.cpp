@@ -455,13 +455,14 @@ json StudyKit::run(const StudyPlan::RunKey& key, const StudyRecord& record, json
     for (const auto& [name, metric] : impl_->metrics) {
       if (!metric->supports(input)) {
         if (impl_->every_supported) continue;
-        throw DataError(fmt::format("metric '{}' does not apply to this run (e.g. no truth or validation part)", name));
+        throw DataError(fmt::format("metric '{}' does not apply to this run (no truth, or no validation part: "
+                                    "--split)", name), record.source);
       }
       double v = 0;
       try {
         v = metric->score(input);
       } catch (const Error& e) {
-        throw DataError(fmt::format("metric '{}': {}", name, one_line(e.what())));
+        throw DataError(fmt::format("metric '{}': {}", name, one_line(e.what())), record.source);
       }
       if (!std::isfinite(v)) throw NumericalError(fmt::format("metric '{}' is not finite", name));
       metrics[name] = v;
