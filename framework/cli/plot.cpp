@@ -96,7 +96,17 @@ int plot_main(const po::variables_map& vm) {
   }
   std::string s = ext == ".svg" ? "set terminal svg size 900,500 noenhanced font 'sans,11' background rgb 'white'\n"
                                 : "set terminal pngcairo size 900,500 noenhanced font 'sans,10'\n";
-  const std::string title = result.value("spec", std::string("estimate"));
+  // Title: the pipeline's element names (the canonical spec is too long for a line),
+  // and the impulse-response fit when the result has one.
+  std::string title;
+  int depth = 0;
+  for (char ch : result.value("spec", std::string("estimate"))) {
+    if (ch == '(') ++depth;
+    else if (ch == ')') --depth;
+    else if (depth == 0) title += ch;
+  }
+  if (channel->contains("fit") && (*channel)["fit"].is_number())
+    title += fmt::format("  —  fit {:.1f} % (eq. 3.27)", (*channel)["fit"].get<double>());
   std::string quoted = "'";
   for (char c : title) quoted += c == '\'' ? std::string("''") : std::string(1, c);
   s += fmt::format("set title {}'\nset xlabel 'lag k'\nset ylabel 'g(k)'\nset grid\nset key top right\n", quoted);

@@ -57,8 +57,7 @@ Study study_from_options(const po::variables_map& vm) {
     study = study_from_json(j, file);
   } else if (data.empty() && estimators.empty() && vm.count("out") && fs::exists(fs::path(vm["out"].as<std::string>()) / "study.json")) {
     // `--resume --out DIR` (or `--only ID --out DIR`): the folder's own study.
-    study = read_study_folder(vm["out"].as<std::string>());
-    study.shard.clear();
+    study = read_study_folder(vm["out"].as<std::string>());  // a shard folder keeps its shard
   } else {
     for (const auto& d : data) {
       StudySource s;
@@ -131,7 +130,20 @@ bool quiet_rank() {
   return rank && std::string(rank) != "0";
 }
 
+int study_run(const po::variables_map& vm);
+
+// MPI ranks other than 0 find the same errors as rank 0 (the same preflight): only
+// rank 0 reports them.
 int study_main(const po::variables_map& vm) {
+  if (!quiet_rank()) return study_run(vm);
+  try {
+    return study_run(vm);
+  } catch (const Error& e) {
+    return static_cast<int>(e.exit_code());
+  }
+}
+
+int study_run(const po::variables_map& vm) {
   Registry& registry = Registry::instance();
   const std::string plot = vm["plot"].as<std::string>();
   if (plot != "png" && plot != "svg" && plot != "none")
