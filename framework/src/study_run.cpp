@@ -23,6 +23,7 @@
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
+#include <deque>
 #include <fstream>
 #include <iostream>
 #include <optional>
@@ -372,16 +373,17 @@ namespace {
 // plugin's global state, so a component that is not thread-safe (Ipopt with Debian's
 // sequential MUMPS, which its maintainers say is not: coin-or/Ipopt#733) cannot
 // serialise or corrupt the study. The parent forks before it starts any thread; it
-// sends a worker the index of a unit (8 bytes) on a pipe, the worker answers with one
-// runs.jsonl line per run and a line "." when the unit is done. A worker that dies
-// (a crash in a plugin) has its unit's runs recorded as failed and is replaced.
+// sends a worker a unit (a count, then the encoded unit) on a pipe, the worker answers
+// with one runs.jsonl line per run and a line "." when the unit is done. A worker that
+// dies (a crash in a plugin) has the run it died in recorded as failed and is
+// replaced; the unit's other runs go to another worker.
 
 struct Child {
   pid_t pid = -1;
   int to = -1;    // unit indexes, parent → child
   int from = -1;  // lines, child → parent
   std::string pending;
-  std::optional<std::size_t> unit;  // in flight
+  std::optional<Unit> unit;  // in flight
 };
 
 bool write_all(int fd, const char* p, std::size_t n) {
@@ -395,7 +397,7 @@ bool write_all(int fd, const char* p, std::size_t n) {
   return true;
 }
 
-[[noreturn]] void child_main(const StudyPlan& plan, const std::vector<Unit>& units, int in, int out) {
+[[noreturn]] void child_main(const StudyPlan& plan, int in, int out) {
   ::prctl(PR_SET_PDEATHSIG, SIGKILL);  // never outlive a killed parent
   std::signal(SIGINT, SIG_IGN);        // the parent decides when to stop; the unit in flight finishes
   std::signal(SIGTERM, SIG_IGN);
@@ -403,16 +405,23 @@ bool write_all(int fd, const char* p, std::size_t n) {
   int code = 0;
   try {
     const StudyKit kit(plan);
-    std::uint64_t index = 0;
-    for (;;) {
+    const auto read_exactly = [&](char* p, std::size_t n) {
       std::size_t got = 0;
-      while (got < sizeof index) {
-        const ssize_t r = ::read(in, reinterpret_cast<char*>(&index) + got, sizeof index - got);
+      while (got < n) {
+        const ssize_t r = ::read(in, p + got, n - got);
         if (r < 0 && errno == EINTR) continue;
         if (r <= 0) ::_exit(0);  // the parent closed the pipe: no more work
         got += static_cast<std::size_t>(r);
       }
-      const Unit& unit = units.at(index);
+    };
+    for (;;) {
+      std::uint64_t count = 0;
+      read_exactly(reinterpret_cast<char*>(&count), sizeof count);
+      std::vector<std::int64_t> message(count);
+      read_exactly(reinterpret_cast<char*>(message.data()), count * sizeof(std::int64_t));
+      const std::vector<Unit> decoded = decode(message);
+      if (decoded.size() != 1) ::_exit(4);
+      const Unit& unit = decoded.front();
       std::string text;
       run_unit(kit, unit, [&](const json& run) { text += run.dump() + "\n"; });
       text += ".\n";
@@ -425,7 +434,7 @@ bool write_all(int fd, const char* p, std::size_t n) {
   ::_exit(code);
 }
 
-Child spawn(const StudyPlan& plan, const std::vector<Unit>& units, const std::vector<Child>& others) {
+Child spawn(const StudyPlan& plan, const std::vector<Child>& others) {
   int to[2], from[2];
   if (::pipe2(to, O_CLOEXEC) != 0 || ::pipe2(from, O_CLOEXEC) != 0)
     throw DataError(fmt::format("cannot create a pipe for a worker: {}", std::strerror(errno)));
@@ -439,7 +448,7 @@ Child spawn(const StudyPlan& plan, const std::vector<Unit>& units, const std::ve
       ::close(c.to);
       ::close(c.from);
     }
-    child_main(plan, units, to[0], from[1]);
+    child_main(plan, to[0], from[1]);
   }
   ::close(to[0]);
   ::close(from[1]);
@@ -450,15 +459,24 @@ Child spawn(const StudyPlan& plan, const std::vector<Unit>& units, const std::ve
   return c;
 }
 
-// The runs of a unit whose worker died, as failed runs.
-void record_lost(const StudyPlan& plan, const Unit& unit, const std::set<std::string>& written, int status,
-                 Folder& folder) {
+// A worker died in `unit`: the first of its runs not written is the one that killed
+// it (runs go in estimator order) and is recorded as failed; the rest are returned to
+// be run again by another worker.
+std::optional<Unit> record_lost(const StudyPlan& plan, const Unit& unit, const std::set<std::string>& written,
+                                int status, Folder& folder) {
   const std::string why = WIFSIGNALED(status) ? fmt::format("the worker process died (signal {})", WTERMSIG(status))
                                               : fmt::format("the worker process exited ({})", WEXITSTATUS(status));
+  Unit rest{unit.source, unit.record, {}};
+  bool blamed = false;
   for (auto e : unit.estimators) {
     const StudyPlan::RunKey key{unit.source, unit.record, e};
     const std::string id = plan.id(key);
     if (written.count(id)) continue;
+    if (blamed) {
+      rest.estimators.push_back(e);
+      continue;
+    }
+    blamed = true;
     const Study& s = plan.study();
     folder.append({{"id", id},
                    {"data", s.data[key.source].label},
@@ -470,32 +488,43 @@ void record_lost(const StudyPlan& plan, const Unit& unit, const std::set<std::st
                    {"metrics", json::object()},
                    {"timing", json::object()}});
   }
+  if (rest.estimators.empty()) return std::nullopt;
+  return rest;
 }
 
 bool run_processes(const StudyPlan& plan, int jobs, const std::vector<Unit>& units, Folder& folder,
                    const std::atomic<bool>* stop) {
   std::vector<Child> children;
   std::size_t next = 0;
+  std::deque<Unit> retry;  // the remaining runs of units whose worker died
   bool stopped = false;
   const auto stopping = [&] {
     if (stop && stop->load()) stopped = true;
     return stopped;
   };
   const auto give = [&](Child& c) {
-    if (stopping() || next >= units.size()) {
+    if (stopping() || (next >= units.size() && retry.empty())) {
       if (c.to >= 0) ::close(c.to);  // EOF: the worker exits
       c.to = -1;
       return;
     }
-    const std::uint64_t index = next++;
-    c.unit = index;
-    if (!write_all(c.to, reinterpret_cast<const char*>(&index), sizeof index)) {
+    if (!retry.empty()) {
+      c.unit = retry.front();
+      retry.pop_front();
+    } else {
+      c.unit = units[next++];
+    }
+    std::vector<std::int64_t> message;
+    encode(*c.unit, message);
+    const std::uint64_t count = message.size();
+    if (!write_all(c.to, reinterpret_cast<const char*>(&count), sizeof count) ||
+        !write_all(c.to, reinterpret_cast<const char*>(message.data()), message.size() * sizeof(std::int64_t))) {
       ::close(c.to);
       c.to = -1;
     }
   };
   std::signal(SIGPIPE, SIG_IGN);  // a dead worker's pipe: handled by its EOF
-  for (int j = 0; j < jobs; ++j) children.push_back(spawn(plan, units, children));
+  for (int j = 0; j < jobs; ++j) children.push_back(spawn(plan, children));
   for (auto& c : children) give(c);
   std::vector<std::set<std::string>> written(children.size());  // ids of the unit in flight already written
   std::vector<pollfd> fds;
@@ -540,13 +569,13 @@ bool run_processes(const StudyPlan& plan, int jobs, const std::vector<Unit>& uni
       int status = 0;
       ::waitpid(c.pid, &status, 0);
       if (c.unit) {
-        record_lost(plan, units[*c.unit], written[k], status, folder);
+        if (auto rest = record_lost(plan, *c.unit, written[k], status, folder)) retry.push_back(std::move(*rest));
         c.unit.reset();
         written[k].clear();
         if (c.to >= 0) ::close(c.to);
         c.to = -1;
-        if (!stopping() && next < units.size()) {  // replace it
-          Child fresh = spawn(plan, units, children);
+        if (!stopping() && (next < units.size() || !retry.empty())) {  // replace it
+          Child fresh = spawn(plan, children);
           c = fresh;
           give(c);
         }

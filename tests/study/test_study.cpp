@@ -523,3 +523,31 @@ TEST_CASE("study: two workers (processes or threads) tuning with ipopt give the 
   CHECK(content(base / "threads") == content(base / "one"));
   CHECK(content(base / "one").size() == 8);
 }
+
+TEST_CASE("study: a worker process that crashes has its runs recorded as failed, and the study completes") {
+  const fs::path out = bayesid::test::temp_dir("study-crash") / "s";
+  const std::string source = "bank(systems=8, N=100, seed=9)";
+  const auto r = run_cli({"study", "--data", source, "--estimator", "C=fir(n=10) | study_crash | ls", "--estimator",
+                          "LS=fir(n=10) | ls", "--jobs", "2", "--out", out.string(), "--plot", "none"},
+                         {{"BAYESID_PLUGIN_PATH", STUDY_CRASH_DIR}});
+  INFO(r.err);
+  // Which records crash: those whose first input sample is positive.
+  bayesid::Registry& registry = bayesid::Registry::instance();
+  const auto generator = registry.create<bayesid::DatasetGenerator>(*registry.bind_text(source, bayesid::Kind::dataset));
+  std::set<std::string> crashing;
+  for (std::size_t i = 0; i < 8; ++i)
+    if (generator->generate(i).data.u(0, 0) > 0) crashing.insert("bank/" + std::to_string(i) + "/C");
+  REQUIRE_FALSE(crashing.empty());
+  REQUIRE(crashing.size() < 8);
+  CHECK(r.code == bayesid::study_exit_failed_runs);
+  const auto runs = runs_of(out);
+  CHECK(runs.size() == 16);
+  std::set<std::string> failed;
+  for (const auto& run : runs)
+    if (run["status"] != "ok") {
+      failed.insert(run["id"].get<std::string>());
+      CHECK(run["status"] == "internal");
+      CHECK(run["error"].get<std::string>().find("worker process died (signal 6)") != std::string::npos);
+    }
+  CHECK(failed == crashing);
+}
