@@ -432,11 +432,36 @@ void fail(json& line, const char* kind, const std::string& message) {
 
 }  // namespace
 
+namespace {
+
+std::string shell_quote(const std::string& text) {
+  std::string out = "'";
+  for (char c : text) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return out + "'";
+}
+
+// The `bayesid fit` command that reproduces a run on a record file (folder sources).
+std::string fit_command(const Study& s, const StudyPlan::RunKey& key, const std::string& file, std::uint64_t seed) {
+  std::string cmd = fmt::format("bayesid fit --spec {} --data {}", shell_quote(s.estimators[key.estimator].spec),
+                                shell_quote(file));
+  const fs::path truth = truth_file_of(file);
+  std::error_code ec;
+  if (fs::exists(truth, ec)) cmd += " --truth " + shell_quote(truth.string());
+  cmd += fmt::format(" --seed {}", seed);
+  if (s.split > 0) cmd += fmt::format(" --split {}", s.split);
+  if (s.detrend) cmd += " --detrend";
+  return cmd;
+}
+
+}  // namespace
+
 json StudyKit::run(const StudyPlan::RunKey& key, const StudyRecord& record, json* full) const {
   const auto start = std::chrono::steady_clock::now();
   json line = run_head(*plan_, key);
   line["source"] = record.source;
   const Study& s = plan_->study();
+  if (!s.data[key.source].folder.empty())
+    line["command"] = fit_command(s, key, record.source, line["seed"].get<std::uint64_t>());
   try {
     RunOptions options;
     options.seed = line["seed"].get<std::uint64_t>();

@@ -361,6 +361,19 @@ TEST_CASE("study: an estimator failing on some records is recorded and the study
     CHECK_FALSE(run["error"].get<std::string>().empty());
   }
   CHECK(failed == 1);
+  // A folder's run says the `bayesid fit` command that reproduces it, bit for bit.
+  for (const auto& run : runs) {
+    if (run["id"] != "recs/2/LS10") continue;
+    REQUIRE(run.contains("command"));
+    const auto fit = run_cli({"fit", "--spec", "fir(n=10) | ls", "--data", (base / "records" / "003.csv").string(),
+                              "--truth", (base / "records" / "003.truth.csv").string(), "--seed",
+                              std::to_string(run["seed"].get<std::uint64_t>())});
+    REQUIRE(fit.code == 0);
+    const json result = json::parse(fit.out);
+    CHECK(result["fit"].get<double>() == run["metrics"]["fit"].get<double>());
+    CHECK(result["sigma2"].get<double>() == run["sigma2"].get<double>());
+    CHECK(run["command"].get<std::string>().rfind("bayesid fit --spec 'fir(n=10, ", 0) == 0);
+  }
   const json summary = json::parse(bayesid::test::read_file(out / "summary.json"));
   CHECK(summary["failed"] == 1);
   CHECK(summary["groups"][0]["failed"] == 1);
