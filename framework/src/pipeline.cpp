@@ -141,6 +141,14 @@ nlohmann::json validate(const Model& model, const Eigen::VectorXd& theta, const 
   }
 }
 
+std::uint64_t channel_seed(std::uint64_t seed, Eigen::Index channel) {
+  if (channel == 0) return seed;
+  std::uint64_t z = seed + 0x9e3779b97f4a7c15ULL * static_cast<std::uint64_t>(channel);
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+
 void subtract_means(Dataset& d, const Eigen::RowVectorXd& u_mean, const Eigen::RowVectorXd& y_mean) {
   d.u.rowwise() -= u_mean;
   d.y.rowwise() -= y_mean;
@@ -374,7 +382,10 @@ nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) co
       for (Eigen::Index i = 0; i < normalised.inputs(); ++i) normalised.u.col(i) /= scaling.inputs(i);
       normalised.y.col(k) /= scaling.output;
     }
-    Workspace ws(normalised, k, options.seed);
+    // Each output channel draws its own random numbers: channel 0 keeps the run's seed
+    // (single-output results are unchanged), channel k > 0 gets a splitmix64 step of
+    // seed + k, so that no two channels share a stream.
+    Workspace ws(normalised, k, channel_seed(options.seed, k));
     ws.scaling = scaling;
     for (const auto& e : elements_) {
       const auto stage_start = std::chrono::steady_clock::now();
@@ -385,7 +396,7 @@ nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) co
       ws.add_time("stage." + e.config->name(), seconds_since(stage_start));
     }
     // Back to the user's units: θ, its covariance, η, σ², the evidence.
-    Workspace out(data, k, options.seed);
+    Workspace out(data, k, channel_seed(options.seed, k));
     out.set_model(model);
     if (k == 0 && options.truth.size() > 0) out.truth = options.truth;
     nlohmann::json channel = ws.result;

@@ -21,6 +21,8 @@ enum class ExitCode : int {
   numerical = 5,  ///< a numerical failure that could not be recovered
   output = 6,     ///< a result could not be written (or would not be written safely), or stdout failed
   resources = 7,  ///< out of memory
+  study_failed_runs = 8,  ///< `bayesid study` completed, but some runs failed (recorded in runs.jsonl)
+  study_incomplete = 9,   ///< `bayesid study` interrupted (SIGINT/SIGTERM) or incomplete (merge with runs missing)
 };
 
 /// `text` with every control character (and DEL) written as an escape (\n, \t, \x1b, ...),

@@ -52,7 +52,7 @@ struct SkippedFile {
 class Registry {
  public:
   using AnyFactory = std::variant<Factory<Kernel>, Factory<Model>, Factory<Optimizer>, Factory<Sampler>,
-                                  Factory<Stage>, Factory<DatasetGenerator>>;
+                                  Factory<Stage>, Factory<DatasetGenerator>, Factory<Metric>>;
 
   struct Entry {
     /// Keeps the plugin's code mapped while the entry lives (declared first: destroyed last).
