@@ -3,7 +3,8 @@
 # A bayesid plugin: a MODULE library with hidden visibility that links the SDK and
 # exports one symbol (BAYESID_PLUGIN). The file is named bayesid_<target>.so. In the
 # bayesid tree it lands in the build tree's lib/bayesid/plugins and is installed to
-# PREFIX/lib/bayesid/plugins; out of tree it lands in the current binary folder.
+# PREFIX/lib/bayesid/plugins; out of tree it lands in the current binary folder and
+# `cmake --install` puts it into <prefix>/lib/bayesid/plugins (NO_INSTALL: no install rule).
 function(bayesid_add_plugin target)
   cmake_parse_arguments(ARG "NO_INSTALL" "OUTPUT_DIRECTORY" "SOURCES;LIBRARIES" ${ARGN})
   add_library(${target} MODULE ${ARG_SOURCES})
@@ -32,8 +33,16 @@ function(bayesid_add_plugin target)
   else()
     set_target_properties(${target} PROPERTIES LIBRARY_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}")
   endif()
-  if(DEFINED BAYESID_PLUGIN_DIR AND NOT ARG_NO_INSTALL)
-    set_target_properties(${target} PROPERTIES INSTALL_RPATH "$ORIGIN/../..")
-    install(TARGETS ${target} LIBRARY DESTINATION "${BAYESID_PLUGIN_DIR}")
+  # Installed into <prefix>/lib/bayesid/plugins. In the bayesid tree libbayesid.so is two
+  # folders up ($ORIGIN/../..); out of tree also bayesid's own library folder, so the
+  # plugin finds libbayesid.so whatever prefix it is installed into.
+  if(NOT ARG_NO_INSTALL)
+    if(DEFINED BAYESID_PLUGIN_DIR)
+      set_target_properties(${target} PROPERTIES INSTALL_RPATH "$ORIGIN/../..")
+      install(TARGETS ${target} LIBRARY DESTINATION "${BAYESID_PLUGIN_DIR}")
+    elseif(DEFINED bayesid_PLUGIN_INSTALL_DIR)
+      set_target_properties(${target} PROPERTIES INSTALL_RPATH "$ORIGIN/../..;${bayesid_LIBRARY_DIR}")
+      install(TARGETS ${target} LIBRARY DESTINATION "${bayesid_PLUGIN_INSTALL_DIR}")
+    endif()
   endif()
 endfunction()

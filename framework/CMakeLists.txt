@@ -2,6 +2,9 @@
 add_library(bayesid SHARED
   src/error.cpp
   src/schema.cpp
+  src/hyperparameters.cpp
+  src/abi.cpp
+  src/testing.cpp
   src/spec.cpp
   src/config.cpp
   src/bind.cpp

@@ -33,5 +33,6 @@ Command fit_command();
 Command explain_command();
 Command plugins_command();
 Command simulate_command();
+Command check_command();
 
 }  // namespace bayesid::cli

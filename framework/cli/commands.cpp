@@ -58,6 +58,7 @@ const std::vector<Command>& commands() {
       explain_command(),
       plugins_command(),
       simulate_command(),
+      check_command(),
       {"help", "help [COMMAND]", "describe the commands, or one of them",
        [] {
          po::options_description d("help options");

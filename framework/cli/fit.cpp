@@ -44,7 +44,8 @@ std::string channel_summary(const nlohmann::json& r) {
   std::string out;
   if (r.contains("hyperparameters")) {
     std::string h;
-    for (const auto& [k, v] : r["hyperparameters"].items()) h += fmt::format("{}{} = {:.4g}", h.empty() ? "" : ", ", k, v.get<double>());
+    for (const auto& k : r.value("hyperparameter_order", nlohmann::json::array()))  // η order
+      h += fmt::format("{}{} = {:.4g}", h.empty() ? "" : ", ", k.get<std::string>(), r["hyperparameters"][k.get<std::string>()].get<double>());
     out += fmt::format("  hyperparameters  {}\n", h);
   }
   if (r.contains("sigma2")) out += fmt::format("  noise variance   {:.4g}\n", r["sigma2"].get<double>());

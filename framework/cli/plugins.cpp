@@ -87,7 +87,7 @@ int plugins_main(const po::variables_map& vm) {
           j["hyperparameters"].push_back({{"name", h.name},
                                           {"range", range_text(h.lower, h.upper)},
                                           {"initial", h.initial},
-                                          {"scale", h.scale},
+                                          {"log", h.log}, {"magnitude", h.magnitude},
                                           {"doc", h.doc}});
       }
       out.push_back(std::move(j));

@@ -67,9 +67,18 @@ void Prior::add_block(std::shared_ptr<const Kernel> kernel, Eigen::Index size, s
   Group g;
   g.prefix = std::move(prefix);
   g.first = hyper_count_;
-  g.count = static_cast<Eigen::Index>(kernel->hyperparameters().size());
   g.kernel = kernel;
   const auto hs = kernel->hyperparameters();
+  g.count = static_cast<Eigen::Index>(hs.size());
+  // The framework reads a kernel's hyperparameters here first: check their names
+  // (composite kernels such as sum legitimately return prefixed ones), then that the
+  // prefixed names stay unique across the prior's groups.
+  check_hyperparameter_names(hs, "kernel", true);
+  for (const auto& other : groups_)
+    for (const auto& h : other.kernel->hyperparameters())
+      for (const auto& mine : hs)
+        if (other.prefix + h.name == g.prefix + mine.name)
+          throw PluginError(fmt::format("prior: hyperparameter '{}{}' appears in two blocks", g.prefix, mine.name));
   lower_.conservativeResize(hyper_count_ + g.count);
   upper_.conservativeResize(hyper_count_ + g.count);
   for (Eigen::Index j = 0; j < g.count; ++j) {

@@ -58,10 +58,13 @@ void publish_hyperparameters(Workspace& ws, nlohmann::json& out) {
   if (ws.sigma2) out["sigma2"] = *ws.sigma2;
   if (ws.eta) {
     const auto hypers = ws.prior().hyperparameters();
-    nlohmann::json h = nlohmann::json::object();
-    for (std::size_t i = 0; i < hypers.size() && static_cast<Eigen::Index>(i) < ws.eta->size(); ++i)
+    nlohmann::json h = nlohmann::json::object(), names = nlohmann::json::array();
+    for (std::size_t i = 0; i < hypers.size() && static_cast<Eigen::Index>(i) < ws.eta->size(); ++i) {
       h[hypers[i].name] = (*ws.eta)(static_cast<Eigen::Index>(i));
+      names.push_back(hypers[i].name);
+    }
     out["hyperparameters"] = std::move(h);
+    out["hyperparameter_order"] = std::move(names);  // η order (JSON objects are unordered)
   }
 }
 

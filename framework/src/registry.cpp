@@ -169,6 +169,7 @@ void Registry::load_file(const fs::path& given) {
                                   file.filename().string(), info->api_version, plugin_api_version),
                       name);
   if (!info->register_components) throw PluginError("its descriptor has no registration function", name);
+  check_plugin_abi(*info, name);
 
   Loading loading{name, lib, {}};
   loading_ = &loading;

@@ -4,6 +4,10 @@
 
 #include <cmath>
 
+#include <set>
+
+#include "bayesid/core.hpp"
+#include "bayesid/error.hpp"
 #include "bayesid/spec.hpp"
 
 namespace bayesid {
@@ -188,6 +192,39 @@ bool valid_name(std::string_view name) noexcept {
     }
   }
   return !at_start;
+}
+
+// Hyperparameter names: lower case, because they are spec NAMEs (`fixed(lambda=2)`),
+// result keys and the parameters of a kernel's grid; no '.', because the framework
+// qualifies them with prefixes ("k1." in a sum, "y."/"u." in ARX) and a dotted
+// leaf name would clash with those; unique, because the result is keyed by name.
+bool valid_hyper_name(std::string_view name, bool prefixed) noexcept {
+  bool at_start = true;
+  for (char c : name) {
+    if (at_start) {
+      if (!(c >= 'a' && c <= 'z')) return false;
+      at_start = false;
+    } else if (c == '.') {
+      if (!prefixed) return false;
+      at_start = true;
+    } else if (!((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_')) {
+      return false;
+    }
+  }
+  return !at_start;
+}
+
+void check_hyperparameter_names(const std::vector<Hyper>& hypers, std::string_view who, bool prefixed) {
+  static constexpr const char* rule =
+      "hyperparameter names match [a-z][a-z0-9_]*, are unique within a kernel and contain no '.' (the framework "
+      "adds the prefixes k1., y., ...)";
+  std::set<std::string_view> seen;
+  for (const auto& h : hypers) {
+    if (!valid_hyper_name(h.name, prefixed))
+      throw PluginError(fmt::format("{}: invalid hyperparameter name '{}': {}", who, h.name, rule));
+    if (!seen.insert(h.name).second)
+      throw PluginError(fmt::format("{}: hyperparameter '{}' is declared twice: {}", who, h.name, rule));
+  }
 }
 
 }  // namespace bayesid

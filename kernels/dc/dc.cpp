@@ -27,9 +27,9 @@ constexpr double kMaxMagnitude = 1e150;
 class DcKernel final : public bayesid::Kernel {
  public:
   std::vector<Hyper> hyperparameters() const override {
-    return {Hyper{"c", 0.0, HUGE_VAL, 1.0, true, "scale c of the impulse-response variance"},
-            Hyper{"lambda", 0.0, 1.0, 0.9, false, "decay λ: the variance of g(k) is c·λ^k", {0.6, 0.8, 0.9, 0.95, 0.98}},
-            Hyper{"rho", -1.0, 1.0, 0.5, false, "correlation ρ between neighbouring impulse-response coefficients",
+    return {Hyper{"c", 0.0, HUGE_VAL, 1.0, true, true, "scale c of the impulse-response variance"},
+            Hyper{"lambda", 0.0, 1.0, 0.9, false, false, "decay λ: the variance of g(k) is c·λ^k", {0.6, 0.8, 0.9, 0.95, 0.98}},
+            Hyper{"rho", -1.0, 1.0, 0.5, false, false, "correlation ρ between neighbouring impulse-response coefficients",
                   {-0.5, 0.2, 0.6, 0.9}}};
   }
 

@@ -14,8 +14,8 @@ using Eigen::Index;
 class SsKernel final : public bayesid::Kernel {
  public:
   std::vector<Hyper> hyperparameters() const override {
-    return {Hyper{"lambda", 0.0, HUGE_VAL, 1.0, true, "scale λ of the impulse-response variance"},
-            Hyper{"beta", 0.0, 1.0, 0.9, false, "decay rate β of the impulse response (time change t = β^k)",
+    return {Hyper{"lambda", 0.0, HUGE_VAL, 1.0, true, true, "scale λ of the impulse-response variance"},
+            Hyper{"beta", 0.0, 1.0, 0.9, false, false, "decay rate β of the impulse response (time change t = β^k)",
                   {0.6, 0.8, 0.9, 0.95, 0.98}}};
   }
 

@@ -5,12 +5,24 @@
 //
 // Multi-start (in the spirit of Chen's rfir): the objective alone is evaluated on a
 // small grid — each kernel's suggested values for its shape hyperparameters, and
-// multiples of a data-driven scale for its scale hyperparameters — and the gradient
-// optimiser runs only from the best `starts` grid points. The best local optimum wins.
+// multiples of a data-driven scale for its magnitude hyperparameters (Hyper::magnitude)
+// — and the gradient optimiser runs only from the best `starts` grid points. The best
+// local optimum wins.
+//
+// Log coordinates (Hyper::log): a hyperparameter with a positive finite lower bound
+// (a length-scale ℓ ∈ [1e-3, 1000]) is handed to the optimiser as z = log ℓ on
+// [log lo, log hi], with ∂f/∂z = ℓ ∂f/∂ℓ, and a grid `ml` makes for it is geometric.
+// (With lower bound 0 — a variance λ — the optimisers' box transforms already search
+// log λ, e.g. Ceres' λ = exp(z).)
+//
+// check=true: before optimising, the gradient of the objective at the best grid point
+// is compared with central finite differences (bayesid/testing.hpp); a mismatch is a
+// PluginError naming the hyperparameter (usually a kernel's gradient() is wrong).
 #include <fmt/format.h>
 
 #include <algorithm>
 #include <bayesid/plugin.hpp>
+#include <bayesid/testing.hpp>
 #include <cmath>
 #include <limits>
 
@@ -22,12 +34,13 @@ using Eigen::VectorXd;
 class MlStage final : public bayesid::Stage {
  public:
   MlStage(std::shared_ptr<const bayesid::Optimizer> optimizer, std::string optimizer_spec, bool sigma2_hyper,
-          int starts, int max_grid)
+          int starts, int max_grid, bool check)
       : optimizer_(std::move(optimizer)),
         optimizer_spec_(std::move(optimizer_spec)),
         sigma2_hyper_(sigma2_hyper),
         starts_(starts),
-        max_grid_(max_grid) {}
+        max_grid_(max_grid),
+        check_(check) {}
 
   void run(bayesid::Workspace& ws) const override {
     const auto start_time = std::chrono::steady_clock::now();
@@ -96,6 +109,38 @@ class MlStage final : public bayesid::Stage {
     if (scored.empty())
       throw bayesid::NumericalError("the marginal likelihood could not be evaluated at any grid point", "ml");
     std::sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    if (check_) check_gradient(objective, scored.front().second, hypers);
+
+    // What the optimiser sees: log coordinates z = log x for log hyperparameters with a
+    // positive finite lower bound, x itself otherwise.
+    std::vector<bool> in_log(static_cast<std::size_t>(d), false);
+    for (Index j = 0; j < h; ++j) {
+      const auto& hy = hypers[static_cast<std::size_t>(j)];
+      in_log[static_cast<std::size_t>(j)] = hy.log && hy.lower > 0 && std::isfinite(hy.lower);
+    }
+    const auto to_x = [in_log](const VectorXd& z) {
+      VectorXd x = z;
+      for (Index j = 0; j < z.size(); ++j)
+        if (in_log[static_cast<std::size_t>(j)]) x(j) = std::exp(z(j));
+      return x;
+    };
+    const auto to_z = [in_log](const VectorXd& x) {
+      VectorXd z = x;
+      for (Index j = 0; j < x.size(); ++j)
+        if (in_log[static_cast<std::size_t>(j)]) z(j) = std::log(x(j));
+      return z;
+    };
+    bayesid::Objective search = objective;
+    search.lower = to_z(objective.lower);
+    search.upper = to_z(objective.upper);
+    search.evaluate = [&objective, &in_log, to_x](const VectorXd& z, VectorXd* gradient) {
+      const VectorXd x = to_x(z);
+      const double v = objective.evaluate(x, gradient);
+      if (gradient)
+        for (Index j = 0; j < z.size(); ++j)
+          if (in_log[static_cast<std::size_t>(j)]) (*gradient)(j) *= x(j);
+      return v;
+    };
 
     nlohmann::json runs = nlohmann::json::array();
     std::optional<bayesid::OptimizeResult> best;
@@ -104,7 +149,8 @@ class MlStage final : public bayesid::Stage {
     for (std::size_t i = 0; i < count; ++i) {
       bayesid::OptimizeResult r;
       try {
-        r = optimizer_->minimize(objective, scored[i].second);
+        r = optimizer_->minimize(search, to_z(scored[i].second));
+        r.x = to_x(r.x);
       } catch (const bayesid::NumericalError& e) {
         runs.push_back({{"start", to_json(scored[i].second)}, {"failed", e.what()}});
         continue;
@@ -153,7 +199,7 @@ class MlStage final : public bayesid::Stage {
         const auto near = [&](double bound) {
           return std::isfinite(bound) && std::abs(x - bound) <= 1e-6 * std::max(1.0, std::abs(bound));
         };
-        if (hy.scale && hy.lower == 0.0) {
+        if (hy.magnitude && hy.lower == 0.0) {
           if (influence <= 1e-6)
             ws.warn(fmt::format("ml: {} is 0 at the optimum ({} = {:.3g}, prior variance × information / σ² = "
                                 "{:.3g}): the prior forces that block of θ to zero",
@@ -169,7 +215,10 @@ class MlStage final : public bayesid::Stage {
       ws.warn(fmt::format("ml: sigma2 = {:.3g} is 0 at the optimum relative to the output power yᵀy/N = {:.3g}: "
                           "the data are fitted exactly (noise-free?) and the evidence has no minimum",
                           *ws.sigma2, stats.yy / std::max(1.0, stats.n)));
-    if (!best->converged) ws.warn(fmt::format("ml: the best run did not report convergence ({})", best->message));
+    if (!best->converged)
+      ws.warn(fmt::format("ml: the best run did not report convergence ({}); a wrong kernel gradient is a common "
+                          "cause: test the model's kernel with `bayesid check kernel SPEC`, or tune with ml(check=true)",
+                          best->message));
 
     // The summary the result format promises at the top of diagnostics, details in diagnostics.ml.
     ws.diagnostics["optimizer"] = optimizer_spec_;
@@ -193,9 +242,10 @@ class MlStage final : public bayesid::Stage {
  private:
   static nlohmann::json to_json(const VectorXd& v) { return std::vector<double>(v.data(), v.data() + v.size()); }
 
-  // Per hyperparameter: the kernel's suggested values; for a scale parameter,
-  // multiples {0.01, 0.1, 1, 10} of the largest squared LS coefficient of its blocks
-  // (the prior variance of the leading coefficients); otherwise points inside the box.
+  // Per hyperparameter: for a magnitude, multiples ({0.01, 0.1, 1, 10} or its grid) of
+  // the largest squared LS coefficient of its blocks (the prior variance of the leading
+  // coefficients); otherwise the kernel's grid (absolute values), or points inside a
+  // finite box (geometric for a log hyperparameter), or its initial value.
   static std::vector<std::vector<double>> grid_axes(const bayesid::Prior& prior, const std::vector<bayesid::Hyper>& hypers,
                                                     const bayesid::LeastSquares& ls) {
     std::vector<std::vector<double>> axes(hypers.size());
@@ -211,11 +261,13 @@ class MlStage final : public bayesid::Stage {
         const auto idx = static_cast<std::size_t>(g.first + j);
         const bayesid::Hyper& hy = hypers[idx];
         std::vector<double> axis;
-        if (hy.scale) {
+        if (hy.magnitude) {
           const std::vector<double> multiples = hy.grid.empty() ? std::vector<double>{0.01, 0.1, 1.0, 10.0} : hy.grid;
           for (double m : multiples) axis.push_back(m * scale);
         } else if (!hy.grid.empty()) {
           axis = hy.grid;
+        } else if (hy.log && hy.lower > 0 && std::isfinite(hy.lower) && std::isfinite(hy.upper)) {
+          for (double q : {0.2, 0.5, 0.8}) axis.push_back(hy.lower * std::pow(hy.upper / hy.lower, q));
         } else if (std::isfinite(hy.lower) && std::isfinite(hy.upper)) {
           for (double q : {0.2, 0.5, 0.8}) axis.push_back(hy.lower + q * (hy.upper - hy.lower));
         } else {
@@ -258,11 +310,30 @@ class MlStage final : public bayesid::Stage {
     return points;
   }
 
+  // ml(check=true): ∂f/∂η by the core against central finite differences at x.
+  void check_gradient(const bayesid::Objective& objective, const VectorXd& x, const std::vector<bayesid::Hyper>& hypers) const {
+    VectorXd analytic;
+    const double value = objective.evaluate(x, &analytic);
+    const auto f = [&](const VectorXd& p) { return objective.evaluate(p, nullptr); };
+    const VectorXd numeric = bayesid::testing::finite_difference(f, x, objective.lower, objective.upper);
+    for (Index j = 0; j < x.size(); ++j) {
+      const double a = analytic(j), n = numeric(j);
+      if (bayesid::testing::close(a, n, bayesid::testing::gradient_tolerance(value, x(j)))) continue;
+      const std::string name = j < static_cast<Index>(hypers.size()) ? hypers[static_cast<std::size_t>(j)].name : "sigma2";
+      throw bayesid::PluginError(fmt::format(
+          "ml(check=true): the gradient of −2 log p(Y) with respect to {} is {:.6g}, central finite differences give "
+          "{:.6g} (at {} = {:.6g}): the kernel's gradient() is probably wrong — test it with `bayesid check kernel SPEC` "
+          "(SPEC: the model's kernel, e.g. 'tc')",
+          name, a, n, name, x(j)));
+    }
+  }
+
   std::shared_ptr<const bayesid::Optimizer> optimizer_;
   std::string optimizer_spec_;
   bool sigma2_hyper_;
   int starts_;
   int max_grid_;
+  bool check_;
 };
 
 void register_components(bayesid::Registry& registry) {
@@ -285,11 +356,14 @@ void register_components(bayesid::Registry& registry) {
   schema.add(param::integer("grid", "at most this many grid points are evaluated (a seeded random subset beyond)")
                  .def(200)
                  .in(Range::closed(1, 100000)));
+  schema.add(param::boolean("check", "compare the evidence gradient with central finite differences at the start "
+                                     "(a plugin error naming the hyperparameter when they disagree)")
+                 .def(false));
   schema.need("model").provide("hyperparameters");
   registry.add<Stage>(schema, [](const Config& c) -> std::unique_ptr<Stage> {
     return std::make_unique<MlStage>(c.make<Optimizer>("optimizer"), c.component("optimizer").canonical(),
                                      c.string("sigma2") == "hyper", static_cast<int>(c.integer("starts")),
-                                     static_cast<int>(c.integer("grid")));
+                                     static_cast<int>(c.integer("grid")), c.boolean("check"));
   });
 }
 

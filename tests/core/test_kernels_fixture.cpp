@@ -11,7 +11,7 @@ using Eigen::Index;
 class Ar1 final : public Kernel {
  public:
   std::vector<Hyper> hyperparameters() const override {
-    return {Hyper{"lambda", 0.0, HUGE_VAL, 1.0, true, "scale"}, Hyper{"rho", -1.0, 1.0, 0.5, false, "correlation"}};
+    return {Hyper{"lambda", 0.0, HUGE_VAL, 1.0, true, true, "scale"}, Hyper{"rho", -1.0, 1.0, 0.5, false, false, "correlation"}};
   }
   void matrix(Index n, const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const override {
     K.resize(n, n);
@@ -50,7 +50,7 @@ class Ar1 final : public Kernel {
 class Se final : public Kernel {
  public:
   std::vector<Hyper> hyperparameters() const override {
-    return {Hyper{"lambda", 0.0, HUGE_VAL, 1.0, true, "scale"}, Hyper{"ell", 0.1, 50.0, 3.0, false, "length"}};
+    return {Hyper{"lambda", 0.0, HUGE_VAL, 1.0, true, true, "scale"}, Hyper{"ell", 0.1, 50.0, 3.0, false, false, "length"}};
   }
   void matrix(Index n, const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const override {
     K.resize(n, n);

@@ -220,7 +220,7 @@ TEST_CASE("(a) a plugin built for another plugin API is refused with both versio
   const fs::path file = fixture_file("bad_api", "fixture_bad_api");
   const PluginError e = load_error(registry, {file.parent_path()});
   CHECK(fs::equivalent(e.file(), file));
-  CHECK(contains(e.what(), "was built for plugin API 999, this bayesid speaks 1"));
+  CHECK(contains(e.what(), "was built for plugin API 999, this bayesid speaks " + std::to_string(bayesid::plugin_api_version)));
   CHECK(contains(e.what(), "bayesid_fixture_bad_api.so"));
   CHECK(e.exit_code() == bayesid::ExitCode::plugin);
   // Its registration never ran (it would have thrown a logic_error), nothing was recorded.

@@ -1,8 +1,11 @@
 // The SDK as a third party sees it: `cmake --install` into a temporary prefix, then
-// examples/plugin-template configured and built against that prefix with Ninja, then
-// the plugin used through both the build-tree and the installed `bayesid` — the LLVM
-// way: the same spec fails before the plugin's folder is on BAYESID_PLUGIN_PATH and
-// works after.
+// every template of examples/plugin-templates configured and built against that prefix
+// with Ninja (one configure and build), their own tests run (`bayesid check` for each
+// kind, the kernel's doctest conformance test), and the kernel plugin used through both
+// the build-tree and the installed `bayesid` — the LLVM way: the same spec fails before
+// the plugin's folder is on BAYESID_PLUGIN_PATH and works after. Then the kernel
+// template built with -march=native and with -fsanitize=address: loaded and fitted,
+// or refused with a message that says why (issue 13, defect 9).
 #include <fmt/format.h>
 
 #include <bayesid/interfaces.hpp>
@@ -60,7 +63,8 @@ fs::path write_data(const fs::path& file) {
 TEST_CASE("the plugin template builds against the installed SDK and is found on BAYESID_PLUGIN_PATH") {
   const fs::path tmp = bayesid::test::temp_dir("integration");
   const fs::path prefix = tmp / "prefix";
-  const fs::path template_build = tmp / "template-build";
+  const fs::path templates_build = tmp / "templates-build";
+  const fs::path template_build = templates_build / "kernel";
   const std::string cmake = BAYESID_CMAKE;
 
   // 1. Install the build tree into the temporary prefix.
@@ -76,20 +80,31 @@ TEST_CASE("the plugin template builds against the installed SDK and is found on 
   for (const auto& e : fs::directory_iterator(installed_plugins))
     CHECK_MESSAGE(!contains(e.path().filename().string(), "fixture"), "a test fixture was installed: " << e.path());
 
-  // 2. Configure and build the out-of-tree template against it, with warnings as errors.
-  std::vector<std::string> configure = {"-S", (bayesid::test::source_dir() / "examples" / "plugin-template").string(),
-                                        "-B", template_build.string(), "-G", "Ninja",
-                                        "-DCMAKE_MAKE_PROGRAM=" BAYESID_NINJA,
-                                        "-DCMAKE_CXX_COMPILER=" BAYESID_CXX_COMPILER,
-                                        "-DCMAKE_BUILD_TYPE=Release",
-                                        "-DCMAKE_PREFIX_PATH=" + prefix.string(),
-                                        "-DCMAKE_CXX_FLAGS=-Wall -Wextra -Wpedantic -Wshadow -Wold-style-cast -Werror"};
-  if (std::string(BAYESID_CXX_LAUNCHER).size()) configure.push_back("-DCMAKE_CXX_COMPILER_LAUNCHER=" BAYESID_CXX_LAUNCHER);
-  must_run(cmake, configure);
-  // It found the SDK in the prefix, nowhere else.
-  const std::string cache = bayesid::test::read_file(template_build / "CMakeCache.txt");
+  CHECK(fs::exists(prefix / "include" / "bayesid" / "testing.hpp"));
+
+  // 2. Configure and build every out-of-tree template against it, with warnings as errors
+  //    and no build type given (the package makes it Release).
+  const fs::path templates = bayesid::test::source_dir() / "examples" / "plugin-templates";
+  const auto configure = [&](const fs::path& source, const fs::path& build, const std::string& flags,
+                             const std::vector<std::string>& extra = {}) {
+    std::vector<std::string> args = {"-S", source.string(), "-B", build.string(), "-G", "Ninja",
+                                     "-DCMAKE_MAKE_PROGRAM=" BAYESID_NINJA, "-DCMAKE_CXX_COMPILER=" BAYESID_CXX_COMPILER,
+                                     "-DCMAKE_PREFIX_PATH=" + prefix.string(),
+                                     "-DCMAKE_CXX_FLAGS=-Wall -Wextra -Wpedantic -Wshadow -Wold-style-cast -Werror " + flags};
+    if (std::string(BAYESID_CXX_LAUNCHER).size()) args.push_back("-DCMAKE_CXX_COMPILER_LAUNCHER=" BAYESID_CXX_LAUNCHER);
+    args.insert(args.end(), extra.begin(), extra.end());
+    must_run(cmake, args);
+  };
+  configure(templates, templates_build, "");
+  // It found the SDK in the prefix, nowhere else, and defaulted to Release.
+  const std::string cache = bayesid::test::read_file(templates_build / "CMakeCache.txt");
   CHECK(contains(cache, "bayesid_DIR:PATH=" + (libdir / "cmake" / "bayesid").string()));
-  must_run(cmake, {"--build", template_build.string()});
+  CHECK(contains(cache, "CMAKE_BUILD_TYPE:STRING=Release"));
+  must_run(cmake, {"--build", templates_build.string()});
+  for (const char* file : {"model/bayesid_model_template_fir.so", "stage/bayesid_stage_template_ridge.so",
+                           "optimizer/bayesid_optimizer_template_spg.so", "sampler/bayesid_sampler_template_rwm.so",
+                           "dataset/bayesid_dataset_template_first_order.so"})
+    CHECK_MESSAGE(fs::exists(templates_build / file), file);
   const fs::path plugin = template_build / "bayesid_kernel_template_exp.so";
   REQUIRE(fs::exists(plugin));
 
@@ -144,8 +159,13 @@ TEST_CASE("the plugin template builds against the installed SDK and is found on 
   }
   CHECK(saw_tc);
 
-  // 5. The template's own CTest tests (the same LLVM-style check, through bayesid::cli).
-  must_run(BAYESID_CTEST, {"--test-dir", template_build.string(), "--output-on-failure"});
+  // 5. The templates' own CTest tests: the LLVM-style check through bayesid::cli,
+  //    `bayesid check KIND NAME` for every kind, the kernel's doctest conformance test.
+  const CliResult tests = must_run(BAYESID_CTEST, {"--test-dir", templates_build.string(), "--output-on-failure"});
+  for (const char* name : {"template_exp.check", "template_exp.conformance", "template_fir.check", "template_ridge.check",
+                           "template_spg.check", "template_rwm.check", "template_first_order.check", "template_fir.uses",
+                           "template_ridge.uses", "template_spg.uses", "template_first_order.uses"})
+    CHECK_MESSAGE(contains(tests.out, std::string(name) + " ") , "missing template test " << name << "\n" << tests.out);
 
   // 6. The kernel itself, loaded in this process: K and its analytic gradient against
   //    the closed form and central finite differences.
@@ -182,15 +202,70 @@ TEST_CASE("the plugin template builds against the installed SDK and is found on 
       }
   }
 
-  // 7. Installed into bayesid's own prefix, the plugin is found without BAYESID_PLUGIN_PATH.
+  // 7. Installed into bayesid's own prefix (bayesid_add_plugin's own install rule), the
+  //    plugin is found without BAYESID_PLUGIN_PATH; its RUNPATH finds libbayesid.so.
   must_run(cmake, {"--install", template_build.string(), "--prefix", prefix.string()});
   CHECK(fs::exists(installed_plugins / "bayesid_kernel_template_exp.so"));
+  {
+    const auto rpath = run_program("/usr/bin/readelf", {"-d", (installed_plugins / "bayesid_kernel_template_exp.so").string()});
+    if (rpath.code == 0) CHECK(contains(rpath.out, "$ORIGIN/../.."));
+  }
   const auto found = run_program(installed_cli.string(), {"explain", spec});
   INFO(found.err);
   CHECK(found.code == 0);
   CHECK(first_line(found.out) == canonical);
   // The build-tree CLI looks in the build tree's plugin folder only.
   CHECK(run_program(BAYESID_CLI, {"explain", spec}).code == 2);
+
+  // 8. The kernel template built with flags that change Eigen's allocator: -march=native
+  //    (AVX-512 here: EIGEN_MAX_ALIGN_BYTES 64) and -mavx2 (32) are refused at load with a
+  //    message naming the file and the mismatch, exit 4; where -march=native changes
+  //    nothing (no AVX on the machine) it must load and fit. -fsanitize=address: in a
+  //    process without ASan the sanitizer runtime itself refuses to start (its message
+  //    says why); with the runtime preloaded the loader refuses it (exit 4).
+  const auto built_with = [&](const std::string& flags, const std::string& dir) {
+    const fs::path build = tmp / dir;
+    configure(templates / "kernel", build, flags, {"-DBUILD_TESTING=OFF"});
+    must_run(cmake, {"--build", build.string()});
+    return build;
+  };
+  const std::string fit_spec = "fir(n=20, kernel=template_exp) | ml | eb";
+  for (const std::string flags : {"-march=native", "-mavx2"}) {
+    CAPTURE(flags);
+    const fs::path build = built_with(flags, flags == "-mavx2" ? "avx2" : "native");
+    const auto r = run_program(BAYESID_CLI, {"fit", "--spec", fit_spec, "--data", data.string()},
+                               {{"BAYESID_PLUGIN_PATH", build.string()}});
+    INFO(r.err);
+    if (r.code == 0) {
+      CHECK(flags == "-march=native");
+      CHECK(nlohmann::json::parse(r.out).contains("g"));
+    } else {
+      CHECK(r.code == 4);
+      CHECK(contains(r.err, "bayesid_kernel_template_exp.so"));
+      CHECK(contains(r.err, "EIGEN_MAX_ALIGN_BYTES is "));
+      CHECK(contains(r.err, "rebuild the plugin"));
+      CHECK(r.err.find('\n') == r.err.size() - 1);  // one line
+    }
+  }
+  {
+    const fs::path build = built_with("-fsanitize=address -fno-omit-frame-pointer", "asan");
+    const std::map<std::string, std::string> env = {{"BAYESID_PLUGIN_PATH", build.string()}};
+    const auto plain = run_program(BAYESID_CLI, {"fit", "--spec", fit_spec, "--data", data.string()}, env);
+    INFO(plain.err);
+    CHECK(plain.code != 0);
+    CHECK((contains(plain.err, "ASan runtime") || contains(plain.err, "AddressSanitizer")));
+    const auto libasan = run_program(BAYESID_CXX_COMPILER, {"-print-file-name=libasan.so"});
+    std::string asan_so = libasan.out.substr(0, libasan.out.find('\n'));
+    if (libasan.code == 0 && fs::exists(asan_so)) {
+      auto preload = env;
+      preload["LD_PRELOAD"] = asan_so;
+      preload["ASAN_OPTIONS"] = "detect_leaks=0";
+      const auto refused = run_program(BAYESID_CLI, {"fit", "--spec", fit_spec, "--data", data.string()}, preload);
+      INFO(refused.err);
+      CHECK(refused.code == 4);
+      CHECK(contains(refused.err, "AddressSanitizer is on in the plugin, off in bayesid"));
+    }
+  }
 
   fs::remove_all(tmp);
 }

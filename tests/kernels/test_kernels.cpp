@@ -235,7 +235,9 @@ TEST_CASE("every kernel is registered with a documented schema and sensible hype
   const auto dc = make("dc")->hyperparameters();
   REQUIRE(dc.size() == 3);
   CHECK(dc[0].name == "c");
-  CHECK(dc[0].scale);
+  CHECK(dc[0].log);
+  CHECK(dc[0].magnitude);
+  CHECK(!dc[1].magnitude);
   CHECK(dc[1].name == "lambda");
   CHECK(dc[1].lower == 0.0);
   CHECK(dc[1].upper == 1.0);
@@ -409,13 +411,15 @@ TEST_CASE("sum: hyperparameters are the components', prefixed k1., k2., ...") {
     CHECK(h[i].lower == tc[i].lower);
     CHECK(h[i].upper == tc[i].upper);
     CHECK(h[i].initial == tc[i].initial);
-    CHECK(h[i].scale == tc[i].scale);
+    CHECK(h[i].magnitude == tc[i].magnitude);
+    CHECK(h[i].log == tc[i].log);
   }
   for (std::size_t i = 0; i < 3; ++i) {
     CHECK(h[2 + i].lower == dc[i].lower);
     CHECK(h[2 + i].upper == dc[i].upper);
     CHECK(h[2 + i].initial == dc[i].initial);
-    CHECK(h[2 + i].scale == dc[i].scale);
+    CHECK(h[2 + i].magnitude == dc[i].magnitude);
+    CHECK(h[2 + i].log == dc[i].log);
   }
   std::vector<std::string> nested;
   for (const auto& x : make("sum(kernels=[sum(kernels=[tc, diag]), ss])")->hyperparameters()) nested.push_back(x.name);

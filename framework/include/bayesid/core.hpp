@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace bayesid {
@@ -66,18 +67,44 @@ struct LaggedSignal {
                                       Eigen::Index first);
 
 /// One hyperparameter of a kernel (or of a prior): its name, box and a starting value.
+///
+/// Name rule (checked with a PluginError, exit 4, when a kernel's hyperparameters are
+/// first read — see valid_hyper_name() in bayesid/schema.hpp): [a-z][a-z0-9_]*, unique
+/// within the kernel, never containing '.' (the framework prefixes names: "k1." in a
+/// sum, "y." / "u." in ARX).
+///
+/// Two independent flags say how `ml` searches the value (docs/writing-a-plugin.md §2):
+///  - `log`: the value is searched in log coordinates. `ml` optimises log x when the
+///    lower bound is positive and finite (a length-scale ℓ ∈ [1e-3, 1000]), and a grid
+///    it makes itself is spaced geometrically. (With lower bound 0 — a variance λ — the
+///    optimisers' own box transforms already work in log x: Ceres' x = exp(z).)
+///  - `magnitude`: the value is a variance of θ (λ of TC, c of DC). Its multi-start grid
+///    is multiples of the data-driven scale s = max θ²_LS of its blocks ({0.01, 0.1, 1, 10}
+///    or `grid` read as multipliers), so the search moves with θ² when the data are
+///    rescaled; "0 at the optimum" is judged relative to the data too.
+/// `grid` is absolute (values of x) unless `magnitude` is set.
 struct Hyper {
   std::string name;
   double lower = 0.0;
   double upper = 1.0;
   double initial = 0.5;
-  /// A scale parameter (λ, c): optimisers and multi-start grids work on log(x).
-  bool scale = false;
+  /// Search in log coordinates (see above).
+  bool log = false;
+  /// A variance of θ: grid as multiples of max θ²_LS (see above).
+  bool magnitude = false;
   std::string doc;
-  /// Optional starting values for the multi-start grid of `ml` (for a scale
-  /// parameter: multiples of a data-driven scale). Empty: the stage chooses.
+  /// Optional starting values for the multi-start grid of `ml`: absolute values, or
+  /// multipliers of max θ²_LS when `magnitude`. Empty: the stage chooses.
   std::vector<double> grid = {};
 };
+
+/// Whether `name` is a valid hyperparameter name: [a-z][a-z0-9_]* — or, with
+/// `prefixed`, such segments joined by '.' (the names a composite kernel or a prior
+/// builds: "k1.lambda", "y.beta").
+[[nodiscard]] bool valid_hyper_name(std::string_view name, bool prefixed = false) noexcept;
+/// Throws PluginError (exit 4) when a name breaks the rule above or two names are equal.
+/// `who` names the component in the message ("kernel 'my_kernel'").
+void check_hyperparameter_names(const std::vector<Hyper>& hypers, std::string_view who, bool prefixed = false);
 
 /// Block-diagonal prior covariance built from kernels: θ is cut into blocks, each
 /// block gets a kernel; blocks in the same group share hyperparameters.

@@ -13,6 +13,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <type_traits>
 #include <variant>
 #include <vector>
 
@@ -28,7 +29,7 @@ struct Call;
 
 /// The plugin API this build of bayesid speaks. A plugin built for another
 /// version is refused. Bump on any change to the SDK headers' ABI.
-inline constexpr std::uint32_t plugin_api_version = 1;
+inline constexpr std::uint32_t plugin_api_version = 2;
 
 /// A component factory: builds the component from its bound configuration.
 template <class T>
@@ -67,10 +68,15 @@ class Registry {
 
   /// Register component `schema` of kind kind_of<T>. Throws PluginError for an
   /// invalid schema or when a component of the same kind and name exists.
+  /// A kernel is also built once with its default configuration (when it has one) and
+  /// its hyperparameter names are checked (check_hyperparameter_names; no '.' unless the
+  /// kernel nests kernels): a bad name refuses the registration.
   template <class T>
   void add(Schema schema, Factory<T> factory) {
     if (schema.kind != kind_of<T>::value) schema.kind = kind_of<T>::value;
+    const std::string name = schema.name;
     add_entry(std::move(schema), AnyFactory{std::move(factory)});
+    if constexpr (std::is_same_v<T, Kernel>) check_kernel_defaults(name);
   }
 
   // --- loading ----------------------------------------------------------------
@@ -116,6 +122,7 @@ class Registry {
 
  private:
   void add_entry(Schema schema, AnyFactory factory);
+  void check_kernel_defaults(const std::string& name);  // framework/src/hyperparameters.cpp
   [[nodiscard]] const Entry& entry_for(const Config& config, Kind kind) const;
 
   template <class T>

@@ -16,6 +16,7 @@
 #include <fmt/format.h>
 
 #include <bayesid/plugin.hpp>
+#include <algorithm>
 #include <cmath>
 
 namespace {  // everything but the BAYESID_PLUGIN entry point stays private to this file
@@ -27,11 +28,16 @@ class ExponentialKernel final : public bayesid::Kernel {
   ExponentialKernel(double ell0, double ell_max) : ell0_(ell0), ell_max_(ell_max) {}
 
   // η = (λ, ℓ). The boxes are closed; ℓ's lower bound keeps exp(−|i−j|/ℓ) away from
-  // 0/0 (below 1e-3 lags K is λI to machine precision anyway). Both are scale
-  // parameters: optimisers and multi-start grids search them on a log scale.
+  // 0/0 (below 1e-3 lags K is λI to machine precision anyway). Names follow the rule
+  // [a-z][a-z0-9_]* (unique, no '.'). λ is a *magnitude* (a variance of θ): `ml` starts
+  // it at multiples of the data's max θ²_LS. ℓ is searched in *log* coordinates over an
+  // absolute grid of lags.
   std::vector<Hyper> hyperparameters() const override {
-    return {Hyper{"lambda", 0.0, HUGE_VAL, 1.0, true, "prior variance λ of each impulse-response coefficient"},
-            Hyper{"ell", 1e-3, ell_max_, ell0_, true, "correlation length ℓ of the impulse response, in lags"}};
+    return {Hyper{.name = "lambda", .lower = 0.0, .upper = HUGE_VAL, .initial = 1.0, .log = true, .magnitude = true,
+                  .doc = "prior variance λ of each impulse-response coefficient"},
+            Hyper{.name = "ell", .lower = 1e-3, .upper = ell_max_, .initial = ell0_, .log = true, .magnitude = false,
+                  .doc = "correlation length ℓ of the impulse response, in lags",
+                  .grid = {std::min(1.0, ell_max_), std::min(5.0, ell_max_), std::min(20.0, ell_max_)}}};
   }
 
   void matrix(Eigen::Index n, const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const override {
@@ -74,7 +80,7 @@ void register_components(bayesid::Registry& registry) {
       "The Ornstein–Uhlenbeck (first-order Matérn) covariance over lags: neighbouring impulse-response "
       "coefficients are correlated with correlation exp(−1/ℓ) per lag. Hyperparameters: lambda ≥ 0 (scale) "
       "and ell > 0 (correlation length in lags), tuned by the pipeline; the parameters below only set "
-      "ell's starting value and its upper bound. Built out of tree from bayesid's examples/plugin-template.");
+      "ell's starting value and its upper bound. Built out of tree from bayesid's examples/plugin-templates/kernel.");
   schema.add(param::real("ell0", "starting value of the correlation length ℓ (lags) for the optimiser")
                  .def(5.0)
                  .in(Range::above(1e-3)));

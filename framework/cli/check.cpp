@@ -1,0 +1,109 @@
+// bayesid check KIND SPEC: the conformance run of one component — the checks of
+// bayesid/testing.hpp (the same functions a plugin's own tests call). Exit 0 when every
+// property holds; exit 4 (plugin) and one line per violated property otherwise.
+#include <fmt/format.h>
+
+#include <bayesid/error.hpp>
+#include <bayesid/registry.hpp>
+#include <bayesid/testing.hpp>
+#include <iostream>
+
+#include "cli.hpp"
+
+namespace bayesid::cli {
+
+namespace {
+
+// What each kind is held to (the property names a violation line starts with).
+const char* properties(Kind kind) {
+  switch (kind) {
+    case Kind::kernel:
+      return "names, box, sizes, finite, symmetry, psd, gradient, tridiagonal_inverse, tridiagonal_logdet, "
+             "tridiagonal_derivative, tridiagonal_sizes";
+    case Kind::model: return "dims, min_samples, regression, statistics, prior, predict, simulate, impulse_response";
+    case Kind::optimizer: return "quadratic_inside, quadratic_on_bound, rosenbrock, half_bounded";
+    case Kind::sampler: return "draws, box, acceptance, reproducible, mean, variance, correlation";
+    case Kind::stage: return "needs, run, provides, finite";
+    case Kind::dataset: return "count, shape, names, finite, truth, generate, reproducible";
+  }
+  return "";
+}
+
+Dataset check_data(const po::variables_map& vm) {
+  if (!vm.count("data")) return testing::random_record(200, vm["seed"].as<std::uint64_t>());
+  ReadOptions read;
+  if (vm.count("columns")) read.columns = split_names(vm["columns"].as<std::string>());
+  return select(read_table(vm["data"].as<std::string>(), read), split_names(vm["input"].as<std::string>()),
+                split_names(vm["output"].as<std::string>()));
+}
+
+int check_main(const po::variables_map& vm) {
+  if (!vm.count("kind") || !vm.count("spec"))
+    throw UsageError("usage: bayesid check KIND SPEC (e.g. bayesid check kernel tc; see 'bayesid help check')");
+  const std::string kind_text = vm["kind"].as<std::string>();
+  const auto kind = kind_from_string(kind_text);
+  if (!kind)
+    throw UsageError(fmt::format("unknown kind '{}' (kernel, model, optimizer, sampler, stage, dataset)", kind_text));
+  Registry& registry = Registry::instance();
+  const auto config = registry.bind_text(vm["spec"].as<std::string>(), *kind);
+  const std::uint64_t seed = vm["seed"].as<std::uint64_t>();
+
+  testing::Violations violations;
+  switch (*kind) {
+    case Kind::kernel: {
+      testing::KernelCheckOptions options;
+      options.points = vm["points"].as<int>();
+      options.seed = seed;
+      violations = testing::check_kernel(*registry.create<Kernel>(*config), options);
+      break;
+    }
+    case Kind::model: violations = testing::check_model(*registry.create<Model>(*config), check_data(vm)); break;
+    case Kind::optimizer: violations = testing::check_optimizer(*registry.create<Optimizer>(*config)); break;
+    case Kind::sampler: violations = testing::check_sampler(*registry.create<Sampler>(*config), seed); break;
+    case Kind::stage: {
+      const auto model = registry.create<Model>(*registry.bind_text(vm["model"].as<std::string>(), Kind::model));
+      violations = testing::check_stage(*registry.create<Stage>(*config), *config->schema, model, check_data(vm));
+      break;
+    }
+    case Kind::dataset: violations = testing::check_dataset(*registry.create<DatasetGenerator>(*config)); break;
+  }
+  const std::string what = fmt::format("{} '{}'", to_string(*kind), config->canonical());
+  if (violations.empty()) {
+    std::cout << fmt::format("{}: every property holds ({})\n", what, properties(*kind));
+    return 0;
+  }
+  std::cout.flush();
+  for (const auto& v : violations)
+    std::cerr << fmt::format("check failed: {}: {}{}: {}\n", what, v.property,
+                             v.hyperparameter.empty() ? "" : " [" + v.hyperparameter + "]", v.message);
+  return static_cast<int>(ExitCode::plugin);
+}
+
+}  // namespace
+
+Command check_command() {
+  return {"check", "check KIND SPEC [--points N] [--seed S] [--data FILE] [--model SPEC]",
+          "run the conformance checks of one component (a plugin author's test): exit 0 when all hold, 4 otherwise",
+          [] {
+            po::options_description d("check options");
+            d.add_options()("kind", po::value<std::string>(), "kernel, model, optimizer, sampler, stage or dataset")(
+                "spec", po::value<std::string>(), "the component, e.g. tc or \"sum(kernels=[tc, dc])\"")(
+                "points", po::value<int>()->default_value(12), "kernel: random interior points of the box")(
+                "seed", po::value<std::uint64_t>()->default_value(1), "seed of the sampled points, data and chains")(
+                "data", po::value<std::string>(), "model, stage: a data file (default: a random 200-row FIR record)")(
+                "input,u", po::value<std::string>()->default_value("u"), "with --data: input column(s)")(
+                "output,y", po::value<std::string>()->default_value("y"), "with --data: output column(s)")(
+                "columns", po::value<std::string>(), "with --data: names for a file without a header")(
+                "model", po::value<std::string>()->default_value("fir(n=10, kernel=tc)"),
+                "stage: the model the stage runs with");
+            return d;
+          },
+          [] {
+            po::positional_options_description p;
+            p.add("kind", 1).add("spec", 1);
+            return p;
+          },
+          check_main};
+}
+
+}  // namespace bayesid::cli
