@@ -20,6 +20,8 @@ add_library(bayesid SHARED
   src/text.cpp
 )
 add_library(bayesid::bayesid ALIAS bayesid)
+# The SDK headers are C++20: whatever links bayesid::bayesid compiles as C++20 at least.
+target_compile_features(bayesid PUBLIC cxx_std_20)
 target_include_directories(bayesid PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)

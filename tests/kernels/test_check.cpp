@@ -387,3 +387,21 @@ TEST_CASE("check_dataset: bank is reproducible and finite, an unseeded generator
   INFO(cli.err);
   CHECK(cli.code == 0);
 }
+
+// ------------------------------------------------------------------ η order (issue 13, defect 8)
+
+TEST_CASE("--format summary and result.hyperparameter_order list the hyperparameters in η order") {
+  const fs::path data = fir_data(bayesid::test::temp_dir("eta_order") / "data.csv");
+  // tc's η is (lambda, beta): not alphabetical.
+  const auto summary = run_cli({"fit", "--spec", "fir(n=10, kernel=tc) | ml | eb", "--data", data.string(), "--format", "summary"});
+  INFO(summary.err);
+  REQUIRE(summary.code == 0);
+  CHECK(contains(summary.out, "hyperparameters  lambda = "));
+  CHECK(summary.out.find("lambda = ") < summary.out.find("beta = "));
+  const auto json = run_cli({"fit", "--spec", "fir(n=10, kernel=sum(kernels=[tc, dc])) | ml | eb", "--data", data.string()});
+  REQUIRE(json.code == 0);
+  const auto result = nlohmann::json::parse(json.out);
+  CHECK(result["hyperparameter_order"] ==
+        nlohmann::json({"k1.lambda", "k1.beta", "k2.c", "k2.lambda", "k2.rho"}));
+  CHECK(result["hyperparameters"].size() == 5);
+}

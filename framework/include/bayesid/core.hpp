@@ -69,7 +69,7 @@ struct LaggedSignal {
 /// One hyperparameter of a kernel (or of a prior): its name, box and a starting value.
 ///
 /// Name rule (checked with a PluginError, exit 4, when a kernel's hyperparameters are
-/// first read — see valid_hyper_name() in bayesid/schema.hpp): [a-z][a-z0-9_]*, unique
+/// first read — see check_hyperparameter_names() below): [a-z][a-z0-9_]*, unique
 /// within the kernel, never containing '.' (the framework prefixes names: "k1." in a
 /// sum, "y." / "u." in ARX).
 ///
