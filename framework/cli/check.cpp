@@ -69,7 +69,18 @@ int check_main(const po::variables_map& vm) {
   }
   const std::string what = fmt::format("{} '{}'", to_string(*kind), config->canonical());
   if (violations.empty()) {
-    std::cout << fmt::format("{}: every property holds ({})\n", what, properties(*kind));
+    std::string held = properties(*kind);
+    if (*kind == Kind::kernel) {
+      // Say so when the kernel has no fast path: its tridiagonal_* properties were vacuous.
+      const auto kernel = registry.create<Kernel>(*config);
+      Eigen::VectorXd eta(static_cast<Eigen::Index>(kernel->hyperparameters().size()));
+      for (Eigen::Index j = 0; j < eta.size(); ++j)
+        eta(j) = kernel->hyperparameters()[static_cast<std::size_t>(j)].initial;
+      TridiagonalInverse t;
+      if (!kernel->tridiagonal_inverse(5, eta, t))
+        held = "names, box, sizes, finite, symmetry, psd, gradient; no tridiagonal_inverse at the initial point";
+    }
+    std::cout << fmt::format("{}: every property holds ({})\n", what, held);
     return 0;
   }
   std::cout.flush();

@@ -208,7 +208,10 @@ TEST_CASE("the plugin template builds against the installed SDK and is found on 
   CHECK(fs::exists(installed_plugins / "bayesid_kernel_template_exp.so"));
   {
     const auto rpath = run_program("/usr/bin/readelf", {"-d", (installed_plugins / "bayesid_kernel_template_exp.so").string()});
-    if (rpath.code == 0) CHECK(contains(rpath.out, "$ORIGIN/../.."));
+    if (rpath.code == 0) {
+      CHECK(contains(rpath.out, "$ORIGIN/../.."));
+      CHECK(contains(rpath.out, libdir.string()));  // bayesid's own library folder, absolute
+    }
   }
   const auto found = run_program(installed_cli.string(), {"explain", spec});
   INFO(found.err);
