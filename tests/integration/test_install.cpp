@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 
 #include <bayesid/interfaces.hpp>
+#include <bayesid/plugin.hpp>
 #include <bayesid/registry.hpp>
 #include <cmath>
 #include <nlohmann/json.hpp>
@@ -90,7 +91,10 @@ TEST_CASE("the plugin template builds against the installed SDK and is found on 
     std::vector<std::string> args = {"-S", source.string(), "-B", build.string(), "-G", "Ninja",
                                      "-DCMAKE_MAKE_PROGRAM=" BAYESID_NINJA, "-DCMAKE_CXX_COMPILER=" BAYESID_CXX_COMPILER,
                                      "-DCMAKE_PREFIX_PATH=" + prefix.string(),
-                                     "-DCMAKE_CXX_FLAGS=-Wall -Wextra -Wpedantic -Wshadow -Wold-style-cast -Werror " + flags};
+                                     // bayesid's own flags first: a plugin is built as bayesid was
+                                     // (under an ASan build of bayesid, with ASan).
+                                     "-DCMAKE_CXX_FLAGS=" BAYESID_CXX_FLAGS " -Wall -Wextra -Wpedantic -Wshadow "
+                                     "-Wold-style-cast -Werror " + flags};
     if (std::string(BAYESID_CXX_LAUNCHER).size()) args.push_back("-DCMAKE_CXX_COMPILER_LAUNCHER=" BAYESID_CXX_LAUNCHER);
     args.insert(args.end(), extra.begin(), extra.end());
     must_run(cmake, args);
@@ -250,7 +254,14 @@ TEST_CASE("the plugin template builds against the installed SDK and is found on 
       CHECK(r.err.find('\n') == r.err.size() - 1);  // one line
     }
   }
-  {
+  if (bayesid::framework_abi().address_sanitizer) {
+    // bayesid itself runs under ASan: a plugin built with it loads and fits.
+    const fs::path build = built_with("-fsanitize=address -fno-omit-frame-pointer", "asan");
+    const auto r = run_program(BAYESID_CLI, {"fit", "--spec", fit_spec, "--data", data.string()},
+                               {{"BAYESID_PLUGIN_PATH", build.string()}});
+    INFO(r.err);
+    CHECK(r.code == 0);
+  } else {
     const fs::path build = built_with("-fsanitize=address -fno-omit-frame-pointer", "asan");
     const std::map<std::string, std::string> env = {{"BAYESID_PLUGIN_PATH", build.string()}};
     const auto plain = run_program(BAYESID_CLI, {"fit", "--spec", fit_spec, "--data", data.string()}, env);
