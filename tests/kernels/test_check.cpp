@@ -405,3 +405,66 @@ TEST_CASE("--format summary and result.hyperparameter_order list the hyperparame
         nlohmann::json({"k1.lambda", "k1.beta", "k2.c", "k2.lambda", "k2.rho"}));
   CHECK(result["hyperparameters"].size() == 5);
 }
+
+// ------------------------------------------------------------------ Hyper::log (issue 13, defect 4)
+
+namespace {
+// λ·exp(−|i−j|/ℓ): λ a magnitude, ℓ a length-scale searched in log coordinates over an
+// absolute grid — the combination `scale = true` could not express.
+class Exponential final : public bayesid::Kernel {
+ public:
+  std::vector<bayesid::Hyper> hyperparameters() const override {
+    return {bayesid::Hyper{.name = "lambda", .lower = 0, .upper = HUGE_VAL, .initial = 1, .log = true,
+                           .magnitude = true, .doc = "variance"},
+            bayesid::Hyper{.name = "ell", .lower = 1e-3, .upper = 1e3, .initial = 5, .log = true, .magnitude = false,
+                           .doc = "length", .grid = {0.5, 50.0}}};
+  }
+  void matrix(Index n, const VectorXd& eta, MatrixXd& K) const override {
+    K.resize(n, n);
+    for (Index j = 0; j < n; ++j)
+      for (Index i = 0; i < n; ++i) K(i, j) = eta(0) * std::exp(-std::abs(static_cast<double>(i - j)) / eta(1));
+  }
+  void gradient(Index n, const VectorXd& eta, std::vector<MatrixXd>& dK) const override {
+    dK.assign(2, MatrixXd(n, n));
+    for (Index j = 0; j < n; ++j)
+      for (Index i = 0; i < n; ++i) {
+        const double d = std::abs(static_cast<double>(i - j)), e = std::exp(-d / eta(1));
+        dK[0](i, j) = e;
+        dK[1](i, j) = eta(0) * e * d / (eta(1) * eta(1));
+      }
+  }
+};
+}  // namespace
+
+TEST_CASE("ml searches a log hyperparameter in log coordinates from its absolute grid and finds the optimum") {
+  bayesid::Registry registry;
+  registry.load_path({bayesid::test::plugin_build_dir()});
+  registry.add<bayesid::Kernel>(bayesid::Schema(Kind::kernel, "x_exp", "test: exponential kernel"),
+                                [](const bayesid::Config&) { return std::make_unique<Exponential>(); });
+  const bayesid::Dataset data = bayesid::testing::random_record(300, 11);
+  for (const char* optimizer : {"ceres", "ipopt"}) {
+    CAPTURE(optimizer);
+    const auto pipeline =
+        bayesid::Pipeline::build(fmt::format("fir(n=15, kernel=x_exp) | ml(optimizer={})", optimizer), registry);
+    const auto result = pipeline.run(data);
+    const double lambda = result["hyperparameters"]["lambda"], ell = result["hyperparameters"]["ell"];
+    const double best = result["evidence"];
+    // No point of a dense log grid over the box (λ around the data scale) is better.
+    const auto model = registry.create<bayesid::Model>(*registry.bind_text("fir(n=15, kernel=x_exp)", Kind::model));
+    const bayesid::Stats stats = model->statistics(data, 0);
+    const bayesid::Prior prior = model->prior(data);
+    bayesid::MarginalLikelihood ml(stats, prior);
+    const double sigma2 = result["sigma2"];
+    double grid_best = HUGE_VAL;
+    for (int a = 0; a <= 40; ++a)
+      for (int b = 0; b <= 60; ++b) {
+        VectorXd eta(2);
+        eta << 1e-4 * std::pow(1e5, a / 40.0), 1e-3 * std::pow(1e6, b / 60.0);
+        grid_best = std::min(grid_best, ml.evaluate(eta, sigma2, false).value);
+      }
+    CHECK(best <= grid_best + 1e-6 * std::abs(grid_best));
+    CHECK(lambda > 0);
+    CHECK(ell > 1e-3);
+    CHECK(result["diagnostics"]["converged"].get<bool>());
+  }
+}
