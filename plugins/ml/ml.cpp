@@ -118,10 +118,11 @@ class MlStage final : public bayesid::Stage {
       const auto& hy = hypers[static_cast<std::size_t>(j)];
       in_log[static_cast<std::size_t>(j)] = hy.log && hy.lower > 0 && std::isfinite(hy.lower);
     }
-    const auto to_x = [in_log](const VectorXd& z) {
+    // exp(log hi) can round above hi: clamp, so that every evaluation stays in the box.
+    const auto to_x = [in_log, lo = objective.lower, hi = objective.upper](const VectorXd& z) {
       VectorXd x = z;
       for (Index j = 0; j < z.size(); ++j)
-        if (in_log[static_cast<std::size_t>(j)]) x(j) = std::exp(z(j));
+        if (in_log[static_cast<std::size_t>(j)]) x(j) = std::clamp(std::exp(z(j)), lo(j), hi(j));
       return x;
     };
     const auto to_z = [in_log](const VectorXd& x) {

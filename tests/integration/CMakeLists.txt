@@ -1,4 +1,4 @@
-# Install bayesid into a temporary prefix, build examples/plugin-template against the
+# Install bayesid into a temporary prefix, build examples/plugin-templates (every kind) against the
 # installed SDK with Ninja, and use the plugin from the build-tree and installed CLIs.
 # Label: integration (ctest -L integration; ctest -LE integration skips it).
 find_program(BAYESID_NINJA NAMES ninja ninja-build)
