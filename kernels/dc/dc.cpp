@@ -27,10 +27,13 @@ constexpr double kMaxMagnitude = 1e150;
 class DcKernel final : public bayesid::Kernel {
  public:
   std::vector<Hyper> hyperparameters() const override {
-    return {Hyper{"c", 0.0, HUGE_VAL, 1.0, true, true, "scale c of the impulse-response variance"},
-            Hyper{"lambda", 0.0, 1.0, 0.9, false, false, "decay λ: the variance of g(k) is c·λ^k", {0.6, 0.8, 0.9, 0.95, 0.98}},
-            Hyper{"rho", -1.0, 1.0, 0.5, false, false, "correlation ρ between neighbouring impulse-response coefficients",
-                  {-0.5, 0.2, 0.6, 0.9}}};
+    return {Hyper{.name = "c", .lower = 0.0, .upper = HUGE_VAL, .initial = 1.0, .log = true, .magnitude = true,
+                  .doc = "scale c of the impulse-response variance"},
+            Hyper{.name = "lambda", .lower = 0.0, .upper = 1.0, .initial = 0.9, .log = false, .magnitude = false,
+                  .doc = "decay λ: the variance of g(k) is c·λ^k", .grid = {0.6, 0.8, 0.9, 0.95, 0.98}},
+            Hyper{.name = "rho", .lower = -1.0, .upper = 1.0, .initial = 0.5, .log = false, .magnitude = false,
+                  .doc = "correlation ρ between neighbouring impulse-response coefficients",
+                  .grid = {-0.5, 0.2, 0.6, 0.9}}};
   }
 
   void matrix(Index n, const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const override {

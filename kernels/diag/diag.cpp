@@ -15,7 +15,8 @@ constexpr double kMaxMagnitude = 1e150;
 class DiagKernel final : public bayesid::Kernel {
  public:
   std::vector<Hyper> hyperparameters() const override {
-    return {Hyper{"lambda", 0.0, HUGE_VAL, 1.0, true, true, "variance λ of every impulse-response coefficient"}};
+    return {Hyper{.name = "lambda", .lower = 0.0, .upper = HUGE_VAL, .initial = 1.0, .log = true, .magnitude = true,
+                  .doc = "variance λ of every impulse-response coefficient"}};
   }
 
   void matrix(Index n, const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const override {

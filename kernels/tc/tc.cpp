@@ -32,8 +32,10 @@ constexpr double kMaxMagnitude = 1e150;
 class TcKernel final : public bayesid::Kernel {
  public:
   std::vector<Hyper> hyperparameters() const override {
-    return {Hyper{"lambda", 0.0, HUGE_VAL, 1.0, true, true, "scale λ of the impulse-response variance"},
-            Hyper{"beta", 0.0, 1.0, 0.9, false, false, "decay rate β of the impulse response", {0.6, 0.8, 0.9, 0.95, 0.98}}};
+    return {Hyper{.name = "lambda", .lower = 0.0, .upper = HUGE_VAL, .initial = 1.0, .log = true, .magnitude = true,
+                  .doc = "scale λ of the impulse-response variance"},
+            Hyper{.name = "beta", .lower = 0.0, .upper = 1.0, .initial = 0.9, .log = false, .magnitude = false,
+                  .doc = "decay rate β of the impulse response", .grid = {0.6, 0.8, 0.9, 0.95, 0.98}}};
   }
 
   void matrix(Index n, const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const override {
