@@ -29,12 +29,23 @@ const char* properties(Kind kind) {
   return "";
 }
 
-Dataset check_data(const po::variables_map& vm) {
-  if (!vm.count("data")) return testing::random_record(200, vm["seed"].as<std::uint64_t>());
+// The record a model (or a stage's model) is checked on: --data, or a random FIR record
+// long enough for the model (at least 200 rows, three times its min_samples).
+Dataset check_data(const po::variables_map& vm, const Model& model) {
+  const std::uint64_t seed = vm["seed"].as<std::uint64_t>();
+  if (!vm.count("data")) {
+    const Eigen::Index needed = model.min_samples(testing::random_record(1, seed));
+    return testing::random_record(std::max<Eigen::Index>(200, 3 * needed), seed);
+  }
   ReadOptions read;
   if (vm.count("columns")) read.columns = split_names(vm["columns"].as<std::string>());
-  return select(read_table(vm["data"].as<std::string>(), read), split_names(vm["input"].as<std::string>()),
-                split_names(vm["output"].as<std::string>()));
+  Dataset data = select(read_table(vm["data"].as<std::string>(), read), split_names(vm["input"].as<std::string>()),
+                        split_names(vm["output"].as<std::string>()));
+  if (model.min_samples(data) > data.samples())
+    throw DataError(fmt::format("the record has {} rows; the model needs at least {} to be checked", data.samples(),
+                                model.min_samples(data)),
+                    data.source);
+  return data;
 }
 
 int check_main(const po::variables_map& vm) {
@@ -57,12 +68,16 @@ int check_main(const po::variables_map& vm) {
       violations = testing::check_kernel(*registry.create<Kernel>(*config), options);
       break;
     }
-    case Kind::model: violations = testing::check_model(*registry.create<Model>(*config), check_data(vm)); break;
+    case Kind::model: {
+      const auto model = registry.create<Model>(*config);
+      violations = testing::check_model(*model, check_data(vm, *model));
+      break;
+    }
     case Kind::optimizer: violations = testing::check_optimizer(*registry.create<Optimizer>(*config)); break;
     case Kind::sampler: violations = testing::check_sampler(*registry.create<Sampler>(*config), seed); break;
     case Kind::stage: {
       const auto model = registry.create<Model>(*registry.bind_text(vm["model"].as<std::string>(), Kind::model));
-      violations = testing::check_stage(*registry.create<Stage>(*config), *config->schema, model, check_data(vm));
+      violations = testing::check_stage(*registry.create<Stage>(*config), *config->schema, model, check_data(vm, *model));
       break;
     }
     case Kind::dataset: violations = testing::check_dataset(*registry.create<DatasetGenerator>(*config)); break;
@@ -101,7 +116,7 @@ Command check_command() {
                 "spec", po::value<std::string>(), "the component, e.g. tc or \"sum(kernels=[tc, dc])\"")(
                 "points", po::value<int>()->default_value(12), "kernel: random interior points of the box")(
                 "seed", po::value<std::uint64_t>()->default_value(1), "seed of the sampled points, data and chains")(
-                "data", po::value<std::string>(), "model, stage: a data file (default: a random 200-row FIR record)")(
+                "data", po::value<std::string>(), "model, stage: a data file (default: a random FIR record, ≥ 200 rows)")(
                 "input,u", po::value<std::string>()->default_value("u"), "with --data: input column(s)")(
                 "output,y", po::value<std::string>()->default_value("y"), "with --data: output column(s)")(
                 "columns", po::value<std::string>(), "with --data: names for a file without a header")(
