@@ -40,5 +40,6 @@ Command plugins_command();
 Command simulate_command();
 Command study_command();
 Command plot_command();
+Command check_command();
 
 }  // namespace bayesid::cli

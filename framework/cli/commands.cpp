@@ -70,6 +70,7 @@ const std::vector<Command>& commands() {
       simulate_command(),
       study_command(),
       plot_command(),
+      check_command(),
       {"help", "help [COMMAND]", "describe the commands, or one of them",
        [] {
          po::options_description d("help options");

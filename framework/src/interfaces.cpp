@@ -41,7 +41,7 @@ double Workspace::hyper_factor(Eigen::Index j) {
   if (scaling.theta.size() == 0) return 1.0;
   const Prior& p = prior();
   const auto hypers = p.hyperparameters();
-  if (j < 0 || j >= static_cast<Eigen::Index>(hypers.size()) || !hypers[static_cast<std::size_t>(j)].scale) return 1.0;
+  if (j < 0 || j >= static_cast<Eigen::Index>(hypers.size()) || !hypers[static_cast<std::size_t>(j)].magnitude) return 1.0;
   for (const auto& b : p.blocks()) {
     const auto& g = p.groups()[static_cast<std::size_t>(b.group)];
     if (j >= g.first && j < g.first + g.count && b.size > 0) {

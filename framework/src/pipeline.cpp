@@ -59,10 +59,13 @@ void publish_hyperparameters(Workspace& ws, nlohmann::json& out) {
   if (ws.sigma2) out["sigma2"] = *ws.sigma2;
   if (ws.eta) {
     const auto hypers = ws.prior().hyperparameters();
-    nlohmann::json h = nlohmann::json::object();
-    for (std::size_t i = 0; i < hypers.size() && static_cast<Eigen::Index>(i) < ws.eta->size(); ++i)
+    nlohmann::json h = nlohmann::json::object(), names = nlohmann::json::array();
+    for (std::size_t i = 0; i < hypers.size() && static_cast<Eigen::Index>(i) < ws.eta->size(); ++i) {
       h[hypers[i].name] = (*ws.eta)(static_cast<Eigen::Index>(i));
+      names.push_back(hypers[i].name);
+    }
     out["hyperparameters"] = std::move(h);
+    out["hyperparameter_order"] = std::move(names);  // η order (JSON objects are unordered)
   }
 }
 
@@ -109,7 +112,7 @@ double to_user_units(double x, std::initializer_list<double> parts, const std::s
 // forming a square that could overflow.
 double hyper_theta_factor(const Prior& prior, const Eigen::VectorXd& f, Eigen::Index j) {
   const auto hypers = prior.hyperparameters();
-  if (!hypers[static_cast<std::size_t>(j)].scale) return 1.0;
+  if (!hypers[static_cast<std::size_t>(j)].magnitude) return 1.0;
   for (const auto& b : prior.blocks()) {
     const auto& g = prior.groups()[static_cast<std::size_t>(b.group)];
     if (j >= g.first && j < g.first + g.count && b.size > 0) return std::abs(f(b.offset));

@@ -502,6 +502,7 @@ void Registry::load_file(const fs::path& given) {
   }
   if (!info) throw PluginError("its entry point returned no plugin descriptor", name);
   check_descriptor(*info, file);
+  check_plugin_abi(*info, name);
 
   Loading loading{name, info->name ? info->name : "", lib, {}};
   loading_ = &loading;

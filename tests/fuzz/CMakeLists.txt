@@ -38,7 +38,7 @@ add_library(fuzz_framework STATIC
   ${framework}/src/spec.cpp ${framework}/src/schema.cpp ${framework}/src/error.cpp ${framework}/src/text.cpp
   ${framework}/src/dataset.cpp ${framework}/src/io.cpp
   ${framework}/src/bind.cpp ${framework}/src/config.cpp ${framework}/src/registry.cpp
-  ${framework}/src/interfaces.cpp ${framework}/src/core.cpp)
+  ${framework}/src/interfaces.cpp ${framework}/src/core.cpp ${framework}/src/abi.cpp ${framework}/src/hyperparameters.cpp)
 target_include_directories(fuzz_framework PUBLIC "${framework}/include" PRIVATE "${framework}/src")
 target_link_libraries(fuzz_framework PUBLIC Eigen3::Eigen fmt::fmt-header-only nlohmann_json::nlohmann_json
   Boost::headers Boost::filesystem ${CMAKE_DL_LIBS})

@@ -1,4 +1,4 @@
-# Install bayesid into a temporary prefix, build examples/plugin-template against the
+# Install bayesid into a temporary prefix, build examples/plugin-templates (every kind) against the
 # installed SDK with Ninja, and use the plugin from the build-tree and installed CLIs.
 # Label: integration (ctest -L integration; ctest -LE integration skips it).
 find_program(BAYESID_NINJA NAMES ninja ninja-build)
@@ -12,6 +12,7 @@ target_compile_definitions(test_integration PRIVATE
   BAYESID_CTEST="${CMAKE_CTEST_COMMAND}"
   BAYESID_NINJA="${BAYESID_NINJA}"
   BAYESID_CXX_COMPILER="${CMAKE_CXX_COMPILER}"
+  BAYESID_CXX_FLAGS="${CMAKE_CXX_FLAGS}"
   BAYESID_CXX_LAUNCHER="${CMAKE_CXX_COMPILER_LAUNCHER}"
   BAYESID_INSTALL_LIBDIR="${CMAKE_INSTALL_LIBDIR}"
   BAYESID_INSTALL_BINDIR="${CMAKE_INSTALL_BINDIR}")

@@ -13,6 +13,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <type_traits>
 #include <variant>
 #include <vector>
 
@@ -74,10 +75,15 @@ class Registry {
 
   /// Register component `schema` of kind kind_of<T>. Throws PluginError for an
   /// invalid schema or when a component of the same kind and name exists.
+  /// A kernel is also built once with its default configuration (when it has one) and
+  /// its hyperparameter names are checked (check_hyperparameter_names; no '.' unless the
+  /// kernel nests kernels): a bad name refuses the registration.
   template <class T>
   void add(Schema schema, Factory<T> factory) {
     if (schema.kind != kind_of<T>::value) schema.kind = kind_of<T>::value;
+    const std::string name = schema.name;
     add_entry(std::move(schema), AnyFactory{std::move(factory)});
+    if constexpr (std::is_same_v<T, Kernel>) check_kernel_defaults(name);
   }
 
   // --- loading ----------------------------------------------------------------
@@ -146,6 +152,7 @@ class Registry {
 
  private:
   void add_entry(Schema schema, AnyFactory factory);
+  void check_kernel_defaults(const std::string& name);  // framework/src/hyperparameters.cpp
   [[nodiscard]] const Entry& entry_for(const Config& config, Kind kind) const;
   // The loader's steps (registry.cpp): open and identify one file; load the plugins
   // known from the cache that provide `kind` (every kind: nullopt).
