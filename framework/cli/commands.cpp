@@ -38,14 +38,10 @@ void print_overview() {
       version());
   for (const auto& c : commands()) std::cout << fmt::format("  {:<10} {}\n", c.name, c.summary);
   std::cout << "\n'bayesid help COMMAND' describes a command; 'bayesid plugins' lists the components a spec can use.\n"
-               "exit codes: 0 ok, 1 internal error (a bug), 2 usage or spec error, 3 data error, 4 plugin error,
-"
-               "  5 numerical error, 6 output error (a result not written: a file or folder that would be lost,
-"
-               "  a write that failed, standard output that failed), 7 out of memory;
-"
-               "  study: 8 completed with failed runs, 9 interrupted or incomplete.
-";
+               "exit codes: 0 ok, 1 internal error (a bug), 2 usage or spec error, 3 data error, 4 plugin error,\n"
+               "  5 numerical error, 6 output error (a result not written: a file or folder that would be lost,\n"
+               "  a write that failed, standard output that failed), 7 out of memory;\n"
+               "  study: 8 completed with failed runs, 9 interrupted or incomplete.\n";
 }
 
 int help_command(const po::variables_map& vm) {
