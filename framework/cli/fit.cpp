@@ -95,8 +95,14 @@ std::string channel_summary(const nlohmann::json& r) {
 }
 
 std::string summary(const nlohmann::json& result) {
-  std::string out = fmt::format("{}\n  data             {} ({} samples)\n", result["spec"].get<std::string>(),
-                                result["data"]["source"].get<std::string>(), result["data"]["samples"].get<long>());
+  const auto& data = result["data"];
+  const std::string rows =
+      data.contains("estimation_rows")
+          ? fmt::format("{} samples, the first {} for estimation", data["samples"].get<long>(),
+                        data["estimation_rows"].get<long>())
+          : fmt::format("{} samples", data["samples"].get<long>());
+  std::string out = fmt::format("{}\n  data             {} ({})\n", result["spec"].get<std::string>(),
+                                escape_control(data["source"].get<std::string>()), rows);
   if (result.contains("outputs"))
     for (const auto& channel : result["outputs"])
       out += fmt::format("  output {}:\n", channel["output"].get<std::string>()) + channel_summary(channel);

@@ -2,6 +2,8 @@
 // and the workspace stages share.
 #include "bayesid/interfaces.hpp"
 
+#include <limits>
+
 #include <cmath>
 #include <stdexcept>
 
@@ -36,19 +38,26 @@ void Model::report(const Eigen::VectorXd&, const Dataset&, nlohmann::json&) cons
 bool Model::theta_scale(const Dataset&, const Eigen::VectorXd&, double, Eigen::VectorXd&) const { return false; }
 void Stage::check(const Model&, const Dataset&) const {}
 
-double Workspace::hyper_factor(Eigen::Index j) {
+double Workspace::hyper_theta_factor(Eigen::Index j) {
   if (scaling.theta.size() == 0) return 1.0;
   const Prior& p = prior();
   const auto hypers = p.hyperparameters();
-  if (j < 0 || j >= static_cast<Eigen::Index>(hypers.size()) || !hypers[static_cast<std::size_t>(j)].scale) return 1.0;
+  if (j < 0 || j >= static_cast<Eigen::Index>(hypers.size())) return 1.0;
+  // A variance of θ: a scale hyperparameter on [0, ∞) (λ of TC/SS/diag, c of DC). A scale
+  // with other bounds (a correlation length searched on a log scale) has no units of θ.
+  // (When Hyper::scale is split into "log search" and "variance of θ", read the latter.)
+  const Hyper& h = hypers[static_cast<std::size_t>(j)];
+  if (!(h.scale && h.lower == 0.0 && h.upper == std::numeric_limits<double>::infinity())) return 1.0;
   for (const auto& b : p.blocks()) {
     const auto& g = p.groups()[static_cast<std::size_t>(b.group)];
-    if (j >= g.first && j < g.first + g.count && b.size > 0) {
-      const double f = scaling.theta(b.offset);
-      return f * f;
-    }
+    if (j >= g.first && j < g.first + g.count && b.size > 0) return std::abs(scaling.theta(b.offset));
   }
   return 1.0;
+}
+
+double Workspace::hyper_factor(Eigen::Index j) {
+  const double f = hyper_theta_factor(j);
+  return f * f;
 }
 
 Workspace::Workspace(const Dataset& data, Eigen::Index output, std::uint64_t seed)

@@ -58,8 +58,9 @@ const char* file_type(mode_t mode) {
 // A temporary name next to `target`, unique within this process.
 fs::path temp_sibling(const fs::path& target, const char* what) {
   static std::atomic<unsigned> counter{0};
-  return target.parent_path() /
-         fmt::format(".{}.{}.{}.{}", target.filename().string(), what, ::getpid(), counter.fetch_add(1));
+  // At most 64 bytes of the name, so that the temporary stays within NAME_MAX.
+  const std::string name = target.filename().string().substr(0, 64);
+  return target.parent_path() / fmt::format(".{}.{}.{}.{}", name, what, ::getpid(), counter.fetch_add(1));
 }
 
 // Refuse to replace `target` unless it is missing or a writable regular file that is no
@@ -326,7 +327,8 @@ void check_stdout() {
   if (stream_failed || flush_failed || std::ferror(stdout)) {
     std::cout.clear();
     std::clearerr(stdout);
-    throw OutputError(fmt::format("cannot write to standard output{}", error != 0 ? ": " + errno_text(error) : ""));
+    throw OutputError(fmt::format("cannot write to standard output{}",
+                                  error != 0 ? ": " + errno_text(error) : " (is it full, or closed?)"));
   }
 }
 

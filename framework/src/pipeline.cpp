@@ -104,19 +104,6 @@ double to_user_units(double x, std::initializer_list<double> parts, const std::s
   return y;
 }
 
-// The θ factor of hyperparameter j's block when j is a scale (a variance of θ: it converts
-// by the square of this), else 1 — the square root of Workspace::hyper_factor, without
-// forming a square that could overflow.
-double hyper_theta_factor(const Prior& prior, const Eigen::VectorXd& f, Eigen::Index j) {
-  const auto hypers = prior.hyperparameters();
-  if (!hypers[static_cast<std::size_t>(j)].scale) return 1.0;
-  for (const auto& b : prior.blocks()) {
-    const auto& g = prior.groups()[static_cast<std::size_t>(b.group)];
-    if (j >= g.first && j < g.first + g.count && b.size > 0) return std::abs(f(b.offset));
-  }
-  return 1.0;
-}
-
 // Score the estimate on held-out rows [from, N) of `record` (predicting and simulating
 // over the whole record, so that the held-out rows have their true past).
 nlohmann::json validate(const Model& model, const Eigen::VectorXd& theta, const Dataset& record, Eigen::Index from,
@@ -328,6 +315,8 @@ std::string Pipeline::explain() const {
 }
 
 nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) const {
+  if (elements_.empty() || !elements_.front().model)
+    throw std::logic_error("bayesid::Pipeline::run: an empty pipeline (build one with Pipeline::build)");
   if (input.samples() == 0) throw DataError("the record has no samples", input.source);
   const auto start = std::chrono::steady_clock::now();
   const Eigen::Index from = options.validate_from;
@@ -409,7 +398,7 @@ nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) co
         const auto hypers = ws.prior().hyperparameters();
         Eigen::VectorXd eta = *ws.eta;
         for (Eigen::Index j = 0; j < eta.size(); ++j)
-          eta(j) = to_user_units(eta(j), {hyper_theta_factor(ws.prior(), f, j), hyper_theta_factor(ws.prior(), f, j)},
+          eta(j) = to_user_units(eta(j), {ws.hyper_theta_factor(j), ws.hyper_theta_factor(j)},
                                  fmt::format("the hyperparameter '{}'", hypers[static_cast<std::size_t>(j)].name));
         out.eta = eta;
       }

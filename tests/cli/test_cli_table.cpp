@@ -455,3 +455,14 @@ TEST_CASE("out of memory is exit 7 with one line that says so") {
   CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
   CHECK(r.err.rfind("resource error: out of memory", 0) == 0);
 }
+
+TEST_CASE("the summary of a --split fit gives the record length and the estimation rows apart") {
+  const fs::path dir = temp_dir("summary-split");
+  write_file(dir / "d.csv", fir_csv(400));
+  const CliResult r = run_cli({"fit", "--spec", "fir(n=10) | ls", "--data", (dir / "d.csv").string(), "--split", "0.25",
+                               "--format", "summary"});
+  INFO("stderr: " << r.err);
+  CHECK(r.code == 0);
+  CHECK(r.out.find("(400 samples, the first 100 for estimation)") != std::string::npos);
+  CHECK(r.out.find("validation       300 rows") != std::string::npos);
+}

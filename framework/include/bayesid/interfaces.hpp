@@ -201,8 +201,12 @@ class Workspace {
   };
   Scaling scaling;
   /// Hyperparameter j (prior order) in the user's units ÷ the same in data()'s units: the
-  /// square of its block's θ factor for a scale hyperparameter (a variance of θ), else 1.
+  /// square of its block's θ factor for a variance of θ (a `scale` hyperparameter on
+  /// [0, ∞): λ, c), else 1.
   [[nodiscard]] double hyper_factor(Eigen::Index j);
+  /// The square root of hyper_factor(j) (the θ factor of its block, or 1), which cannot
+  /// overflow where the square could.
+  [[nodiscard]] double hyper_theta_factor(Eigen::Index j);
 
   void warn(const std::string& message);
   /// Add `seconds` to timing[phase].
