@@ -44,6 +44,8 @@ struct Case {
   std::function<void(const fs::path&)> setup = {};
   /// Run through `sh -c` with stdout redirected here (e.g. /dev/full) instead of captured.
   std::string stdout_to = {};
+  /// Environment for the run (BAYESID_PLUGIN_PATH=... : a fixture folder).
+  std::map<std::string, std::string> env = {};
 };
 
 // ---------------------------------------------------------------- data
@@ -116,11 +118,15 @@ CliResult run_case(const Case& c, const fs::path& dir) {
     if (!a.empty() && a.front() == '@') args.push_back((dir / fs::path(a.c_str() + 1)).string());
     else args.push_back(a);
   }
-  if (c.stdout_to.empty()) return run_cli(args);
+  if (c.stdout_to.empty()) return run_cli(args, c.env);
   std::string command = "exec " + shell_quote(BAYESID_CLI);
   for (const auto& a : args) command += " " + shell_quote(a);
   command += " > " + c.stdout_to;
-  return run_program("/bin/sh", {"-c", command});
+  return run_program("/bin/sh", {"-c", command}, c.env);
+}
+
+std::map<std::string, std::string> plugin_path(const char* fixture) {
+  return {{"BAYESID_PLUGIN_PATH", (bayesid::test::fixture_dir() / fixture).string()}};
 }
 
 // ---------------------------------------------------------------- the table
@@ -315,6 +321,15 @@ std::vector<Case> table() {
          fs::create_directory(d / "real");
          fs::create_symlink("real", d / "ln");
        }},
+
+      // --- plugin errors (exit 4): before any data are read ----------------------
+      {"a plugin for another API, fit", {"fit", "--spec", spec, "--data", "@nope.csv"}, {}, 4, "was built for plugin API 999",
+       1, {}, {}, plugin_path("bad_api")},
+      {"a throwing plugin, explain", {"explain", spec}, {}, 4, "plugin error: ", 1, {}, {}, plugin_path("throws")},
+      {"not a plugin, simulate", {"simulate", "--spec", "bank(systems=1, N=20)", "--out", "@bank"}, {}, 4,
+       "plugin error: ", 1, {}, {}, plugin_path("not_plugin")},
+      {"a plugin with an undefined symbol", {"plugins"}, {}, 4, "plugin error: ", 1, {}, {}, plugin_path("undefined")},
+      {"a duplicate of a built-in", {"plugins"}, {}, 4, "plugin error: ", 1, {}, {}, plugin_path("dup_builtin")},
 
       // --- what must work (exit 0, nothing on stderr, no file touched) ---------
       {"help", {"help"}, {}, 0, "", 0},
