@@ -366,6 +366,7 @@ void Registry::load_path_cached(const std::vector<fs::path>& folders, const fs::
     if (!seen.insert(name).second) continue;  // the same file reached twice
     bool known = false;
     for (const auto& p : plugins_) known = known || p.file == name;
+    for (const auto& skip : lazy_->skipped) known = known || skip.file == name;
     if (known || lazy_->pending.count(name)) continue;
     const auto st = stamp(file);
     const auto it = files.find(name);

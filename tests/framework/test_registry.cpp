@@ -535,6 +535,8 @@ TEST_CASE("registry cache: a later registry loads only the plugins its lookups n
   Registry registry;
   registry.load_path_cached({plugin_build_dir(), dir}, cache);
   CHECK(registry.loaded().empty());
+  registry.load_path_cached({plugin_build_dir(), dir}, cache);  // again: nothing changes
+  CHECK(registry.loaded().empty());
   // The helper library is known as "not a plugin" from its record.
   REQUIRE(registry.skipped().size() == 1);
   CHECK(fs::path(registry.skipped()[0].file).filename() == "libhelper.so");
