@@ -14,6 +14,7 @@ add_library(bayesid SHARED
   src/lagged.cpp
   src/evidence.cpp
   src/interfaces.cpp
+  src/mcmc.cpp
   src/pipeline.cpp
   src/io.cpp
   src/metrics.cpp

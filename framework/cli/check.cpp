@@ -22,7 +22,9 @@ const char* properties(Kind kind) {
              "tridiagonal_derivative, tridiagonal_sizes";
     case Kind::model: return "dims, min_samples, regression, statistics, prior, predict, simulate, impulse_response";
     case Kind::optimizer: return "quadratic_inside, quadratic_on_bound, rosenbrock, half_bounded";
-    case Kind::sampler: return "draws, box, acceptance, reproducible, mean, variance, correlation";
+    case Kind::sampler:
+      return "draws, box, log_density, acceptance, reproducible, resumable, ess, mean, variance, correlation, rhat, "
+             "log_coordinates";
     case Kind::stage: return "needs, run, provides, finite";
     case Kind::dataset: return "count, shape, names, finite, truth, generate, reproducible";
   }

@@ -16,6 +16,7 @@
 
 #include "bayesid/core.hpp"
 #include "bayesid/error.hpp"
+#include "bayesid/mcmc.hpp"
 
 namespace bayesid::testing {
 
@@ -640,49 +641,102 @@ Violations check_sampler(const Sampler& sampler, std::uint64_t seed) {
     return -0.5 * d.dot(P * d);
   };
   const VectorXd x0 = mu + sd;  // one standard deviation off
-  Chain a, b;
+  mcmc::SampleOptions options;
+  options.draws = 20000;
+  options.burn_in = 2000;
+  options.chains = 2;
+  options.seed = seed;
+  mcmc::ChainSet a, b, c;
   try {
-    std::mt19937_64 rng_a(seed), rng_b(seed);
-    a = sampler.sample(target, x0, rng_a);
-    b = sampler.sample(target, x0, rng_b);
+    a = mcmc::sample(sampler, target, x0, options);
+    b = mcmc::sample(sampler, target, x0, options);
+    // Resumable: half the draws, the states through JSON text and back, then the rest.
+    mcmc::SampleOptions half = options;
+    half.draws = options.draws / 2;
+    c = mcmc::sample(sampler, target, x0, half);
+    for (auto& chain : c.chains)
+      chain.state = SamplerState::from_json(nlohmann::json::parse(chain.state.to_json().dump()));
+    mcmc::extend(sampler, target, c, options.draws - half.draws);
   } catch (const std::exception& e) {
-    found.add("sample", "", 1, fmt::format("sample() threw: {}", e.what()));
+    found.add("sample", "", 1, fmt::format("sampling threw: {}", e.what()));
     return found.result();
   }
-  if (a.draws.cols() != 2 || a.draws.rows() < 100) {
-    found.add("draws", "", 1, fmt::format("{} draws of dimension {} (expected ≥ 100 of dimension 2)", a.draws.rows(),
-                                          a.draws.cols()));
+  const MatrixXd draws = a.pooled();
+  if (draws.cols() != 2 || draws.rows() != 2 * options.draws) {
+    found.add("draws", "", 1, fmt::format("{} draws of dimension {} (expected {} of dimension 2)", draws.rows(),
+                                          draws.cols(), 2 * options.draws));
     return found.result();
   }
-  if (!a.draws.allFinite()) found.add("draws", "", 1, "a draw has a NaN or Inf entry");
-  for (Index i = 0; i < a.draws.rows(); ++i)
+  if (!draws.allFinite()) found.add("draws", "", 1, "a draw has a NaN or Inf entry");
+  for (Index i = 0; i < draws.rows(); ++i)
     for (Index j = 0; j < 2; ++j)
-      if (a.draws(i, j) < target.lower(j) || a.draws(i, j) > target.upper(j))
-        found.add("box", fmt::format("x{}", j + 1), 1, fmt::format("draw {} = {:.6g} is outside the box", i, a.draws(i, j)));
-  if (!(a.acceptance > 0 && a.acceptance <= 1))
-    found.add("acceptance", "", 1, fmt::format("acceptance rate {} (expected in (0, 1])", a.acceptance));
-  if (!same(a.draws, b.draws))
-    found.add("reproducible", "", 1, "two runs from the same seed gave different chains");
-  // Moments. A Markov chain's mean has a larger error than an i.i.d. sample's; allow
-  // an effective sample size of N/50 and five of those standard errors.
-  const double N = static_cast<double>(a.draws.rows());
-  const Eigen::Vector2d mean = a.draws.colwise().mean().transpose();
-  const MatrixXd centred = a.draws.rowwise() - mean.transpose();
+      if (draws(i, j) < target.lower(j) || draws(i, j) > target.upper(j))
+        found.add("box", fmt::format("x{}", j + 1), 1, fmt::format("draw {} = {:.6g} is outside the box", i, draws(i, j)));
+  const VectorXd lp = a.pooled_log_density();
+  double worst_lp = 0.0;
+  for (Index i = 0; i < draws.rows(); ++i)
+    worst_lp = std::max(worst_lp, std::abs(lp(i) - target.log_density(draws.row(i).transpose())));
+  if (!(worst_lp <= 1e-9))
+    found.add("log_density", "", worst_lp,
+              fmt::format("the recorded log density differs from the target's at a draw by {:.3g}", worst_lp));
+  for (const auto& chain : a.chains)
+    if (!(chain.acceptance > 0 && chain.acceptance <= 1))
+      found.add("acceptance", "", 1, fmt::format("acceptance rate {} (expected in (0, 1])", chain.acceptance));
+  if (!same(draws, b.pooled())) found.add("reproducible", "", 1, "two runs from the same seed gave different chains");
+  if (!same(draws, c.pooled()))
+    found.add("resumable", "", 1,
+              "half a run, its states saved to JSON and resumed for the other half, differs from the whole run");
+  // Moments, within five Monte Carlo standard errors for the ESS the chains report; an
+  // ESS under 200 of 40000 draws is itself a failure (a stuck chain would otherwise
+  // excuse itself with a huge standard error).
+  const double N = static_cast<double>(draws.rows());
+  const Eigen::Vector2d mean = draws.colwise().mean().transpose();
+  const MatrixXd centred = draws.rowwise() - mean.transpose();
   const Eigen::Matrix2d cov = centred.transpose() * centred / (N - 1);
-  const double ess = std::max(10.0, N / 50);
+  double ess_min = HUGE_VAL;
   for (Index j = 0; j < 2; ++j) {
     const std::string name = fmt::format("x{}", j + 1);
-    const double se = sd(j) / std::sqrt(ess);
+    const double ess = a.diagnostics["ess"][name].get<double>();
+    ess_min = std::min(ess_min, ess);
+    if (!(ess >= 200)) found.add("ess", name, 200 / std::max(ess, 1e-9), fmt::format("effective sample size {:.1f} < 200", ess));
+    const double e = std::max(ess, 10.0);
+    const double se = sd(j) / std::sqrt(e);
     if (!(std::abs(mean(j) - mu(j)) <= 5 * se))
       found.add("mean", name, std::abs(mean(j) - mu(j)) / se,
                 fmt::format("chain mean {:.4g}, target mean {:.4g} (tolerance {:.3g})", mean(j), mu(j), 5 * se));
     const double rel = std::abs(cov(j, j) / Sigma(j, j) - 1);
-    if (!(rel <= 5 * std::sqrt(2 / ess)))
+    if (!(rel <= 5 * std::sqrt(2 / e)))
       found.add("variance", name, rel, fmt::format("chain variance {:.4g}, target {:.4g}", cov(j, j), Sigma(j, j)));
   }
   const double corr = cov(0, 1) / std::sqrt(cov(0, 0) * cov(1, 1));
-  if (!(std::abs(corr - 0.6) <= 5 / std::sqrt(ess)))
+  if (!(std::abs(corr - 0.6) <= 5 * (1 - 0.36) / std::sqrt(std::max(ess_min, 10.0))))
     found.add("correlation", "", std::abs(corr - 0.6), fmt::format("chain correlation {:.3f}, target 0.6", corr));
+  if (a.diagnostics.contains("rhat"))
+    for (const auto& [name, r] : a.diagnostics["rhat"].items())
+      if (!(r.is_number() && r.get<double>() < 1.1))
+        found.add("rhat", name, r.is_number() ? r.get<double>() : 1e9, fmt::format("split-R̂ {} ≥ 1.1 over 2 chains", r.dump()));
+  // A scale in log coordinates: Gamma(3, 1) on [0, ∞) sampled as log x with the
+  // Jacobian added by the library; its mean is 3 and its variance 3.
+  Target gamma_target;
+  gamma_target.dim = 1;
+  gamma_target.lower = VectorXd::Zero(1);
+  gamma_target.upper = VectorXd::Constant(1, HUGE_VAL);
+  gamma_target.log = {true};
+  gamma_target.names = {"scale"};
+  gamma_target.log_density = [](const VectorXd& x) { return 2 * std::log(x(0)) - x(0); };
+  try {
+    mcmc::SampleOptions g = options;
+    g.chains = 1;
+    const mcmc::ChainSet s = mcmc::sample(sampler, gamma_target, VectorXd::Constant(1, 1.0), g);
+    const double m = s.pooled().col(0).mean();
+    const double ess = std::max(s.diagnostics["ess"]["scale"].get<double>(), 10.0);
+    const double se = std::sqrt(3.0 / ess);
+    if (!(std::abs(m - 3) <= 5 * se))
+      found.add("log_coordinates", "scale", std::abs(m - 3) / se,
+                fmt::format("Gamma(3, 1) sampled in log coordinates: mean {:.4g}, expected 3 (tolerance {:.3g})", m, 5 * se));
+  } catch (const std::exception& e) {
+    found.add("log_coordinates", "scale", 1, fmt::format("sampling threw: {}", e.what()));
+  }
   return found.result();
 }
 

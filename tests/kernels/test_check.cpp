@@ -288,50 +288,7 @@ TEST_CASE("check_optimizer: ceres and ipopt solve the standard problems, one tha
   for (const char* p : {"quadratic_inside", "quadratic_on_bound", "rosenbrock", "half_bounded"}) CHECK(has(lazy, p));
 }
 
-// ------------------------------------------------------------------ samplers (no sampler plugin yet)
-
-namespace {
-// Random-walk Metropolis, the smallest correct sampler; `stuck` returns its start.
-class Rwm final : public bayesid::Sampler {
- public:
-  explicit Rwm(bool stuck) : stuck_(stuck) {}
-  bayesid::Chain sample(const bayesid::Target& t, const VectorXd& x0, std::mt19937_64& rng) const override {
-    bayesid::Chain c;
-    const int n = 40000;
-    c.draws.resize(n, t.dim);
-    std::normal_distribution<double> normal;
-    std::uniform_real_distribution<double> u(0, 1);
-    VectorXd x = x0;
-    double lp = t.log_density(x);
-    long acc = 0;
-    for (int i = 0; i < n + 2000; ++i) {
-      VectorXd y = x;
-      for (Index j = 0; j < t.dim; ++j) y(j) += (j == 0 ? 0.6 : 2.4) * normal(rng);
-      const bool inside = (y.array() >= t.lower.array()).all() && (y.array() <= t.upper.array()).all();
-      const double lq = inside ? t.log_density(y) : -HUGE_VAL;
-      if (!stuck_ && std::log(u(rng)) < lq - lp) {
-        x = y;
-        lp = lq;
-        acc += i >= 2000;
-      }
-      if (i >= 2000) c.draws.row(i - 2000) = x.transpose();
-    }
-    c.acceptance = stuck_ ? 1.0 : static_cast<double>(acc) / n;
-    return c;
-  }
-
- private:
-  bool stuck_;
-};
-}  // namespace
-
-TEST_CASE("check_sampler: random-walk Metropolis recovers the Gaussian target, a stuck chain does not") {
-  const Violations good = bayesid::testing::check_sampler(Rwm(false));
-  CHECK_MESSAGE(good.empty(), describe(good));
-  const Violations stuck = bayesid::testing::check_sampler(Rwm(true));
-  CHECK(has(stuck, "variance", "x1"));
-  CHECK(has(stuck, "variance", "x2"));
-}
+// ------------------------------------------------------------------ samplers: tests/samplers/test_samplers.cpp
 
 // ------------------------------------------------------------------ stages
 

@@ -116,24 +116,86 @@ class Optimizer {
 };
 
 // ---------------------------------------------------------------- sampler
+//
+// A sampler plugin is a Markov transition kernel and its adaptation, nothing more:
+// `start` builds a state at a point, `advance` moves it on. Everything around the
+// kernel — several chains, log coordinates with their Jacobian, chain length and
+// burn-in by Raftery–Lewis, ESS, R̂, resuming — is one implementation in the library
+// (bayesid/mcmc.hpp: `sample`, `extend`), shared by every sampler and every stage.
 
-/// An unnormalised log density over a box (draws outside have density 0).
+/// An unnormalised log density over a box, in natural coordinates.
 struct Target {
   Eigen::Index dim = 0;
+  /// log p(x) up to a constant; −inf (or NaN) where p(x) = 0. Never called outside the box.
   std::function<double(const Eigen::VectorXd& x)> log_density;
-  Eigen::VectorXd lower;
-  Eigen::VectorXd upper;
+  Eigen::VectorXd lower;  ///< dim; may hold −inf
+  Eigen::VectorXd upper;  ///< dim; may hold +inf
+  /// Coordinate names for diagnostics (empty: x1, x2, ...).
+  std::vector<std::string> names;
+  /// Per coordinate: sample log x_j instead of x_j (a scale: λ, c; needs lower_j ≥ 0).
+  /// The library transforms the target and adds the Jacobian Σ log x_j, so the draws
+  /// still follow p(x). Empty: none.
+  std::vector<bool> log;
+  /// The mode, when the caller knows it (EB: η̂ from ml).
+  std::optional<Eigen::VectorXd> mode;
+  /// A covariance that describes the target's scale near the mode, in natural
+  /// coordinates: the inverse Hessian of −log p at the mode, an asymptotic covariance.
+  /// Absent: samplers take the library's finite-difference Hessian (mcmc.hpp).
+  std::optional<Eigen::MatrixXd> covariance;
 };
 
-struct Chain {
-  Eigen::MatrixXd draws;  ///< draws × dim, after burn-in and thinning
-  double acceptance = 0.0;
+/// The running mean and covariance of the points a chain visited (the recursion of
+/// Haario et al. (2001), thesis eq. 3.15, without s_d and ε: mcmc.cpp applies those).
+struct RunningMoments {
+  long count = 0;
+  Eigen::VectorXd mean;        ///< x̄_t
+  Eigen::MatrixXd covariance;  ///< C_t = 1/(t−1) Σ (x_i − x̄_t)(x_i − x̄_t)ᵀ (zero while t < 2)
+  void add(const Eigen::VectorXd& x);
+};
+
+/// Everything a chain needs to go on exactly where it stopped: a chain resumed from a
+/// state (also after to_json / from_json) continues with the very draws it would have
+/// made. All in the sampler's coordinates (log coordinates where Target::log says so).
+struct SamplerState {
+  Eigen::VectorXd x;           ///< the current point
+  double log_density = 0.0;    ///< the sampling target's log density at x
+  Eigen::MatrixXd proposal;    ///< the initial proposal covariance Π₀ (before scaling)
+  double log_scale = 0.0;      ///< log s: proposals are N(x, s·Π)
+  RunningMoments moments;      ///< adaptation: the chain's history (AM)
+  long steps = 0;              ///< transitions made
+  long accepted = 0;           ///< of which accepted
+  std::mt19937_64 rng;         ///< the chain's own engine
+  nlohmann::json extra = nlohmann::json::object();  ///< a sampler's own numbers
+
+  [[nodiscard]] nlohmann::json to_json() const;
+  /// Throws DataError on a malformed object.
+  [[nodiscard]] static SamplerState from_json(const nlohmann::json& j);
 };
 
 class Sampler {
  public:
   virtual ~Sampler();
-  [[nodiscard]] virtual Chain sample(const Target& target, const Eigen::VectorXd& x0, std::mt19937_64& rng) const = 0;
+  /// A fresh state at x0 (inside the box, finite log density) for `target`, already in
+  /// sampling coordinates; its engine seeded with `seed`.
+  [[nodiscard]] virtual SamplerState start(const Target& target, const Eigen::VectorXd& x0, std::uint64_t seed) const = 0;
+  /// draws.rows() transitions from `state`: row i of `draws` and entry i of
+  /// `log_density` receive the state after transition i. `burn_in` says whether these
+  /// transitions belong to the burn-in (a sampler may freeze its adaptation after it).
+  /// Every random number comes from state.rng.
+  virtual void advance(const Target& target, SamplerState& state, Eigen::Ref<Eigen::MatrixXd> draws,
+                       Eigen::Ref<Eigen::VectorXd> log_density, bool burn_in) const = 0;
+};
+
+/// One chain's kept draws (after burn-in and thinning), in natural coordinates.
+struct Chain {
+  Eigen::MatrixXd draws;        ///< kept × dim
+  Eigen::VectorXd log_density;  ///< log p at each kept draw (the stated target, natural coordinates)
+  long burn_in = 0;             ///< transitions discarded at the start
+  long thin = 1;                ///< every thin-th transition after burn-in is kept
+  long transitions = 0;         ///< transitions after burn-in
+  long accepted = 0;            ///< of which accepted
+  double acceptance = 0.0;      ///< accepted / transitions
+  SamplerState state;           ///< where the chain stands: extend() resumes from here
 };
 
 // ---------------------------------------------------------------- stage

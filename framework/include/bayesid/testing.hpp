@@ -96,10 +96,13 @@ struct KernelCheckOptions {
 /// start; the result inside the box, near the known minimiser, its value f(x).
 [[nodiscard]] Violations check_optimizer(const Optimizer& optimizer);
 
-/// A sampler on an analytic target: a correlated 2-D Gaussian inside a wide box; the
-/// draws inside the box, their mean and covariance against the target's (tolerances
-/// allow for autocorrelation), the acceptance rate in (0, 1], and the same seed giving
-/// the same chain.
+/// A sampler through the library's driver (mcmc::sample) on analytic targets: a
+/// correlated 2-D Gaussian inside a wide box, 2 chains of 20000 draws after 2000 burn-in
+/// — draws finite and inside the box, the recorded log density the target's, acceptance
+/// in (0, 1], the same seed giving the same chains, half a run resumed from its states
+/// (through JSON) giving the whole run, ESS ≥ 200, mean, variances and correlation
+/// within five Monte Carlo standard errors for the reported ESS, split-R̂ < 1.1 — and a
+/// Gamma(3, 1) scale sampled in log coordinates with its mean within five errors.
 [[nodiscard]] Violations check_sampler(const Sampler& sampler, std::uint64_t seed = 1);
 
 /// A stage against its schema's needs/provides: a workspace with `model` on `data`,

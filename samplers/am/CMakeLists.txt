@@ -1,0 +1,1 @@
+bayesid_add_plugin(sampler_am SOURCES am.cpp)

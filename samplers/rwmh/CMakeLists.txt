@@ -1,0 +1,1 @@
+bayesid_add_plugin(sampler_rwmh SOURCES rwmh.cpp)
