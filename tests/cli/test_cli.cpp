@@ -599,7 +599,7 @@ TEST_CASE("a bad plugin folder on BAYESID_PLUGIN_PATH: exit 4 naming the file") 
     const std::string e = one_line_error(r, 4);
     CHECK(e.rfind("plugin error: ", 0) == 0);
     CHECK(contains(e, file));
-    CHECK(contains(e, "was built for plugin API 999, this bayesid speaks 1"));
+    CHECK(contains(e, fmt::format("was built for plugin API 999, this bayesid speaks {}", bayesid::plugin_api_version)));
   }
   // Other bad folders, each one line with its file.
   for (const char* folder : {"throws", "dup_builtin", "not_plugin", "undefined", "bad_schema_doc"}) {
