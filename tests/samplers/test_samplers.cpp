@@ -375,3 +375,16 @@ TEST_CASE("samplers: bad starts and targets are NumericalErrors, a poorly mixing
   CHECK(std::any_of(w.begin(), w.end(), [](const std::string& s) { return s.find("effective sample size") != std::string::npos; }));
   CHECK(set.diagnostics.dump().find("NaN") == std::string::npos);
 }
+
+TEST_CASE("am: adapts away from a poor initial proposal (Π₀ a thousand times too small), rwmh does not") {
+  const VectorXd sd = (VectorXd(3) << 10.0, 1.0, 0.1).finished();
+  const MatrixXd S = correlated(sd, 0.8);
+  bayesid::Target t = gaussian(VectorXd::Zero(3), S);
+  t.covariance = 1e-3 * MatrixXd(sd.cwiseProduct(sd).asDiagonal());
+  const auto am = mcmc::sample(*make("am"), t, VectorXd::Zero(3), fixed(40000, 10000, 2, 91));
+  check_moments(am, VectorXd::Zero(3), S);
+  CHECK(am.chains[0].acceptance == doctest::Approx(0.3).epsilon(0.15));
+  // The same fixed proposal without adaptation mixes far worse.
+  const auto rw = mcmc::sample(*make("rwmh"), t, VectorXd::Zero(3), fixed(40000, 10000, 2, 91));
+  CHECK(rw.diagnostics["ess"]["x1"].get<double>() < 0.2 * am.diagnostics["ess"]["x1"].get<double>());
+}
