@@ -9,3 +9,8 @@ target_link_libraries(bench_study PRIVATE bayesid bayesid_warnings)
 add_dependencies(bench_study bayesid_all_plugins bayesid_cli)
 target_compile_definitions(bench_study PRIVATE BAYESID_CLI="$<TARGET_FILE:bayesid_cli>"
   BAYESID_MPIEXEC="$<$<BOOL:${BAYESID_MPI}>:${MPIEXEC_EXECUTABLE}>")
+
+# Samplers: draws/s (and ESS/s) of rwmh and am on a correlated 10-d Gaussian.
+add_executable(bench_samplers bench_samplers.cpp)
+target_link_libraries(bench_samplers PRIVATE bayesid bayesid_warnings)
+add_dependencies(bench_samplers bayesid_all_plugins)
