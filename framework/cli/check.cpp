@@ -4,8 +4,10 @@
 #include <fmt/format.h>
 
 #include <bayesid/error.hpp>
+#include <bayesid/pipeline.hpp>
 #include <bayesid/registry.hpp>
 #include <bayesid/testing.hpp>
+#include <cmath>
 #include <iostream>
 
 #include "cli.hpp"
@@ -27,6 +29,7 @@ const char* properties(Kind kind) {
              "log_coordinates";
     case Kind::stage: return "needs, run, provides, finite";
     case Kind::dataset: return "count, shape, names, finite, truth, generate, reproducible";
+    case Kind::metric: return "supports, finite, deterministic";
   }
   return "";
 }
@@ -50,13 +53,55 @@ Dataset check_data(const po::variables_map& vm, const Model& model) {
   return data;
 }
 
+// A metric on real runs of --model with `ml | eb`: with and without a truth, with a
+// hold-out. `supports` must not throw; a supported score is finite and the same twice.
+testing::Violations check_metric(const Metric& metric, Registry& registry, const po::variables_map& vm) {
+  testing::Violations out;
+  const std::string model_spec = vm["model"].as<std::string>();
+  const auto pipeline = Pipeline::build(model_spec + " | ml | eb", registry);
+  const auto model = registry.create<Model>(*registry.bind_text(model_spec, Kind::model));
+  const Dataset data = check_data(vm, *model);
+  const Eigen::MatrixXd truth = Eigen::MatrixXd::Constant(model->impulse_length(), data.inputs(), 0.1);
+  const Eigen::MatrixXd none;
+  struct Case {
+    const char* name;
+    const Eigen::MatrixXd* truth;
+    Eigen::Index validate_from;
+  };
+  for (const Case& c : {Case{"with a truth", &truth, 0}, Case{"without a truth", &none, 0},
+                        Case{"with a hold-out", &none, 2 * data.samples() / 3}}) {
+    RunOptions options;
+    options.seed = vm["seed"].as<std::uint64_t>();
+    options.truth = *c.truth;
+    options.validate_from = c.validate_from;
+    const nlohmann::json result = pipeline.run(data, options);
+    const MetricInput input{result, data, *c.truth, c.validate_from};
+    bool supported = false;
+    try {
+      supported = metric.supports(input);
+    } catch (const std::exception& e) {
+      out.push_back({"supports", "", fmt::format("{}: supports() threw: {}", c.name, e.what())});
+      continue;
+    }
+    if (!supported) continue;
+    try {
+      const double a = metric.score(input), b = metric.score(input);
+      if (!std::isfinite(a)) out.push_back({"finite", "", fmt::format("{}: the score is {}", c.name, a)});
+      else if (a != b) out.push_back({"deterministic", "", fmt::format("{}: scored {} then {}", c.name, a, b)});
+    } catch (const std::exception& e) {
+      out.push_back({"finite", "", fmt::format("{}: a supported run could not be scored: {}", c.name, e.what())});
+    }
+  }
+  return out;
+}
+
 int check_main(const po::variables_map& vm) {
   if (!vm.count("kind") || !vm.count("spec"))
     throw UsageError("usage: bayesid check KIND SPEC (e.g. bayesid check kernel tc; see 'bayesid help check')");
   const std::string kind_text = vm["kind"].as<std::string>();
   const auto kind = kind_from_string(kind_text);
   if (!kind)
-    throw UsageError(fmt::format("unknown kind '{}' (kernel, model, optimizer, sampler, stage, dataset)", kind_text));
+    throw UsageError(fmt::format("unknown kind '{}' (kernel, model, optimizer, sampler, stage, dataset, metric)", kind_text));
   Registry& registry = Registry::instance();
   const auto config = registry.bind_text(vm["spec"].as<std::string>(), *kind);
   const std::uint64_t seed = vm["seed"].as<std::uint64_t>();
@@ -83,6 +128,7 @@ int check_main(const po::variables_map& vm) {
       break;
     }
     case Kind::dataset: violations = testing::check_dataset(*registry.create<DatasetGenerator>(*config)); break;
+    case Kind::metric: violations = check_metric(*registry.create<Metric>(*config), registry, vm); break;
   }
   const std::string what = fmt::format("{} '{}'", to_string(*kind), config->canonical());
   if (violations.empty()) {
@@ -114,7 +160,7 @@ Command check_command() {
           "run the conformance checks of one component (a plugin author's test): exit 0 when all hold, 4 otherwise",
           [] {
             po::options_description d("check options");
-            d.add_options()("kind", po::value<std::string>(), "kernel, model, optimizer, sampler, stage or dataset")(
+            d.add_options()("kind", po::value<std::string>(), "kernel, model, optimizer, sampler, stage, dataset or metric")(
                 "spec", po::value<std::string>(), "the component, e.g. tc or \"sum(kernels=[tc, dc])\"")(
                 "points", po::value<int>()->default_value(12), "kernel: random interior points of the box")(
                 "seed", po::value<std::uint64_t>()->default_value(1), "seed of the sampled points, data and chains")(
@@ -123,7 +169,7 @@ Command check_command() {
                 "output,y", po::value<std::string>()->default_value("y"), "with --data: output column(s)")(
                 "columns", po::value<std::string>(), "with --data: names for a file without a header")(
                 "model", po::value<std::string>()->default_value("fir(n=10, kernel=tc)"),
-                "stage: the model the stage runs with");
+                "stage, metric: the model the stage (or the metric's runs) run with");
             return d;
           },
           [] {
