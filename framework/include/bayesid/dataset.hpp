@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "bayesid/io.hpp"
+
 namespace bayesid {
 
 /// A (MIMO) input/output record sampled at a constant rate: N rows, nu inputs, ny outputs.
@@ -44,7 +46,7 @@ struct ReadOptions {
   /// Bounds on what a reader accepts (DataError with file:row:col beyond them): the whole
   /// file, one line, one cell. A number needs a few dozen bytes; these leave ample room
   /// while keeping a runaway input (a binary file, an endless line) from using all memory.
-  std::uintmax_t max_bytes = std::uintmax_t{4} << 30;
+  std::uintmax_t max_bytes = default_max_input_bytes;
   std::size_t max_line_bytes = std::size_t{1} << 20;
   std::size_t max_cell_bytes = 256;
 };
