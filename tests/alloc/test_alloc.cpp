@@ -35,6 +35,7 @@
 namespace {
 std::atomic<bool> counting{false};
 std::atomic<long> allocations{0};
+#if BAYESID_COUNT_ALLOCATIONS
 // BAYESID_ALLOC_TRACE=1: print a backtrace of each counted allocation (to find it).
 thread_local bool tracing = false;
 void counted() {
@@ -48,6 +49,7 @@ void counted() {
   (void)!::write(STDERR_FILENO, "--\n", 3);
   tracing = false;
 }
+#endif
 }  // namespace
 
 #if BAYESID_COUNT_ALLOCATIONS
