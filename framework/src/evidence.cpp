@@ -63,17 +63,23 @@ double tridiagonal_form(const VectorXd& x, const VectorXd& d, const VectorXd& s)
 
 }  // namespace
 
-// Every c- and c×c-sized buffer of both paths, sized once in the constructor, so
+// Every c- and c×c-sized buffer of both paths, sized once (at construction, the
+// generic path's at its first use), so
 // that an evaluation allocates nothing after the first call (the first call lets
 // the kernels size their outputs: TridiagonalInverse, K, ∂K). Eigen's products and
 // factorisations then run in place; their packing buffers are on the stack up to
 // EIGEN_STACK_ALLOCATION_LIMIT (128 KiB: c ≲ 120 for one c×c panel), beyond which
 // Eigen allocates them per product (O(1) allocations against O(c³) flops).
 struct MarginalLikelihood::Buffers {
+  // The generic path's buffers are sized on its first use (most priors never need it).
   explicit Buffers(Index c, Index h)
-      : eta(h), M(c, c), Linv(c, c), work(c / 2 + 1, c / 2 + 1), zdiag(c), zsub(std::max<Index>(c - 1, 0)), alpha(c),
-        K(c, c), Lt(c, c), RL(c, c), S(c, c), X(c, c), Q(c, c), Cinv(c, c), d(c), w(c), v(c), u(c), bvec(c),
-        vp(c), tmp(c), ldlt(c), llt(c) {}
+      : eta(h), M(c, c), Linv(c, c), work(c / 2 + 1, c / 2 + 1), zdiag(c), zsub(std::max<Index>(c - 1, 0)), alpha(c) {}
+  void size_generic(Index c) {
+    for (MatrixXd* x : {&K, &Lt, &RL, &S, &X, &Q, &Cinv}) x->resize(c, c);
+    for (VectorXd* x : {&d, &w, &v, &u, &bvec, &vp, &tmp}) x->resize(c);
+    ldlt = Eigen::LDLT<MatrixXd>(c);
+    llt = Eigen::LLT<MatrixXd>(c);
+  }
   VectorXd eta;     // the evaluation point, copied (callers may pass a segment)
   TridiagonalInverse tri;
   Prior::Scratch prior;
@@ -181,6 +187,7 @@ void MarginalLikelihood::generic(const VectorXd& eta, double sigma2, bool gradie
   Buffers& b = *buffers_;
   const Stats& st = *stats_;
   const Index c = st.dim();
+  if (b.S.rows() != c) b.size_generic(c);
   prior_->matrix(eta, b.K, b.prior);
   // K = L̃L̃ᵀ with L̃ = Pᵀ L D^{1/2} from the pivoted LDLᵀ; pivots below c·ε·max are
   // rounding noise of a (numerically) singular K and are set to zero.
