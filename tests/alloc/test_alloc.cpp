@@ -5,7 +5,7 @@
 // glibc way: a definition in the program wins over libc's for every library in the
 // process, the plugins and Eigen included — Eigen allocates with std::malloc, not
 // operator new). Each forwards to glibc's own __libc_* entry. Under AddressSanitizer
-// the sanitizer owns malloc, so there the replacement is left out and the test skips.
+// the sanitizer owns malloc, so there the replacement is left out and nothing is counted.
 #include <bayesid/core.hpp>
 #include <bayesid/interfaces.hpp>
 #include <bayesid/pipeline.hpp>
@@ -163,8 +163,11 @@ void check_allocation_free(const std::string& model_spec, Index N, Index inputs,
 
 }  // namespace
 
-TEST_CASE("MarginalLikelihood::evaluate allocates nothing after its first call" *
-          doctest::skip(!BAYESID_COUNT_ALLOCATIONS)) {
+TEST_CASE("MarginalLikelihood::evaluate allocates nothing after its first call") {
+  if (!BAYESID_COUNT_ALLOCATIONS) {
+    MESSAGE("not counted: under AddressSanitizer the sanitizer owns malloc (the normal build counts)");
+    return;
+  }
   // The counter itself counts (so a zero below means something).
   CHECK(allocations_of([] {
           VectorXd v(1000);
