@@ -326,8 +326,8 @@ std::vector<Case> table() {
       {"a plugin for another API, fit", {"fit", "--spec", spec, "--data", "@nope.csv"}, {}, 4, "was built for plugin API 999",
        1, {}, {}, plugin_path("bad_api")},
       {"a throwing plugin, explain", {"explain", spec}, {}, 4, "plugin error: ", 1, {}, {}, plugin_path("throws")},
-      {"not a plugin, simulate", {"simulate", "--spec", "bank(systems=1, N=20)", "--out", "@bank"}, {}, 4,
-       "plugin error: ", 1, {}, {}, plugin_path("not_plugin")},
+      {"a plugin path entry that does not exist, simulate", {"simulate", "--spec", "bank(systems=1, N=20)", "--out", "@bank"},
+       {}, 4, "does not exist", 1, {}, {}, {{"BAYESID_PLUGIN_PATH", "/nonexistent/bayesid-plugins"}}},
       {"a plugin with an undefined symbol", {"plugins"}, {}, 4, "plugin error: ", 1, {}, {}, plugin_path("undefined")},
       {"a duplicate of a built-in", {"plugins"}, {}, 4, "plugin error: ", 1, {}, {}, plugin_path("dup_builtin")},
 
@@ -455,17 +455,20 @@ TEST_CASE("a simulate killed halfway leaves the target folder as it was") {
 }
 
 TEST_CASE("out of memory is exit 7 with one line that says so") {
-  // fir(n=5000): R alone is 5000² doubles (200 MB); allow the process 600 MB of address space.
+  // fir(n=8000): R alone is 8000² doubles (512 MB), Φ more; allow the process 600 MB of
+  // address space, so the first large allocation fails at once.
   const fs::path dir = temp_dir("oom");
-  write_file(dir / "d.csv", fir_csv(6000));
-  const std::string command = "ulimit -v 600000; exec " + shell_quote(BAYESID_CLI) + " fit --spec 'fir(n=5000) | ls' --data " +
+  write_file(dir / "d.csv", fir_csv(9000));
+  const std::string command = "ulimit -v 600000; exec " + shell_quote(BAYESID_CLI) + " fit --spec 'fir(n=8000) | ls' --data " +
                               shell_quote((dir / "d.csv").string());
   const CliResult r = run_program("/bin/sh", {"-c", command});
+  INFO("stderr: " << r.err);
   if (r.err.find("Sanitizer") != std::string::npos) {
-    MESSAGE("skipped: a sanitizer build cannot run under ulimit -v");
+    // A sanitizer build reserves terabytes of shadow memory and cannot start under
+    // ulimit -v: what can be checked is that it said so and did not report success.
+    CHECK(r.code != 0);
     return;
   }
-  INFO("stderr: " << r.err);
   CHECK(r.code == 7);
   CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
   CHECK(r.err.rfind("resource error: out of memory", 0) == 0);
