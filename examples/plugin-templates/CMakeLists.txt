@@ -5,10 +5,9 @@
 #   cmake -S examples/plugin-templates -B build-templates -G Ninja -DCMAKE_PREFIX_PATH=PREFIX
 #   cmake --build build-templates && ctest --test-dir build-templates
 #
-# (No metric template yet: the metric kind is being added.)
 cmake_minimum_required(VERSION 3.22)
 project(bayesid_plugin_templates LANGUAGES CXX)
 include(CTest)
-foreach(kind IN ITEMS kernel model stage optimizer sampler dataset)
+foreach(kind IN ITEMS kernel model stage optimizer sampler dataset metric)
   add_subdirectory(${kind})
 endforeach()

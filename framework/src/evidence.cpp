@@ -7,6 +7,7 @@
 #include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <limits>
 #include <numbers>
 
@@ -77,8 +78,10 @@ struct MarginalLikelihood::Buffers {
   void size_generic(Index c) {
     for (MatrixXd* x : {&K, &Lt, &RL, &S, &X, &Q, &Cinv}) x->resize(c, c);
     for (VectorXd* x : {&d, &w, &v, &u, &bvec, &vp, &tmp}) x->resize(c);
-    ldlt = Eigen::LDLT<MatrixXd>(c);
-    llt = Eigen::LLT<MatrixXd>(c);
+    // Constructed in place (GCC 12 at -O2 reports the move-assignment of a fresh
+    // decomposition as a use of its uninitialised members).
+    ldlt.emplace(c);
+    llt.emplace(c);
   }
   VectorXd eta;     // the evaluation point, copied (callers may pass a segment)
   TridiagonalInverse tri;
@@ -91,8 +94,8 @@ struct MarginalLikelihood::Buffers {
   MatrixXd K, Lt, RL, S, X, Q, Cinv;
   VectorXd d, w, v, u, bvec, vp, tmp;
   std::vector<MatrixXd> dK;
-  Eigen::LDLT<MatrixXd> ldlt;
-  Eigen::LLT<MatrixXd> llt;
+  std::optional<Eigen::LDLT<MatrixXd>> ldlt;
+  std::optional<Eigen::LLT<MatrixXd>> llt;
 };
 
 MarginalLikelihood::MarginalLikelihood(const Stats& stats, const Prior& prior)
@@ -191,9 +194,9 @@ void MarginalLikelihood::generic(const VectorXd& eta, double sigma2, bool gradie
   prior_->matrix(eta, b.K, b.prior);
   // K = L̃L̃ᵀ with L̃ = Pᵀ L D^{1/2} from the pivoted LDLᵀ; pivots below c·ε·max are
   // rounding noise of a (numerically) singular K and are set to zero.
-  b.ldlt.compute(b.K);
+  b.ldlt->compute(b.K);
   VectorXd& d = b.d;
-  d = b.ldlt.vectorD();
+  d = b.ldlt->vectorD();
   const double dmax = d.size() ? d.maxCoeff() : 0.0;
   const double floor = static_cast<double>(c) * std::numeric_limits<double>::epsilon() * std::max(dmax, 0.0);
   for (Index i = 0; i < c; ++i)
@@ -201,15 +204,15 @@ void MarginalLikelihood::generic(const VectorXd& eta, double sigma2, bool gradie
       out.clamped = out.clamped || d(i) != 0.0;
       d(i) = 0.0;
     }
-  b.Lt = b.ldlt.matrixL();
+  b.Lt = b.ldlt->matrixL();
   d = d.cwiseSqrt();
   b.Lt = b.Lt * d.asDiagonal();
-  b.Lt = b.ldlt.transpositionsP().transpose() * b.Lt;
+  b.Lt = b.ldlt->transpositionsP().transpose() * b.Lt;
 
   b.RL.noalias() = st.R * b.Lt;
   b.S.noalias() = b.Lt.transpose() * b.RL;
   b.S.diagonal().array() += sigma2;
-  Eigen::LLT<MatrixXd>& llt = b.llt;
+  Eigen::LLT<MatrixXd>& llt = *b.llt;
   llt.compute(b.S);
   if (llt.info() != Eigen::Success) throw NumericalError("σ²I + LᵀRL is not positive definite", "evidence");
   const MatrixXd& C = llt.matrixLLT();
@@ -275,7 +278,7 @@ Posterior MarginalLikelihood::posterior(const VectorXd& eta, double sigma2, bool
   // Generic: mean = L̃ S⁻¹ L̃ᵀ r, covariance = σ² L̃ S⁻¹ L̃ᵀ (valid for singular K too).
   Evidence scratch;
   generic(eta, sigma2, false, scratch);
-  const Eigen::LLT<MatrixXd>& llt = b.llt;  // of b.S, from generic()
+  const Eigen::LLT<MatrixXd>& llt = *b.llt;  // of b.S, from generic()
   const VectorXd u = llt.solve(b.Lt.transpose() * st.r);
   post.mean = b.Lt * u;
   if (covariance) {

@@ -107,7 +107,7 @@ TEST_CASE("the plugin template builds against the installed SDK and is found on 
   must_run(cmake, {"--build", templates_build.string()});
   for (const char* file : {"model/bayesid_model_template_fir.so", "stage/bayesid_stage_template_ridge.so",
                            "optimizer/bayesid_optimizer_template_spg.so", "sampler/bayesid_sampler_template_rwm.so",
-                           "dataset/bayesid_dataset_template_first_order.so"})
+                           "dataset/bayesid_dataset_template_first_order.so", "metric/bayesid_metric_template_gain_error.so"})
     CHECK_MESSAGE(fs::exists(templates_build / file), file);
   const fs::path plugin = template_build / "bayesid_kernel_template_exp.so";
   REQUIRE(fs::exists(plugin));
@@ -168,7 +168,8 @@ TEST_CASE("the plugin template builds against the installed SDK and is found on 
   const CliResult tests = must_run(BAYESID_CTEST, {"--test-dir", templates_build.string(), "--output-on-failure"});
   for (const char* name : {"template_exp.check", "template_exp.conformance", "template_fir.check", "template_ridge.check",
                            "template_spg.check", "template_rwm.check", "template_first_order.check", "template_fir.uses",
-                           "template_ridge.uses", "template_spg.uses", "template_first_order.uses"})
+                           "template_ridge.uses", "template_spg.uses", "template_first_order.uses",
+                           "template_gain_error.check", "template_gain_error.study", "template_gain_error.summary"})
     CHECK_MESSAGE(contains(tests.out, std::string(name) + " ") , "missing template test " << name << "\n" << tests.out);
 
   // 6. The kernel itself, loaded in this process: K and its analytic gradient against
