@@ -5,6 +5,7 @@
 #include <bayesid/io.hpp>
 #include <bayesid/pipeline.hpp>
 #include <bayesid/registry.hpp>
+#include <bayesid/study.hpp>  // read_truth: the truth-file format, one home
 #include <cmath>
 #include <filesystem>
 #include <iostream>
@@ -41,14 +42,6 @@ void check_columns(const std::vector<std::string>& inputs, const std::vector<std
 }
 
 // --- fit ----------------------------------------------------------------------
-
-Eigen::MatrixXd read_truth(const std::string& file) {
-  const Table t = read_table(file);
-  if (!t.had_header) throw DataError("the truth file needs a header line (a column 'g')", file);
-  // One column per input: 'g' for a single input, or every column in order.
-  if (t.names.size() == 1 || std::find(t.names.begin(), t.names.end(), "g") == t.names.end()) return t.values;
-  return t.values.col(t.column("g"));
-}
 
 std::string milliseconds(const nlohmann::json& timing, const char* key) {
   return timing.contains(key) ? fmt::format("{} {:.2f} ms", key, 1e3 * timing[key].get<double>()) : std::string();
