@@ -382,6 +382,18 @@ MatrixXd initial_proposal(const Target& target, const VectorXd& x, std::string* 
   return box_diagonal(target, at);
 }
 
+SamplerState start_state(const Target& target, const VectorXd& x0, std::uint64_t seed, double scale) {
+  SamplerState s;
+  s.x = x0;
+  s.log_density = target.log_density(x0);
+  std::string note;
+  s.proposal = initial_proposal(target, x0, &note);
+  s.log_scale = std::log(scale);
+  s.rng.seed(seed);
+  s.extra["proposal_from"] = note;
+  return s;
+}
+
 MatrixXd adaptive_covariance(const RunningMoments& moments, double scale, double epsilon) {
   const Index d = moments.mean.size();
   return scale * (moments.covariance + epsilon * MatrixXd::Identity(d, d));

@@ -36,15 +36,9 @@ class AdaptiveMetropolis final : public bayesid::Sampler {
   explicit AdaptiveMetropolis(Settings s) : s_(s) {}
 
   bayesid::SamplerState start(const bayesid::Target& target, const VectorXd& x0, std::uint64_t seed) const override {
-    bayesid::SamplerState s;
-    s.x = x0;
-    s.log_density = target.log_density(x0);
-    std::string note;
-    s.proposal = bayesid::mcmc::initial_proposal(target, x0, &note);
-    s.log_scale = std::log(2.4 * 2.4 / static_cast<double>(target.dim));
-    s.rng.seed(seed);
+    bayesid::SamplerState s =
+        bayesid::mcmc::start_state(target, x0, seed, 2.4 * 2.4 / static_cast<double>(target.dim));  // s_d = 2.4²/d
     s.moments.add(x0);
-    s.extra["proposal_from"] = note;
     return s;
   }
 

@@ -23,16 +23,8 @@ class RandomWalkMetropolis final : public bayesid::Sampler {
   explicit RandomWalkMetropolis(double scale) : scale_(scale) {}
 
   bayesid::SamplerState start(const bayesid::Target& target, const VectorXd& x0, std::uint64_t seed) const override {
-    bayesid::SamplerState s;
-    s.x = x0;
-    s.log_density = target.log_density(x0);
-    std::string note;
-    s.proposal = bayesid::mcmc::initial_proposal(target, x0, &note);
     const double d = static_cast<double>(target.dim);
-    s.log_scale = std::log(scale_ > 0 ? scale_ : 2.38 * 2.38 / d);
-    s.rng.seed(seed);
-    s.extra["proposal_from"] = note;
-    return s;
+    return bayesid::mcmc::start_state(target, x0, seed, scale_ > 0 ? scale_ : 2.38 * 2.38 / d);
   }
 
   void advance(const bayesid::Target& target, bayesid::SamplerState& state, Eigen::Ref<Eigen::MatrixXd> draws,

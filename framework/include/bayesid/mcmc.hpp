@@ -88,6 +88,12 @@ struct RafteryLewis {
 [[nodiscard]] Eigen::MatrixXd initial_proposal(const Target& target, const Eigen::VectorXd& x,
                                                std::string* note = nullptr);
 
+/// The state every random-walk sampler starts from: x0 and its log density, the
+/// proposal Π₀ = initial_proposal(target, x0) (how it was chosen in extra["proposal_from"]),
+/// log_scale = log(scale), and the chain's engine seeded with `seed`.
+[[nodiscard]] SamplerState start_state(const Target& target, const Eigen::VectorXd& x0, std::uint64_t seed,
+                                       double scale);
+
 /// The AM proposal covariance s·(C + εI) (eq. 3.15 with constant s_d; see mcmc.cpp).
 [[nodiscard]] Eigen::MatrixXd adaptive_covariance(const RunningMoments& moments, double scale, double epsilon);
 
