@@ -28,6 +28,7 @@ Model::~Model() = default;
 Optimizer::~Optimizer() = default;
 Sampler::~Sampler() = default;
 Stage::~Stage() = default;
+ImpulseUncertainty::~ImpulseUncertainty() = default;
 DatasetGenerator::~DatasetGenerator() = default;
 Metric::~Metric() = default;
 

@@ -207,6 +207,29 @@ struct Chain {
   SamplerState state;           ///< where the chain stands: extend() resumes from here
 };
 
+// ---------------------------------------------------------------- uncertainty
+
+/// What an estimate knows about its own uncertainty in impulse-response space (thesis
+/// §3.4): the stage that made the estimate (pem, eb, fbs) leaves one on the workspace,
+/// and the `confidence` stage asks it for the α-level particle set S_α. Everything is in
+/// the units of Workspace::data() (the normalised record); the confidence stage converts
+/// to the user's units with Workspace::scaling.
+class ImpulseUncertainty {
+ public:
+  virtual ~ImpulseUncertainty();
+  /// The set constructions this estimate supports (pem: "asymp", "lik"; eb: "eb";
+  /// fbs: "fbs"); the first is the default of `confidence(method=auto)`.
+  [[nodiscard]] virtual std::vector<std::string> methods() const = 0;
+  /// `count` particles of the α-level set S_α built by `method`, each column one impulse
+  /// response of lags 1..length with the inputs stacked (length·nu rows, input 0 first).
+  /// Draws from `rng` only. Records the construction's figures (acceptance, ESS, how
+  /// many draws were rejected as unstable or outside the ellipsoid, ...) in `diagnostics`.
+  /// Throws SpecError-free errors only: NumericalError when the set cannot be built.
+  [[nodiscard]] virtual Eigen::MatrixXd particles(const std::string& method, double alpha, Eigen::Index count,
+                                                  Eigen::Index length, std::mt19937_64& rng,
+                                                  nlohmann::json& diagnostics) const = 0;
+};
+
 // ---------------------------------------------------------------- stage
 
 /// What the stages of one pipeline run share: the data, the model, the lazily built
@@ -243,6 +266,9 @@ class Workspace {
   std::optional<Eigen::MatrixXd> covariance;
   /// The true impulse response (length × nu) when the caller knows it (--truth).
   std::optional<Eigen::MatrixXd> truth;
+  /// The uncertainty of the current estimate, left by the stage that made it (pem, eb,
+  /// fbs) for `confidence`; a stage that replaces the estimate resets or replaces it.
+  std::shared_ptr<const ImpulseUncertainty> uncertainty;
 
   /// Result fields stages contribute ("g", "hyperparameters", ...).
   nlohmann::json result = nlohmann::json::object();
