@@ -28,6 +28,51 @@ Dataset Dataset::slice(Eigen::Index first, Eigen::Index count) const {
   return d;
 }
 
+namespace {
+std::vector<std::string> default_names(const char* stem, Eigen::Index count) {
+  if (count == 1) return {stem};
+  std::vector<std::string> names;
+  for (Eigen::Index i = 0; i < count; ++i) names.push_back(fmt::format("{}{}", stem, i + 1));
+  return names;
+}
+}  // namespace
+
+void Dataset::name_columns() {
+  if (input_names.empty()) input_names = default_names("u", inputs());
+  if (output_names.empty()) output_names = default_names("y", outputs());
+}
+
+void Dataset::validate() const {
+  if (u.rows() != y.rows())
+    throw DataError(fmt::format("the inputs have {} row{} and the outputs {}: every sample needs both", u.rows(),
+                                u.rows() == 1 ? "" : "s", y.rows()),
+                    source);
+  if (y.cols() == 0) throw DataError("the record has no output column", source);
+  const auto check_names = [&](const std::vector<std::string>& names, Eigen::Index columns, const char* what) {
+    if (static_cast<Eigen::Index>(names.size()) != columns)
+      throw DataError(fmt::format("{} {} name{} for {} {} column{}", names.size(), what, names.size() == 1 ? "" : "s",
+                                  columns, what, columns == 1 ? "" : "s"),
+                      source);
+    for (std::size_t i = 0; i < names.size(); ++i)
+      for (std::size_t j = 0; j < i; ++j)
+        if (names[i] == names[j])
+          throw DataError(fmt::format("two {} columns are both named '{}'", what, names[i]), source);
+  };
+  check_names(input_names, inputs(), "input");
+  check_names(output_names, outputs(), "output");
+  const auto check_finite = [&](const Eigen::MatrixXd& m, const std::vector<std::string>& names, std::size_t offset) {
+    for (Eigen::Index j = 0; j < m.cols(); ++j)
+      for (Eigen::Index i = 0; i < m.rows(); ++i)
+        if (!std::isfinite(m(i, j)))
+          throw DataError(fmt::format("{} in column '{}' at sample {}: every value must be finite",
+                                      std::isnan(m(i, j)) ? "NaN" : "an infinite value",
+                                      names[static_cast<std::size_t>(j)], i + 1),
+                          source, static_cast<std::size_t>(i + 1), offset + static_cast<std::size_t>(j) + 1);
+  };
+  check_finite(u, input_names, 0);
+  check_finite(y, output_names, static_cast<std::size_t>(inputs()));
+}
+
 Dataset Dataset::output(Eigen::Index index) const {
   Dataset d = *this;
   d.y = y.col(index);

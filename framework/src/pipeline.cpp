@@ -325,9 +325,13 @@ std::string Pipeline::explain() const {
   return out;
 }
 
-nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) const {
+nlohmann::json Pipeline::run(const Dataset& record, const RunOptions& options) const {
   if (elements_.empty() || !elements_.front().model)
     throw std::logic_error("bayesid::Pipeline::run: an empty pipeline (build one with Pipeline::build)");
+  // A record built in memory gets the readers' checks too: shapes, names, finite cells.
+  Dataset input = record;
+  input.name_columns();
+  input.validate();
   if (input.samples() == 0) throw DataError("the record has no samples", input.source);
   const auto start = std::chrono::steady_clock::now();
   const Eigen::Index from = options.validate_from;
@@ -339,6 +343,11 @@ nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) co
                              options.validation->outputs() != input.outputs()))
     throw DataError("the validation record has other inputs/outputs than the estimation record",
                     options.validation->source);
+  std::optional<Dataset> separate = options.validation;
+  if (separate) {
+    separate->name_columns();
+    separate->validate();
+  }
   nlohmann::json result;
   result["bayesid"] = {{"version", version()}};
   result["spec"] = canonical();
@@ -348,8 +357,7 @@ nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) co
                     {"inputs", input.input_names},
                     {"outputs", input.output_names}};
   // The record the chain sees (the estimation rows), and the records scored afterwards.
-  Dataset full = input;
-  std::optional<Dataset> separate = options.validation;
+  Dataset& full = input;
   if (options.detrend) {
     const Eigen::Index rows = from > 0 ? from : full.samples();
     const Eigen::RowVectorXd u_mean = full.u.topRows(rows).colwise().mean();

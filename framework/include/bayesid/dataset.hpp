@@ -27,6 +27,13 @@ struct Dataset {
   [[nodiscard]] Dataset slice(Eigen::Index first, Eigen::Index count) const;
   /// The record restricted to one output column.
   [[nodiscard]] Dataset output(Eigen::Index index) const;
+  /// Name unnamed columns: with no input (output) names at all, the inputs are called
+  /// "u" (one input) or "u1", "u2", ... and the outputs "y" or "y1", ... alike.
+  void name_columns();
+  /// Throw DataError unless this is a usable record: as many input as output rows, at
+  /// least one output column, one name per column (distinct), every cell finite (the
+  /// error names the row, 1-based, and the column, like the CSV reader's).
+  void validate() const;
 };
 
 /// A numeric table read from a file: named columns, every cell finite.
