@@ -17,3 +17,7 @@ option(BAYESID_MPI "Distribute studies over MPI ranks (needs libopenmpi-dev)" ${
 if(BAYESID_MPI AND NOT MPI_CXX_FOUND)
   message(FATAL_ERROR "BAYESID_MPI is ON but no MPI was found (Debian: libopenmpi-dev openmpi-bin)")
 endif()
+# Rigid-body dynamics (framework/rbd): URDF robots through urdfdom (its errors come through
+# console_bridge); KDL's Newton–Euler solver is the independent reference in tests/rbd.
+pkg_check_modules(URDFDOM REQUIRED IMPORTED_TARGET urdfdom console_bridge)
+pkg_check_modules(OROCOS_KDL REQUIRED IMPORTED_TARGET orocos-kdl)

@@ -45,4 +45,5 @@ set_target_properties(bayesid PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${
 install(TARGETS bayesid EXPORT bayesidTargets LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/bayesid DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 
+add_subdirectory(rbd)
 add_subdirectory(cli)
