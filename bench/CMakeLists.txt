@@ -14,3 +14,8 @@ target_compile_definitions(bench_study PRIVATE BAYESID_CLI="$<TARGET_FILE:bayesi
 add_executable(bench_samplers bench_samplers.cpp)
 target_link_libraries(bench_samplers PRIVATE bayesid bayesid_warnings)
 add_dependencies(bench_samplers bayesid_all_plugins)
+
+# Rigid-body dynamics: the 7-DOF regressor per sample, torques through it, the arm generator.
+add_executable(bench_rbd bench_rbd.cpp)
+target_link_libraries(bench_rbd PRIVATE bayesid bayesid_rbd bayesid_warnings)
+add_dependencies(bench_rbd bayesid_all_plugins)

@@ -231,6 +231,10 @@ Chain Chain::from_urdf(const std::string& text, const std::string& source, const
       if (!(axis.norm() > 0.0) || !axis.allFinite())
         throw DataError(fmt::format("joint '{}' has a zero axis", j->name), source);
       link.axis = axis.normalized();
+      if (j->limits && j->type != urdf::Joint::CONTINUOUS && j->limits->lower < j->limits->upper) {
+        link.lower = j->limits->lower;
+        link.upper = j->limits->upper;
+      }
       if (auto f = unused.find(j->name); f != unused.end()) {
         Eigen::Matrix3d r;
         Eigen::Vector3d p;

@@ -264,7 +264,7 @@ TEST_CASE("rbd: base parameters reproduce every torque and sensor wrench with fu
       Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(stacked);
       qr.setThreshold(1e-10);
       CHECK(qr.rank() == b.rank);
-      MESSAGE(c.robot + (sensor < 0 ? std::string(" torques") : std::string(" sensor wrench")) << ": " << b.rank << " base parameters of "
+      MESSAGE(c.robot << (sensor < 0 ? std::string(" torques") : std::string(" sensor wrench")) << ": " << b.rank << " base parameters of "
                       << chain.parameters() << " standard");
     }
   }

@@ -28,6 +28,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <string>
 #include <vector>
@@ -68,6 +69,8 @@ struct Link {
   Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();  ///< parent ← joint frame (at q = 0)
   Eigen::Vector3d offset = Eigen::Vector3d::Zero();        ///< joint origin in the parent frame
   Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();         ///< unit axis, in this link's frame
+  double lower = -std::numeric_limits<double>::infinity();  ///< joint limits (URDF <limit>; ±∞ if none)
+  double upper = std::numeric_limits<double>::infinity();
   Inertia body;                    ///< the URDF's inertial (zero for a link without one)
 };
 

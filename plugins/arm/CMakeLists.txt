@@ -1,0 +1,1 @@
+bayesid_add_plugin(dataset_arm SOURCES arm.cpp simulate.cpp LIBRARIES bayesid_rbd)
