@@ -21,3 +21,5 @@ endif()
 # console_bridge); KDL's Newton–Euler solver is the independent reference in tests/rbd.
 pkg_check_modules(URDFDOM REQUIRED IMPORTED_TARGET urdfdom console_bridge)
 pkg_check_modules(OROCOS_KDL REQUIRED IMPORTED_TARGET orocos-kdl)
+# MATLAB .mat files (plugins/robotdata): libmatio.
+pkg_check_modules(MATIO REQUIRED IMPORTED_TARGET matio)

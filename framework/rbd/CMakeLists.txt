@@ -1,7 +1,7 @@
 # libbayesid_rbd: rigid-body dynamics of serial chains from URDF (regressors, base
 # parameters, bundled robots). The framework core does not depend on it; the CLI's
 # `robot` command and the arm generator do.
-add_library(bayesid_rbd SHARED chain.cpp)
+add_library(bayesid_rbd SHARED chain.cpp differentiator.cpp)
 add_library(bayesid::rbd ALIAS bayesid_rbd)
 set_target_properties(bayesid_rbd PROPERTIES EXPORT_NAME rbd VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
 target_link_libraries(bayesid_rbd PUBLIC bayesid PRIVATE PkgConfig::URDFDOM ${CMAKE_DL_LIBS} bayesid_warnings)

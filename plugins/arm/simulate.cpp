@@ -5,6 +5,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/QR>
+#include <bayesid/rbd/differentiator.hpp>
 #include <bayesid/error.hpp>
 #include <cmath>
 #include <random>
@@ -47,19 +48,6 @@ double default_reach(const Options& o) { return o.robot == "icub-right-arm" ? 0.
 std::string sensor_link(const Options& o) {
   if (!o.sensor.empty()) return o.sensor == "none" ? "" : o.sensor;
   return o.robot == "icub-right-arm" ? "r_upper_arm" : "";
-}
-
-Eigen::Matrix<double, 2, Eigen::Dynamic> differentiator(int window, double dt) {
-  const int degree = std::min(2, window - 1);
-  Eigen::MatrixXd v(window, degree + 1);
-  for (int i = 0; i < window; ++i)
-    for (int d = 0; d <= degree; ++d) v(i, d) = std::pow(-(window - 1 - i) * dt, d);
-  // coefficients c = V⁺ y (QR: V has full column rank); q̇ = c₁, q̈ = 2 c₂ at t = 0
-  const Eigen::MatrixXd pinv = v.colPivHouseholderQr().solve(Eigen::MatrixXd::Identity(window, window));
-  Eigen::Matrix<double, 2, Eigen::Dynamic> w = Eigen::MatrixXd::Zero(2, window);
-  if (degree >= 1) w.row(0) = pinv.row(1);
-  if (degree >= 2) w.row(1) = 2.0 * pinv.row(2);
-  return w;
 }
 
 Record simulate(const rbd::Chain& chain, const Options& o, std::size_t index) {
@@ -200,16 +188,9 @@ Record simulate(const rbd::Chain& chain, const Options& o, std::size_t index) {
   Eigen::MatrixXd qm = qt;
   for (Eigen::Index i = 0; i < samples; ++i)
     for (Eigen::Index j = 0; j < n; ++j) qm(i, j) += kNoiseQ * normal(rng);
-  Eigen::MatrixXd dqe = Eigen::MatrixXd::Zero(samples, n), ddqe = Eigen::MatrixXd::Zero(samples, n);
-  std::vector<Eigen::Matrix<double, 2, Eigen::Dynamic>> weights;
-  for (int w = 1; w <= o.window; ++w) weights.push_back(differentiator(w, 1.0 / o.rate));
-  for (Eigen::Index i = 0; i < samples; ++i) {
-    const int w = static_cast<int>(std::min<Eigen::Index>(i + 1, o.window));
-    const auto& wt = weights[static_cast<std::size_t>(w - 1)];
-    const auto block = qm.middleRows(i - w + 1, w);  // oldest first
-    dqe.row(i) = wt.row(0) * block;
-    ddqe.row(i) = wt.row(1) * block;
-  }
+  const rbd::Derivatives estimated = rbd::causal_derivatives(qm, o.window, 1.0 / o.rate);
+  const Eigen::MatrixXd& dqe = estimated.first;
+  const Eigen::MatrixXd& ddqe = estimated.second;
 
   Record rec;
   rec.tracking_rms = std::sqrt(tracking / static_cast<double>(samples));

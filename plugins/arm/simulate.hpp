@@ -66,8 +66,4 @@ struct Record {
 [[nodiscard]] std::string sensor_link(const Options& options);
 /// Record `index` of the generator: reproducible from (options.seed, index).
 [[nodiscard]] Record simulate(const rbd::Chain& chain, const Options& options, std::size_t index);
-/// Causal polynomial-fit derivative weights: rows 0, 1 give q̇, q̈ at the newest of `window`
-/// samples spaced `dt` (oldest first).
-[[nodiscard]] Eigen::Matrix<double, 2, Eigen::Dynamic> differentiator(int window, double dt);
-
 }  // namespace bayesid::arm

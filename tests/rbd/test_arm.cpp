@@ -4,6 +4,7 @@
 #include <bayesid/error.hpp>
 #include <bayesid/pipeline.hpp>
 #include <bayesid/rbd/chain.hpp>
+#include <bayesid/rbd/differentiator.hpp>
 #include <bayesid/registry.hpp>
 #include <cmath>
 
@@ -42,7 +43,7 @@ double stddev(const Eigen::VectorXd& v) { return std::sqrt((v.array() - v.mean()
 TEST_CASE("arm: the causal polynomial differentiator is exact on quadratics") {
   const double dt = 0.05;
   for (int window : {3, 5, 9}) {
-    const auto w = bayesid::arm::differentiator(window, dt);
+    const auto w = bayesid::rbd::causal_derivative_weights(window, dt);
     Eigen::VectorXd q(window);
     for (int i = 0; i < window; ++i) {
       const double t = 1.0 + (i - (window - 1)) * dt;  // newest at t = 1

@@ -1,0 +1,1 @@
+bayesid_add_plugin(dataset_robotdata SOURCES robotdata.cpp readers.cpp LIBRARIES bayesid_rbd PkgConfig::MATIO)
