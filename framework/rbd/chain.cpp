@@ -345,8 +345,10 @@ void Chain::regressor(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::R
   Kinematics& k = scratch(links_.size());
   forward_pass(links_, gravity_, q, dq, ddq, k);
   y.setZero();
+  std::size_t first_moving = 0;
+  while (links_[first_moving].dof < 0) ++first_moving;  // a chain has a moving joint
   Matrix610 b;
-  for (std::size_t l = 0; l < links_.size(); ++l) {
+  for (std::size_t l = first_moving; l < links_.size(); ++l) {
     link_matrix(k.w[l], k.dw[l], k.a[l], b);
     const Eigen::Index col = kLinkParameters * static_cast<Eigen::Index>(l);
     for (std::size_t kk = l + 1; kk-- > 0;) {
@@ -355,17 +357,8 @@ void Chain::regressor(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::R
         y.block<1, 10>(joint.dof, col).noalias() = joint.axis.transpose() * b.bottomRows<3>();
       else if (joint.type == JointType::prismatic)
         y.block<1, 10>(joint.dof, col).noalias() = joint.axis.transpose() * b.topRows<3>();
-      if (kk == 0) break;
-      // Links before the first moving joint carry no torque: stop once none is left.
-      if (links_[kk - 1].dof < 0) {
-        bool any = false;
-        for (std::size_t m = kk; m-- > 0;)
-          if (links_[m].dof >= 0) {
-            any = true;
-            break;
-          }
-        if (!any) break;
-      }
+      // No moving joint before link kk: nothing left to project on.
+      if (kk <= first_moving) break;
       to_parent(k.r[kk], k.p[kk], b);
     }
   }
