@@ -483,7 +483,12 @@ BaseParameters base_parameters(const Chain& chain, Eigen::Index sensor, int samp
 // ---------------------------------------------------------------- bundled robots
 
 std::filesystem::path robot_folder() {
-  if (const char* env = std::getenv("BAYESID_ROBOT_PATH"); env && *env) return env;
+  if (const char* env = std::getenv("BAYESID_ROBOT_PATH"); env && *env) {
+    std::error_code ec;
+    if (!std::filesystem::is_directory(env, ec))
+      throw DataError("BAYESID_ROBOT_PATH is not a folder of robot URDF files", env);
+    return env;
+  }
   Dl_info info{};
   if (dladdr(reinterpret_cast<void*>(&robot_folder), &info) && info.dli_fname) {
     const auto lib = std::filesystem::absolute(info.dli_fname).parent_path();

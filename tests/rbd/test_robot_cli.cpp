@@ -67,6 +67,7 @@ struct Case {
   std::map<std::string, std::string> files;
   int code;
   std::string message;
+  std::string robot_path = {};  ///< BAYESID_ROBOT_PATH for the run
 };
 
 const std::string kBrokenUrdf = "<robot name='x'><link name='a'/><joint name='j' type='revolute'>";
@@ -183,6 +184,17 @@ TEST_CASE("robot: bad input is one line and a distinct exit code, and nothing is
        {{"s.csv", states(6, 2) + "0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,nan\n"}}, 3, "s.csv:4"},
       {"ragged state row", {"robot", "torques", "ur10", "--state", "@s.csv", "--out", "@t.csv"},
        {{"s.csv", states(6, 2) + "1,2,3\n"}}, 3, "s.csv:4"},
+      {"mat file that is not one", {"simulate", "--spec", "mat(file='@x.mat', inputs='X', outputs='Y')", "--out", "@o"},
+       {{"x.mat", "not a MATLAB file"}}, 3, "not a MATLAB .mat file"},
+      {"mat file missing", {"simulate", "--spec", "mat(file='@none.mat', inputs='X', outputs='Y')", "--out", "@o"}, {},
+       3, "no such file"},
+      {"arm sensor not on the chain", {"simulate", "--spec", "arm(samples=20, sensor='hand')", "--out", "@o"}, {}, 3,
+       "link 'hand' is not on the chain"},
+      {"arm with an unknown robot", {"simulate", "--spec", "arm(samples=20, robot='nao')", "--out", "@o"}, {}, 2,
+       "unknown robot 'nao'"},
+      {"panda folder without its files", {"simulate", "--spec", "panda(folder='@')", "--out", "@o"}, {}, 3,
+       "positions.txt"},
+      {"robot folder that does not exist", {"robot", "list"}, {}, 3, "BAYESID_ROBOT_PATH", "/nonexistent"},
       {"output is the input", {"robot", "torques", "franka-panda", "--state", "@s.csv", "--out", "@s.csv"},
        {{"s.csv", good}}, 6, "s.csv"},
   };
@@ -192,8 +204,15 @@ TEST_CASE("robot: bad input is one line and a distinct exit code, and nothing is
     for (const auto& [name, text] : c.files) write_file(dir / name, text);
     const auto before = snapshot(dir);
     std::vector<std::string> args;
-    for (const auto& a : c.args) args.push_back(!a.empty() && a[0] == '@' ? (dir / a.substr(1)).string() : a);
-    const CliResult r = run_cli(args);
+    for (auto a : c.args) {
+      if (!a.empty() && a[0] == '@') a = (dir / a.substr(1)).string();
+      for (std::size_t at = a.find("'@"); at != std::string::npos; at = a.find("'@", at))
+        a.replace(at + 1, 1, dir.string() + "/");  // a file named inside a spec
+      args.push_back(a);
+    }
+    std::map<std::string, std::string> env;
+    if (!c.robot_path.empty()) env["BAYESID_ROBOT_PATH"] = c.robot_path;
+    const CliResult r = run_cli(args, env);
     INFO("stderr: " << r.err);
     CHECK(r.code == c.code);
     CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
