@@ -358,3 +358,48 @@ TEST_CASE("rbd: bad URDFs and chains are data errors naming the file and the lin
   CHECK_THROWS_AS((void)seven.regressor(x.q, x.dq, x.ddq), bayesid::DataError);
   CHECK_THROWS_WITH_AS((void)seven.link_index("r_hand"), doctest::Contains("panda_link0"), bayesid::DataError);
 }
+
+TEST_CASE("rbd: prismatic and continuous joints with skew axes and rotated origins agree with KDL") {
+  // A URDF written here: revolute, prismatic, fixed (rotated), continuous, prismatic; odd
+  // axes, offsets and rotations everywhere, a sensor on the fixed link.
+  const std::string urdf = R"(<robot name="odd">
+    <link name="base"/><link name="a"/><link name="b"/><link name="c"/><link name="d"/><link name="e"/>
+    <joint name="j1" type="revolute"><parent link="base"/><child link="a"/>
+      <origin xyz="0.1 -0.2 0.3" rpy="0.3 -0.2 0.5"/><axis xyz="0.2 0.3 0.9"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+    <joint name="j2" type="prismatic"><parent link="a"/><child link="b"/>
+      <origin xyz="0.0 0.25 -0.1" rpy="-0.7 0.1 0.0"/><axis xyz="1 -0.5 0.2"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+    <joint name="f" type="fixed"><parent link="b"/><child link="c"/><origin xyz="0.05 0.02 0.3" rpy="1.1 0.4 -0.3"/></joint>
+    <joint name="j3" type="continuous"><parent link="c"/><child link="d"/><origin xyz="-0.1 0.1 0.2" rpy="0 1.2 0"/><axis xyz="0 1 0"/></joint>
+    <joint name="j4" type="prismatic"><parent link="d"/><child link="e"/>
+      <origin xyz="0.3 0 0" rpy="0 0 0.8"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  </robot>)";
+  const auto chain = rbd::Chain::from_urdf(urdf, "odd.urdf");
+  REQUIRE(chain.dof() == 4);
+  CHECK(chain.links()[1].type == rbd::JointType::prismatic);
+  std::mt19937_64 rng(17);
+  for (int draw = 0; draw < 5; ++draw) {
+    std::vector<rbd::Inertia> bodies;
+    Eigen::VectorXd pi(chain.parameters());
+    for (std::size_t l = 0; l < chain.links().size(); ++l) {
+      bodies.push_back(random_body(rng));
+      pi.segment<10>(10 * static_cast<Eigen::Index>(l)) = rbd::standard_parameters(bodies.back());
+    }
+    for (const int sensor : {-1, 2}) {
+      const KDL::Chain kdl = kdl_chain(urdf, "base", "e", bodies, sensor);
+      KDL::ChainIdSolver_RNE solver(kdl, KDL::Vector(0.0, 0.0, -rbd::kStandardGravity));
+      const int before = 2;  // moving joints up to the sensor link c
+      for (int k = 0; k < 20; ++k) {
+        const State x = random_state(rng, chain.dof());
+        const unsigned n = kdl.getNrOfJoints();
+        const int at = sensor < 0 ? -1 : before;
+        KDL::JntArray torques(n);
+        KDL::Wrenches none(kdl.getNrOfSegments(), KDL::Wrench::Zero());
+        REQUIRE(solver.CartToJnt(to_kdl(x.q, n, at), to_kdl(x.dq, n, at), to_kdl(x.ddq, n, at), none, torques) >= 0);
+        if (sensor < 0)
+          CHECK(relative(chain.regressor(x.q, x.dq, x.ddq) * pi, from_kdl(torques, 0, 4)) <= 1e-10);
+        else
+          CHECK(relative(chain.sensor_regressor(2, x.q, x.dq, x.ddq) * pi, from_kdl(torques, before, 6)) <= 1e-10);
+      }
+    }
+  }
+}
