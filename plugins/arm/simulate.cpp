@@ -24,6 +24,8 @@ constexpr double kNoiseTorque = 0.02, kNoiseQ = 5e-4;
 Eigen::VectorXd nominal(const Options& o, Eigen::Index n) {
   if (o.nominal.size() == n) return o.nominal;
   if (o.robot == "icub-right-arm" && n == 4) return (Eigen::VectorXd(4) << -0.3, 0.5, 0.3, 1.2).finished();
+  // the Panda's "ready" pose of franka_ros
+  if (o.robot == "franka-panda" && n == 7) return (Eigen::VectorXd(7) << 0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785).finished();
   return Eigen::VectorXd::Constant(n, 0.5);
 }
 

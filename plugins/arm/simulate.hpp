@@ -4,14 +4,21 @@
 //
 // Every choice and its magnitude (docs/robots.md repeats them):
 //  - Trajectory: circles of radius `radius` (0.10 m) in the base XY or XZ plane, `period`
-//    1.25 s each (25 samples at 20 Hz), centred on the hand at the nominal configuration q₀
-//    (iCub: shoulder pitch −0.5, roll 0.5, yaw 0.3, elbow 1.0 rad; other robots 0.5 rad in
-//    every joint). The base frame of the iCub arm is root_link: z up, so XZ circles are
-//    vertical (gravity acts along the circle) and XY circles horizontal.
-//  - Inverse kinematics: damped least squares on the hand position, q̇ = J⁺(ṗ_d + K e) +
+//    1.25 s each (25 samples at 20 Hz). The centre lies, from the first moving joint (the
+//    shoulder), at 0.85 × the seed configuration's reach of the tracked point along
+//    (0, 0.25, 1)/‖·‖ (xy) or (−0.5, −1, −0.5)/‖·‖ (xz) for the iCub — the directions where
+//    its 4-DOF arm follows the circle inside its joint limits best (a search over directions
+//    and reaches) — and at the seed's reach along +x for other robots. Seeds: iCub
+//    (−0.3, 0.5, 0.3, 1.2) rad, the Panda's "ready" pose, 0.5 rad in every joint otherwise;
+//    q₀ puts the tracked point (iCub: the palm, the hand's centre of mass; others: the tip
+//    frame's origin) at the centre. The iCub's root_link has z up: XY circles are horizontal,
+//    XZ circles vertical (gravity acts along them).
+//  - Inverse kinematics: damped least squares on that point's position, q̇ = J⁺(ṗ_d + K e) +
 //    (1 − J⁺J)(−K₀(q − q₀)), J⁺ = Jᵀ(JJᵀ + λ²1), λ = 0.01 m, K = 20 s⁻¹, K₀ = 1 s⁻¹, on an
-//    internal grid of 10 steps per sample (explicit Euler); two circles of warm-up before the
-//    first sample. True q̇ is the IK velocity, true q̈ its central difference on that grid.
+//    internal grid of 10 steps per sample (explicit Euler, stopped at the URDF's joint
+//    limits); two circles of warm-up before the first sample. True q̇ is the IK velocity, true
+//    q̈ its central difference on that grid. `Record::tracking_rms` says how well the circle
+//    was followed (iCub xy 0.3 mm, xz 3 cm: the shoulder's limits cut it; Panda, UR10 0.3 mm).
 //  - Output (sensor): the wrench at the sensor from the RBD regressor with the URDF's
 //    parameters, plus (a) viscous and Coulomb friction of the joints beyond the sensor,
 //    τ_f = F_v q̇ + F_c tanh(q̇ / 0.05 rad/s), F_v = 0.05 N·m·s/rad, F_c = 0.03 N·m, felt by
