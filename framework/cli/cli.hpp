@@ -41,5 +41,6 @@ Command simulate_command();
 Command study_command();
 Command plot_command();
 Command check_command();
+Command online_command();
 
 }  // namespace bayesid::cli

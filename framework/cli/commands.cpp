@@ -67,6 +67,7 @@ const std::vector<Command>& commands() {
       study_command(),
       plot_command(),
       check_command(),
+      online_command(),
       {"help", "help [COMMAND]", "describe the commands, or one of them",
        [] {
          po::options_description d("help options");

@@ -141,7 +141,10 @@ void MarginalLikelihood::evaluate(const Eigen::Ref<const VectorXd>& eta_in, doub
   out.clamped = false;
   // Without a gradient d_eta keeps its storage (no reallocation when calls alternate)
   // but holds NaN, never a stale gradient.
-  if (!gradient) out.d_eta.setConstant(std::numeric_limits<double>::quiet_NaN());
+  if (!gradient) {
+    out.d_eta.setConstant(std::numeric_limits<double>::quiet_NaN());
+    out.d_logdet.setConstant(std::numeric_limits<double>::quiet_NaN());
+  }
   if (force_generic_ || !fast(eta, sigma2, gradient, out)) generic(eta, sigma2, gradient, out);
   if (!std::isfinite(out.value) || (gradient && (!out.d_eta.allFinite() || !std::isfinite(out.d_sigma2))))
     throw NumericalError(fmt::format("the marginal likelihood is not finite at this η (σ² = {})", sigma2), "evidence");
@@ -176,10 +179,12 @@ bool MarginalLikelihood::fast(const VectorXd& eta, double sigma2, bool gradient,
 
   const Index h = prior_->hyper_count();
   out.d_eta.resize(h);
+  out.d_logdet.resize(h);
   for (Index j = 0; j < h; ++j) {
     const auto& dd = b.tri.ddiag[static_cast<std::size_t>(j)];
     const auto& ds = b.tri.dsub[static_cast<std::size_t>(j)];
-    out.d_eta(j) = b.tri.dlogdet(j) + sigma2 * band_dot(b.zdiag, b.zsub, dd, ds) + tridiagonal_form(b.alpha, dd, ds);
+    out.d_logdet(j) = b.tri.dlogdet(j) + sigma2 * band_dot(b.zdiag, b.zsub, dd, ds);
+    out.d_eta(j) = out.d_logdet(j) + tridiagonal_form(b.alpha, dd, ds);
   }
   out.d_sigma2 = (st.n - static_cast<double>(c)) / sigma2 + band_dot(b.zdiag, b.zsub, b.tri.diag, b.tri.sub) +
                  tridiagonal_form(b.alpha, b.tri.diag, b.tri.sub) / sigma2 - quad / (sigma2 * sigma2);
@@ -240,10 +245,12 @@ void MarginalLikelihood::generic(const VectorXd& eta, double sigma2, bool gradie
   prior_->gradient(eta, b.dK, b.prior);
   const Index h = prior_->hyper_count();
   out.d_eta.resize(h);
+  out.d_logdet.resize(h);
   for (Index j = 0; j < h; ++j) {
     const MatrixXd& dK = b.dK[static_cast<std::size_t>(j)];
     b.tmp.noalias() = dK * b.bvec;
-    out.d_eta(j) = b.Q.cwiseProduct(dK).sum() - b.bvec.dot(b.tmp);
+    out.d_logdet(j) = b.Q.cwiseProduct(dK).sum();
+    out.d_eta(j) = out.d_logdet(j) - b.bvec.dot(b.tmp);
   }
   // ∂/∂σ²: tr(Σ⁻¹W⁻¹) − YᵀΣ⁻¹W⁻¹Σ⁻¹Y, with tr(S⁻¹) = ‖C⁻¹‖²_F and v' = L̃u.
   lower_inverse(C, b.Cinv, b.work);
@@ -287,6 +294,23 @@ Posterior MarginalLikelihood::posterior(const VectorXd& eta, double sigma2, bool
   }
   if (!post.mean.allFinite()) throw NumericalError("the posterior mean is not finite", "posterior");
   return post;
+}
+
+double MarginalLikelihood::derivative(const Stats& direction, const VectorXd& eta, double sigma2) {
+  check(eta, sigma2);
+  if (direction.dim() != stats_->dim())
+    throw std::invalid_argument("bayesid::MarginalLikelihood::derivative: a direction of another dimension");
+  Buffers& b = *buffers_;
+  Evidence scratch;
+  generic(eta, sigma2, false, scratch);  // leaves L̃ (b.Lt), the Cholesky of S (b.llt), w = L̃ᵀr (b.w)
+  const Eigen::LLT<MatrixXd>& llt = *b.llt;
+  const VectorXd u = llt.solve(b.w);
+  const MatrixXd A = b.Lt.transpose() * direction.R * b.Lt;  // L̃ᵀ dR L̃
+  const double dlogdet_s = llt.solve(A).trace();
+  const double dquad = direction.yy - 2.0 * u.dot(b.Lt.transpose() * direction.r) + u.dot(A * u);
+  const double d = -direction.logdet_w + dlogdet_s + dquad / sigma2;
+  if (!std::isfinite(d)) throw NumericalError("the derivative of the marginal likelihood is not finite", "evidence");
+  return d;
 }
 
 double naive_evidence(const Regression& regression, const MatrixXd& K, double sigma2) {

@@ -39,6 +39,50 @@ Stats Model::statistics(const Dataset& data, Eigen::Index output) const {
 void Model::report(const Eigen::VectorXd&, const Dataset&, nlohmann::json&) const {}
 bool Model::theta_scale(const Dataset&, const Eigen::VectorXd&, double, Eigen::VectorXd&) const { return false; }
 void Stage::check(const Model&, const Dataset&) const {}
+std::unique_ptr<StageStream> Stage::stream(Workspace&) const { return nullptr; }
+StageStream::~StageStream() = default;
+
+Eigen::Index Model::history(const Dataset&) const { return -1; }
+
+Regression stream_rows(const Model& model, const Dataset& buffer, Eigen::Index origin, Eigen::Index output,
+                       Eigen::Index first, Eigen::Index end) {
+  if (origin < 0 || first < origin || end < first || end - origin > buffer.samples())
+    throw std::invalid_argument("bayesid::stream_rows: samples outside the buffer");
+  const Eigen::Index h = model.history(buffer);
+  if (origin > 0 && (h < 0 || first - origin < h))
+    throw std::invalid_argument("bayesid::stream_rows: the buffer does not reach back far enough for these rows");
+  Regression all = model.regression(buffer.slice(0, end - origin), output);
+  const Eigen::Index m = std::min(end - first, all.y.size());
+  Regression rows;
+  rows.phi = all.phi.bottomRows(m);
+  rows.y = all.y.tail(m);
+  return rows;
+}
+
+void Model::append_statistics(const Dataset& buffer, Eigen::Index origin, Eigen::Index output, Eigen::Index first,
+                              Eigen::Index end, double gamma, double weight, Stats& stats) const {
+  if (end == first) return;
+  const Regression rows = stream_rows(*this, buffer, origin, output, first, end);
+  const Eigen::Index m = rows.y.size();
+  if (m == 0) return;
+  Eigen::VectorXd w(m);
+  w(m - 1) = std::abs(weight);
+  for (Eigen::Index i = m - 2; i >= 0; --i) w(i) = w(i + 1) * gamma;
+  const Eigen::MatrixXd phi_w = w.cwiseSqrt().asDiagonal() * rows.phi;
+  const Eigen::VectorXd y_w = w.cwiseSqrt().asDiagonal() * rows.y;
+  if (weight > 0) stats.add(phi_w, y_w, 1.0);
+  else stats.remove(phi_w, y_w, 1.0);
+  // add/remove counted unit weights: log det W gains Σ log w_t.
+  const double logw = w.array().log().sum();
+  stats.logdet_w += weight > 0 ? logw : -logw;
+}
+
+const Eigen::MatrixXd* Workspace::truth_at(Eigen::Index k) const {
+  const Eigen::MatrixXd* g = truth ? &*truth : nullptr;
+  for (const auto& t : truths)
+    if (t.from <= k) g = &t.g;
+  return g;
+}
 
 double Workspace::hyper_theta_factor(Eigen::Index j) {
   if (scaling.theta.size() == 0) return 1.0;

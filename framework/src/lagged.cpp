@@ -5,6 +5,7 @@
 // every block are dot products over the data: O(N·c + c²) in all.
 #include <fmt/format.h>
 
+#include <cmath>
 #include <stdexcept>
 
 #include "bayesid/core.hpp"
@@ -94,6 +95,77 @@ Stats lagged_statistics(const std::vector<LaggedSignal>& signals, const Eigen::V
     }
   }
   return st;
+}
+
+void lagged_statistics_append(const std::vector<LaggedSignal>& signals, const Eigen::VectorXd& y, Index first,
+                              Index end, Stats& stats, double gamma, double weight) {
+  if (signals.empty()) throw std::invalid_argument("bayesid::lagged_statistics_append: no signals");
+  Index c = 0;
+  std::vector<Index> offset;
+  for (const auto& s : signals) {
+    if (s.values.size() != y.size())
+      throw std::invalid_argument("bayesid::lagged_statistics_append: signals of different lengths");
+    if (s.lags < 1) throw std::invalid_argument("bayesid::lagged_statistics_append: a signal needs at least one lag");
+    offset.push_back(c);
+    c += s.lags;
+  }
+  if (first < 0 || end > y.size() || first > end)
+    throw std::invalid_argument(fmt::format("bayesid::lagged_statistics_append: rows [{}, {}) outside [0, {})", first,
+                                            end, y.size()));
+  if (!(gamma > 0.0 && gamma <= 1.0) || !(weight != 0.0) || !std::isfinite(weight))
+    throw std::invalid_argument("bayesid::lagged_statistics_append: γ must be in (0, 1] and the weight finite, non-zero");
+  if (stats.dim() != c) throw std::invalid_argument("bayesid::lagged_statistics_append: statistics of another dimension");
+  const Index m = end - first;
+  if (m == 0) return;
+  // w_t = weight·γ^{end−1−t}, t = first..end−1.
+  Eigen::VectorXd w(m);
+  w(m - 1) = weight;
+  for (Index i = m - 2; i >= 0; --i) w(i) = w(i + 1) * gamma;
+  const double w_before = w(0) * gamma;  // the weight row first−1 would have: weight·γ^m
+  // Σ_t w_t x_a(t − k) x_b(t − l) over the chunk, zero before the buffer.
+  const auto dot = [&](const Eigen::VectorXd& a, Index k, const Eigen::VectorXd& b, Index l) {
+    const Index t0 = std::max(first, std::max(k, l));
+    if (t0 >= end) return 0.0;
+    const Index len = end - t0;
+    return (w.tail(len).array() * a.segment(t0 - k, len).array() * b.segment(t0 - l, len).array()).sum();
+  };
+  const Eigen::VectorXd ys = y.segment(first, m);
+  stats.yy += (w.array() * ys.array().square()).sum();
+  for (std::size_t a = 0; a < signals.size(); ++a) {
+    const auto& sa = signals[a];
+    for (Index k = 1; k <= sa.lags; ++k) stats.r(offset[a] + k - 1) += dot(sa.values, k, y, 0);
+    for (std::size_t b = a; b < signals.size(); ++b) {
+      const auto& sb = signals[b];
+      const Index na = sa.lags, nb = sb.lags;
+      Eigen::MatrixXd d(na, nb);
+      // Last column and (off the diagonal) last row by weighted dot products.
+      for (Index k = 1; k <= na; ++k) d(k - 1, nb - 1) = dot(sa.values, k, sb.values, nb);
+      if (a != b)
+        for (Index l = 1; l < nb; ++l) d(na - 1, l - 1) = dot(sa.values, na, sb.values, l);
+      for (Index k = na - 1; k >= 1; --k)
+        for (Index l = nb - 1; l >= 1; --l) {
+          if (a == b && l < k) continue;  // upper triangle of a diagonal block
+          d(k - 1, l - 1) = gamma * d(k, l) + weight * x_at(sa.values, end - 1, k) * x_at(sb.values, end - 1, l) -
+                            w_before * x_at(sa.values, first - 1, k) * x_at(sb.values, first - 1, l);
+        }
+      if (a == b) {
+        d.triangularView<Eigen::StrictlyLower>() = d.transpose();
+        stats.R.block(offset[a], offset[a], na, na) += d;
+      } else {
+        stats.R.block(offset[a], offset[b], na, nb) += d;
+        stats.R.block(offset[b], offset[a], nb, na) += d.transpose();
+      }
+    }
+  }
+  const double md = static_cast<double>(m);
+  const double logw = md * std::log(std::abs(weight)) + std::log(gamma) * md * (md - 1.0) / 2.0;
+  if (weight > 0) {
+    stats.n += md;
+    stats.logdet_w += logw;
+  } else {
+    stats.n -= md;
+    stats.logdet_w -= logw;
+  }
 }
 
 }  // namespace bayesid

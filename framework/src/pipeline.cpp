@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <charconv>
 #include <cmath>
 #include <map>
 #include <set>
@@ -379,6 +380,10 @@ nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) co
     // seed + k, so that no two channels share a stream.
     Workspace ws(normalised, k, channel_seed(options.seed, k));
     ws.scaling = scaling;
+    if (k == 0) {  // what a streaming stage scores its updates against (user's units)
+      if (options.truth.size() > 0) ws.truth = options.truth;
+      ws.truths = options.truths;
+    }
     for (const auto& e : elements_) {
       const auto stage_start = std::chrono::steady_clock::now();
       if (e.model)
@@ -391,6 +396,10 @@ nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) co
     Workspace out(data, k, channel_seed(options.seed, k));
     out.set_model(model);
     if (k == 0 && options.truth.size() > 0) out.truth = options.truth;
+    if (k == 0 && !options.truths.empty()) {
+      out.truths = options.truths;
+      if (const Eigen::MatrixXd* g = out.truth_at(data.samples())) out.truth = *g;
+    }
     nlohmann::json channel = ws.result;
     std::optional<Eigen::VectorXd> theta_std;
     if (scaled) {
@@ -451,6 +460,125 @@ nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) co
     result["timing"] = {{"total", seconds_since(start)}};
   }
   return result;
+}
+
+// ------------------------------------------------------------------ streams
+
+struct PipelineStream::State {
+  State(const Dataset& shape_in, const RunOptions& o)
+      : shape(shape_in), options(o), ws(shape, 0, o.seed) {}
+  Dataset shape;
+  RunOptions options;
+  Workspace ws;
+  std::shared_ptr<const Model> model;
+  std::string spec;
+  std::string stage_name;
+  std::unique_ptr<StageStream> stream;
+  std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
+  bool finished = false;
+};
+
+PipelineStream::PipelineStream(const Pipeline& pipeline, const Dataset& shape_in, const RunOptions& options) {
+  const auto& el = pipeline.elements();
+  if (el.size() != 2 || !el[0].model || !el[1].stage)
+    throw SpecError("a stream needs a model and one streaming stage, e.g. 'fir(n=80) | online(every=10)'",
+                    pipeline.canonical(), 0, pipeline.canonical().size());
+  if (shape_in.outputs() != 1)
+    throw DataError(fmt::format("a stream estimates one output; the record has {}", shape_in.outputs()), shape_in.source);
+  Dataset shape = shape_in.slice(0, 0);
+  state_ = std::make_unique<State>(shape, options);
+  State& st = *state_;
+  st.model = el[0].model;
+  st.spec = pipeline.canonical();
+  st.stage_name = el[1].config->name();
+  st.ws.set_model(st.model);
+  if (options.truth.size() > 0) st.ws.truth = options.truth;
+  st.ws.truths = options.truths;
+  st.stream = el[1].stage->stream(st.ws);
+  if (!st.stream)
+    throw SpecError(fmt::format("stage '{}' does not stream (use a streaming stage such as 'online')", st.stage_name),
+                    st.spec, st.spec.find(st.stage_name), st.stage_name.size());
+}
+
+PipelineStream::~PipelineStream() = default;
+
+std::vector<nlohmann::json> PipelineStream::push(const Dataset& rows) {
+  State& st = *state_;
+  if (st.finished) throw std::logic_error("bayesid::PipelineStream::push after finish");
+  if (rows.inputs() != st.shape.inputs() || rows.outputs() != st.shape.outputs())
+    throw DataError("rows with other columns than the stream's", rows.source);
+  if (!rows.u.allFinite() || !rows.y.allFinite())
+    for (Eigen::Index t = 0; t < rows.samples(); ++t)
+      if (!rows.u.row(t).allFinite() || !rows.y.row(t).allFinite())
+        throw DataError(fmt::format("sample {} of the stream is not finite (NaN or Inf)", samples_ + t + 1), rows.source);
+  std::vector<nlohmann::json> updates = st.stream->push(st.ws, rows);
+  samples_ += rows.samples();
+  for (const auto& u : updates) check_finite(u, "update");
+  return updates;
+}
+
+nlohmann::json PipelineStream::finish() {
+  State& st = *state_;
+  if (st.finished) throw std::logic_error("bayesid::PipelineStream::finish twice");
+  st.finished = true;
+  std::vector<nlohmann::json> last = st.stream->finish(st.ws);
+  nlohmann::json result;
+  result["bayesid"] = {{"version", version()}};
+  result["spec"] = st.spec;
+  result["seed"] = st.options.seed;
+  result["data"] = {{"source", st.shape.source},
+                    {"samples", samples_},
+                    {"inputs", st.shape.input_names},
+                    {"outputs", st.shape.output_names},
+                    {"stream", true}};
+  nlohmann::json channel = st.ws.result;
+  if (!last.empty()) channel["final_updates"] = last;  // also in channel["updates"]
+  Workspace& ws = st.ws;
+  if (const Eigen::MatrixXd* g = ws.truth_at(samples_)) ws.truth = *g;
+  if (ws.theta) {
+    std::optional<Eigen::VectorXd> sd;
+    if (ws.covariance) sd = Eigen::VectorXd(ws.covariance->diagonal().cwiseMax(0.0).cwiseSqrt());
+    publish_estimate(ws, channel, sd);
+  } else {
+    publish_hyperparameters(ws, channel);
+  }
+  ws.add_time("total", seconds_since(st.start));
+  channel["timing"] = ws.timing;
+  channel["diagnostics"] = ws.diagnostics;
+  check_finite(channel, "");
+  for (auto& [key, value] : channel.items()) result[key] = value;
+  return result;
+}
+
+std::vector<Workspace::TimedTruth> read_timed_truth(const std::filesystem::path& file) {
+  const Table t = read_table(file);
+  if (!t.had_header) throw DataError("the truth file needs a header line (a column 'g' or columns 'g@K')", file.string());
+  std::vector<Workspace::TimedTruth> out;
+  bool timed = false;
+  for (const auto& n : t.names) timed = timed || n.rfind("g@", 0) == 0;
+  if (!timed) {
+    Eigen::MatrixXd g = t.values;
+    if (t.names.size() > 1 && std::find(t.names.begin(), t.names.end(), "g") != t.names.end())
+      g = t.values.col(t.column("g"));
+    out.push_back({1, g});
+    return out;
+  }
+  for (std::size_t c = 0; c < t.names.size(); ++c) {
+    const std::string& n = t.names[c];
+    Eigen::Index from = 0;
+    const char* b = n.data() + 2;
+    const char* e = n.data() + n.size();
+    const auto [p, ec] = std::from_chars(b, e, from);
+    if (n.rfind("g@", 0) != 0 || ec != std::errc() || p != e || from < 1)
+      throw DataError(fmt::format("truth column '{}': a time-varying truth has columns g@K (K ≥ 1, the first sample "
+                                  "it is valid from), e.g. g@1,g@1001",
+                                  n),
+                      file.string());
+    if (!out.empty() && from <= out.back().from)
+      throw DataError(fmt::format("truth column '{}': the columns g@K must be in increasing K", n), file.string());
+    out.push_back({from, t.values.col(static_cast<Eigen::Index>(c))});
+  }
+  return out;
 }
 
 }  // namespace bayesid

@@ -65,6 +65,17 @@ class FirModel final : public bayesid::Model {
 
   Index impulse_length() const override { return n_; }
 
+  // Streaming: a row needs the n samples before it; chunks by the shift structure.
+  Index history(const Dataset&) const override { return n_; }
+
+  void append_statistics(const Dataset& buffer, Index origin, Index output, Index first, Index end, double gamma,
+                         double weight, bayesid::Stats& stats) const override {
+    if (ic_ == Initial::drop) first = std::max(first, n_);  // no rows before sample n
+    if (end <= first) return;
+    bayesid::lagged_statistics_append(signals(buffer), buffer.y.col(output), first - origin, end - origin, stats, gamma,
+                                      weight);
+  }
+
   // g from input i to the output has the units of y / u_i: with u_i ÷ a_i and y ÷ b the
   // block of input i is g ÷ (b / a_i).
   bool theta_scale(const Dataset& data, const Eigen::VectorXd& input_scale, double output_scale,

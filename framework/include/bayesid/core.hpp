@@ -65,6 +65,17 @@ struct LaggedSignal {
 /// R(i+1, j+1) = R(i, j) + boundary terms, so O(N·c + c²) instead of O(N·c²).
 [[nodiscard]] Stats lagged_statistics(const std::vector<LaggedSignal>& signals, const Eigen::VectorXd& y,
                                       Eigen::Index first);
+/// Streaming (docs/architecture.md, "Streaming"): add rows t = first..end−1 of the same
+/// regression to `stats`, row t with weight `weight`·γ^{end−1−t} (the newest row gets
+/// `weight`; γ = 1: equal weights; weight < 0 removes rows added with |weight|, a
+/// window's downdate). The signals and y may be a buffer of the recent past: s(τ) = 0 for
+/// τ < 0 is exact only when the buffer starts at the record's start or first ≥ the
+/// largest lag. Shift structure, run from the last row and column towards the first
+/// (so each step multiplies by γ ≤ 1 and rounding errors shrink):
+///   ΔR(k, l) = γ ΔR(k+1, l+1) + w x_a(end−1, k) x_b(end−1, l) − w γ^m x_a(first−1, k) x_b(first−1, l),
+/// m = end − first: O(m·c + c²). n grows by ±m, log det W by m log w + log γ · m(m−1)/2.
+void lagged_statistics_append(const std::vector<LaggedSignal>& signals, const Eigen::VectorXd& y, Eigen::Index first,
+                              Eigen::Index end, Stats& stats, double gamma = 1.0, double weight = 1.0);
 
 /// One hyperparameter of a kernel (or of a prior): its name, box and a starting value.
 ///
@@ -171,6 +182,10 @@ class Prior {
 struct Evidence {
   double value = 0.0;
   Eigen::VectorXd d_eta;  ///< ∂value/∂η (when requested)
+  /// The log-determinant part of d_eta: ∂ log det Σ_Y / ∂η (when requested); the rest,
+  /// d_eta − d_logdet, is ∂(YᵀΣ_Y⁻¹Y)/∂η. For a scale λ (K = λK_β) d_logdet ≥ 0 and the
+  /// rest ≤ 0: the split V − U of SGP's scaling (thesis eq. 4.20–4.22).
+  Eigen::VectorXd d_logdet;
   double d_sigma2 = 0.0;  ///< ∂value/∂σ² (when requested)
   bool fast_path = false; ///< K⁻¹ tridiagonal in closed form was used
   bool clamped = false;   ///< K was numerically singular: tiny or negative pivots set to 0
@@ -212,6 +227,13 @@ class MarginalLikelihood {
   /// inner loops. `eta` may be a segment (it is copied into a preallocated buffer).
   void evaluate(const Eigen::Ref<const Eigen::VectorXd>& eta, double sigma2, bool gradient, Evidence& out);
   Posterior posterior(const Eigen::VectorXd& eta, double sigma2, bool covariance = true);
+  /// The derivative of the value when the statistics move along `direction` (its R, r,
+  /// yy and logdet_w are dR/ds, dr/ds, dyy/ds and d log det W/ds; its n is ignored): with
+  /// S = σ²I + L̃ᵀRL̃ and u = S⁻¹L̃ᵀr (generic path, any kernel),
+  ///   d value/ds = −d log det W + tr(S⁻¹L̃ᵀ dR L̃) + (dyy − 2uᵀL̃ᵀdr + uᵀL̃ᵀdR L̃u)/σ².
+  /// With the statistics weighted by Γ = diag(γ^{k−t}) and direction = ∂/∂γ of them this
+  /// is ∂f/∂γ of the estimated forgetting factor's evidence (thesis eq. 4.50–4.53). O(c³).
+  double derivative(const Stats& direction, const Eigen::VectorXd& eta, double sigma2);
   /// Use only the generic path (for tests of the fast path against it).
   void force_generic(bool on) noexcept { force_generic_ = on; }
 

@@ -96,7 +96,30 @@ class Model {
   /// then convert by its square). Default: false, the record is not normalised.
   virtual bool theta_scale(const Dataset& data, const Eigen::VectorXd& input_scale, double output_scale,
                            Eigen::VectorXd& factor) const;
+
+  // Streaming (docs/architecture.md, "Streaming"): statistics grown a chunk at a time.
+  //
+  // A stream keeps a buffer of recent samples: `buffer` row j is sample origin + j of the
+  // stream (samples before the stream are 0, as in statistics()). The caller guarantees
+  // origin = 0 or origin ≤ first − history(buffer).
+
+  /// How many past samples one regression row needs (FIR: n; ARX: max(na, nb)), so that a
+  /// stream can keep a bounded buffer; −1 (the default): the whole record.
+  [[nodiscard]] virtual Eigen::Index history(const Dataset& data) const;
+  /// Add the rows of samples t = first..end−1 of output `output` to `stats`, row t with
+  /// weight `weight`·γ^{end−1−t}; weight < 0 removes rows added before with |weight|
+  /// (windows). Samples without a row (ic=drop's first n) add nothing. The default
+  /// materialises them (stream_rows below, O(buffer·c + m·c²)); FIR overrides it with
+  /// the shift structure (lagged_statistics_append, O(m·c + c²)).
+  virtual void append_statistics(const Dataset& buffer, Eigen::Index origin, Eigen::Index output, Eigen::Index first,
+                                 Eigen::Index end, double gamma, double weight, Stats& stats) const;
 };
+
+/// The regression rows of samples first..end−1 of a stream's buffer (see Model's streaming
+/// functions): the last rows of model.regression() over the buffer's samples before end.
+/// Needs origin = 0 or origin ≤ first − model.history(buffer).
+[[nodiscard]] Regression stream_rows(const Model& model, const Dataset& buffer, Eigen::Index origin, Eigen::Index output,
+                                     Eigen::Index first, Eigen::Index end);
 
 // ---------------------------------------------------------------- optimizer
 
@@ -266,6 +289,17 @@ class Workspace {
   std::optional<Eigen::MatrixXd> covariance;
   /// The true impulse response (length × nu) when the caller knows it (--truth).
   std::optional<Eigen::MatrixXd> truth;
+  /// A time-varying truth (a truth file with columns g@K): each impulse response is valid
+  /// from its 1-based sample `from` on, in increasing order; empty when not time-varying.
+  /// In the user's units (a stage converts with `scaling`).
+  struct TimedTruth {
+    Eigen::Index from = 1;
+    Eigen::MatrixXd g;  ///< length × nu
+  };
+  std::vector<TimedTruth> truths;
+  /// The truth in force at sample k (1-based): the last of `truths` with from ≤ k, else
+  /// `truth`; nullptr when neither is known.
+  [[nodiscard]] const Eigen::MatrixXd* truth_at(Eigen::Index k) const;
   /// The uncertainty of the current estimate, left by the stage that made it (pem, eb,
   /// fbs) for `confidence`; a stage that replaces the estimate resets or replaces it.
   std::shared_ptr<const ImpulseUncertainty> uncertainty;
@@ -311,11 +345,30 @@ class Workspace {
   std::optional<Prior> prior_;
 };
 
+/// The state a streaming stage keeps across the chunks of one stream (current η, the
+/// memory of its step rule, the statistics and a bounded buffer of recent samples):
+/// docs/architecture.md, "Streaming". Made by Stage::stream for one workspace.
+class StageStream {
+ public:
+  virtual ~StageStream();
+  /// The next samples of the stream (in the units of the workspace; any number of rows).
+  /// Returns one JSON object per update made (zero or more): what `updates` records.
+  virtual std::vector<nlohmann::json> push(Workspace& workspace, const Dataset& rows) = 0;
+  /// The end of the stream: a last update when samples of a partial chunk are pending,
+  /// then the estimate (θ, covariance, η, σ²) and the stage's result fields go on the
+  /// workspace, as Stage::run leaves them.
+  virtual std::vector<nlohmann::json> finish(Workspace& workspace) = 0;
+};
+
 /// A pipeline step: reads and updates the workspace.
 class Stage {
  public:
   virtual ~Stage();
   virtual void run(Workspace& workspace) const = 0;
+  /// A streaming stage returns its state for a new stream over `workspace` (whose record
+  /// holds no rows: they come through StageStream::push); run() over a whole record is
+  /// then the same as one push and finish. Default: nullptr, the stage does not stream.
+  [[nodiscard]] virtual std::unique_ptr<StageStream> stream(Workspace& workspace) const;
   /// The checks that need no data, run by Pipeline::build for `explain`, `fit` and every
   /// other command alike, before any data are read: `model` is the pipeline's model and
   /// `shape` a record with the run's input and output names and no rows (for the prior's

@@ -24,6 +24,10 @@ struct RunOptions {
   std::uint64_t seed = 0;
   /// True impulse response (length × nu) for fit metrics; may be empty.
   Eigen::MatrixXd truth;
+  /// A time-varying truth (columns g@K of a truth file, read_timed_truth): each valid from
+  /// its 1-based sample on; the final fit uses the one in force at the last sample, a
+  /// streaming stage's updates the one in force at each k. Empty: not time-varying.
+  std::vector<Workspace::TimedTruth> truths;
   /// Validation: rows [validate_from, N) of the record are held out — the chain sees
   /// only rows [0, validate_from) — and scored with the estimate, predicting and
   /// simulating over the whole record so the held-out part has its true past.
@@ -75,6 +79,37 @@ class Pipeline {
  private:
   std::vector<Element> elements_;
 };
+
+/// A pipeline run over a stream (docs/architecture.md, "Streaming"): `MODEL | STAGE` where
+/// the stage streams (Stage::stream; e.g. `online`). Rows are pushed as they arrive; each
+/// push returns the updates it made; finish() makes the last update and returns the whole
+/// result, shaped like Pipeline::run's. The stream is not scale-normalised (its scales
+/// are not known in advance): the stage sees the user's units. One output channel.
+class PipelineStream {
+ public:
+  /// Throws SpecError when the pipeline is not a model followed by one streaming stage,
+  /// DataError when `shape` has more than one output.
+  PipelineStream(const Pipeline& pipeline, const Dataset& shape, const RunOptions& options = {});
+  ~PipelineStream();
+  PipelineStream(const PipelineStream&) = delete;
+  PipelineStream& operator=(const PipelineStream&) = delete;
+  /// The next rows (same columns as the shape); returns the updates made.
+  std::vector<nlohmann::json> push(const Dataset& rows);
+  /// End of the stream: a last update on a partial chunk, then the result.
+  nlohmann::json finish();
+  /// Samples pushed so far.
+  [[nodiscard]] Eigen::Index samples() const noexcept { return samples_; }
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+  Eigen::Index samples_ = 0;
+};
+
+/// A truth file whose columns are g@K (one per regime, K the 1-based sample it is valid
+/// from; several inputs: g@K.INPUT is not supported) — or an ordinary truth file, returned
+/// as one entry valid from sample 1. Throws DataError for a malformed header.
+[[nodiscard]] std::vector<Workspace::TimedTruth> read_timed_truth(const std::filesystem::path& file);
 
 // write_json_atomically and write_file_atomically: bayesid/io.hpp (included above).
 
