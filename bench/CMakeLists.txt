@@ -14,3 +14,8 @@ target_compile_definitions(bench_study PRIVATE BAYESID_CLI="$<TARGET_FILE:bayesi
 add_executable(bench_samplers bench_samplers.cpp)
 target_link_libraries(bench_samplers PRIVATE bayesid bayesid_warnings)
 add_dependencies(bench_samplers bayesid_all_plugins)
+
+# Online identification (chapter 4): cumulative update time per rule, forgetting, windows.
+add_executable(bench_online bench_online.cpp)
+target_link_libraries(bench_online PRIVATE bayesid bayesid_warnings)
+add_dependencies(bench_online bayesid_all_plugins)

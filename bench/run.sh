@@ -3,7 +3,7 @@
 set -euo pipefail
 build="$1"; shift
 names=("$@")
-[ ${#names[@]} -eq 0 ] && names=(batch study)
+[ ${#names[@]} -eq 0 ] && names=(batch study online)
 for name in "${names[@]}"; do
   exe="$build/bin/bench_$name"
   [ -x "$exe" ] || { echo "bench: no benchmark named '$name' (have: $(ls "$build/bin" | sed -n 's/^bench_//p' | tr '\n' ' '))" >&2; exit 2; }

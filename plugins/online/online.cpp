@@ -418,8 +418,20 @@ class OnlineStream final : public bayesid::StageStream {
     z_prev_ = z;
     g_prev_ = g;
     has_prev_ = true;
+    // Π_Ω onto the box, kept off its faces: a scale with lower bound 0 falls at most 1000-fold
+    // per step and a bounded coordinate stays 1e-6 of its span inside, so that no step lands
+    // on λ = 0 (K = 0, where the scaling λ/V_λ of (4.22) vanishes and SGP could never leave).
     VectorXd target = z - direction;
-    for (Index i = 0; i < d_; ++i) target(i) = clamp(target(i), lower_(i), upper_(i));
+    for (Index i = 0; i < d_; ++i) {
+      double lo = lower_(i), hi = upper_(i);
+      if (std::isfinite(lo) && std::isfinite(hi)) {
+        lo += 1e-6 * (hi - lo);
+        hi -= o_.forget == Forget::estimate && i == d_ - 1 ? 0.0 : 1e-6 * (upper_(i) - lower_(i));
+      } else if (lo == 0.0) {
+        lo = 1e-3 * z(i);
+      }
+      target(i) = clamp(target(i), std::min(lo, z(i)), std::max(hi, z(i)));
+    }
     VectorXd delta = target - z;
     if (o_.forget == Forget::estimate) delta(d_ - 1) = clamp(delta(d_ - 1), -kGammaStep, kGammaStep);
     const double slope = g.dot(delta);

@@ -1,0 +1,91 @@
+// Online identification cost (issue: chapter 4): the cumulative time of the updates of
+// `fir(n=80, kernel=tc) | online(every=10, init=300, update=U)` over N = 5000 samples of
+// a §4.2.3 system (bank method=dt, order 5–10, SNR 5) for every update rule, and TC FF
+// (n = 100, γ = 0.998) over N = 3000; the statistics update alone (O(T·n)); medians over
+// repetitions, JSON. Targets: SGP ≤ 25 ms, TC FF ≤ 30 ms (cumulative, init excluded).
+#include <algorithm>
+#include <bayesid/pipeline.hpp>
+#include <bayesid/registry.hpp>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+using namespace bayesid;
+
+namespace {
+
+double median(std::vector<double> v) {
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+Dataset record(Registry& registry, const std::string& spec) {
+  auto cfg = registry.bind_text(spec, Kind::dataset);
+  return registry.create<DatasetGenerator>(*cfg)->generate(0).data;
+}
+
+// Median cumulative update seconds (and init seconds) of a streaming run over `data`.
+nlohmann::json time_stream(Registry& registry, const std::string& spec, const Dataset& data, int reps) {
+  const Pipeline p = Pipeline::build(spec, registry);
+  std::vector<double> cum, init, total;
+  nlohmann::json last;
+  for (int r = 0; r < reps; ++r) {
+    const auto start = std::chrono::steady_clock::now();
+    PipelineStream s(p, data.slice(0, 0));
+    (void)s.push(data);
+    last = s.finish();
+    total.push_back(seconds_since(start));
+    cum.push_back(last["online"]["cumulative_seconds"].get<double>());
+    init.push_back(last["online"]["init_seconds"].get<double>());
+  }
+  return {{"spec", spec},
+          {"updates", last["online"]["updates"]},
+          {"rejected", last["online"]["rejected"]},
+          {"cumulative_seconds_median", median(cum)},
+          {"init_seconds_median", median(init)},
+          {"total_seconds_median", median(total)},
+          {"per_update_us", 1e6 * median(cum) / std::max(1.0, last["online"]["updates"].get<double>() - 1)},
+          {"reps", reps}};
+}
+
+}  // namespace
+
+int main() {
+  Registry& registry = Registry::instance();
+  const Dataset d5000 =
+      record(registry, "bank(systems=1, N=5000, method=dt, order=10, min_order=5, snr=5, truth_length=80, seed=7)");
+  const Dataset d3000 = record(registry, "bank(systems=1, N=3000, seed=7)");
+  nlohmann::json out;
+  out["benchmark"] = "online";
+  nlohmann::json runs = nlohmann::json::array();
+  for (const std::string u : {"sgp", "bb", "bfgs", "em", "opt"})
+    runs.push_back(time_stream(registry, "fir(n=80, kernel=tc) | online(every=10, init=300, update=" + u + ")", d5000,
+                               u == "opt" ? 3 : 9));
+  for (const std::string u : {"sgp", "bb", "bfgs", "em1", "em2"})
+    runs.push_back(time_stream(
+        registry, "fir(n=80, kernel=tc) | online(every=10, init=300, update=" + u + ", hyper=scale)", d5000, 9));
+  runs.push_back(time_stream(registry,
+                             "fir(n=100, kernel=tc) | online(every=10, init=300, forget=ff, gamma=0.998)", d3000, 9));
+  runs.push_back(time_stream(registry,
+                             "fir(n=100, kernel=tc) | online(every=10, init=300, forget=estimate, gamma=0.995)", d3000, 5));
+  runs.push_back(time_stream(registry,
+                             "fir(n=100, kernel=tc) | online(every=10, init=300, forget=window, window=800)", d3000, 9));
+  out["runs"] = runs;
+  // The statistics update alone: one chunk of T = 10 rows into n = 80 statistics.
+  {
+    auto fir = registry.create<Model>(*registry.bind_text("fir(n=80)", Kind::model));
+    Stats s(80);
+    std::vector<double> t;
+    for (int rep = 0; rep < 2000; ++rep) {
+      const Eigen::Index k = 300 + 10 * (rep % 400);
+      const auto start = std::chrono::steady_clock::now();
+      s.scale(0.98);
+      fir->append_statistics(d5000, 0, 0, k, k + 10, 0.998, 1.0, s);
+      t.push_back(seconds_since(start));
+    }
+    out["append_chunk_T10_n80_us"] = 1e6 * median(t);
+  }
+  std::cout << out.dump(2) << "\n";
+  return 0;
+}

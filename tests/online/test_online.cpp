@@ -1,0 +1,316 @@
+// Chapter 4 (online identification): the streaming statistics against their batch
+// definitions, the evidence and its γ-gradient under forgetting against the naive N×N
+// formulas (4.45) and (4.52), and the online stage (spec errors, every update rule, the
+// relations the thesis claims on small fixed-seed problems).
+#include <doctest/doctest.h>
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <bayesid/core.hpp>
+#include <bayesid/error.hpp>
+#include <bayesid/interfaces.hpp>
+#include <bayesid/pipeline.hpp>
+#include <bayesid/registry.hpp>
+#include <cmath>
+
+#include "../stages/common.hpp"
+#include "support.hpp"
+
+using namespace stages_test;
+
+namespace {
+
+// Φ and Y of a two-signal lagged regression (ARX-like: lags 4 and 6), rows first..N−1.
+struct Two {
+  std::vector<bayesid::LaggedSignal> signals;
+  VectorXd y;
+};
+Two two_signals(Index N, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal;
+  Two t;
+  VectorXd a(N), b(N);
+  t.y.resize(N);
+  for (Index i = 0; i < N; ++i) a(i) = normal(rng), b(i) = normal(rng), t.y(i) = normal(rng);
+  t.signals = {{a, 4}, {b, 6}};
+  return t;
+}
+
+// Rows [first, end) with weights w·γ^{end−1−t}, the plain way.
+bayesid::Stats weighted(const Two& t, Index first, Index end, double gamma) {
+  const bayesid::Regression reg = bayesid::lagged_regression(t.signals, t.y, 0);
+  bayesid::Stats s(reg.phi.cols());
+  for (Index i = first; i < end; ++i) {
+    const double w = std::pow(gamma, static_cast<double>(end - 1 - i));
+    s.add(reg.phi.row(i), reg.y.segment(i, 1), w);
+  }
+  return s;
+}
+
+void check_close(const bayesid::Stats& a, const bayesid::Stats& b, double tol = 1e-10) {
+  const double scale = std::max(1.0, b.R.norm());
+  CHECK((a.R - b.R).norm() <= tol * scale);
+  CHECK((a.r - b.r).norm() <= tol * scale);
+  CHECK(std::abs(a.yy - b.yy) <= tol * std::max(1.0, std::abs(b.yy)));
+  CHECK(a.n == b.n);
+  CHECK(std::abs(a.logdet_w - b.logdet_w) <= 1e-9 * std::max(1.0, std::abs(b.logdet_w)));
+}
+
+template <class T>
+std::shared_ptr<T> make(const std::string& spec, bayesid::Kind kind) {
+  auto& registry = bayesid::Registry::instance();
+  return registry.create<T>(*registry.bind_text(spec, kind));
+}
+
+bayesid::Prior tc_prior(Index n) {
+  bayesid::Prior p;
+  p.add_block(make<bayesid::Kernel>("tc", bayesid::Kind::kernel), n);
+  return p;
+}
+
+}  // namespace
+
+TEST_CASE("lagged_statistics_append: chunks with forgetting equal the weighted batch statistics") {
+  const Two t = two_signals(157, 3);
+  for (const double gamma : {1.0, 0.97, 0.6}) {
+    bayesid::Stats s(10);
+    Index k = 0;
+    for (const Index m : {1, 9, 13, 40, 2, 92}) {
+      s.scale(std::pow(gamma, static_cast<double>(m)));
+      bayesid::lagged_statistics_append(t.signals, t.y, k, k + m, s, gamma);
+      k += m;
+    }
+    REQUIRE(k == 157);
+    check_close(s, weighted(t, 0, 157, gamma));
+  }
+}
+
+TEST_CASE("lagged_statistics_append: a window's downdate equals the statistics of the window") {
+  const Two t = two_signals(300, 5);
+  bayesid::Stats s(10);
+  bayesid::lagged_statistics_append(t.signals, t.y, 0, 300, s);
+  bayesid::lagged_statistics_append(t.signals, t.y, 0, 120, s, 1.0, -1.0);
+  check_close(s, bayesid::lagged_statistics(t.signals, t.y, 120), 1e-9);
+}
+
+TEST_CASE("FIR append_statistics from a buffer that starts mid-stream equals the full record's") {
+  const auto fir = make<bayesid::Model>("fir(n=12)", bayesid::Kind::model);
+  const bayesid::Dataset d = fir_record(damped(12), 400, 0.1, 9);
+  CHECK(fir->history(d) == 12);
+  bayesid::Stats full = fir->statistics(d, 0);
+  // The same from the first 250 samples, then a buffer holding samples 238..399 only.
+  bayesid::Stats s(12);
+  fir->append_statistics(d.slice(0, 250), 0, 0, 0, 250, 1.0, 1.0, s);
+  fir->append_statistics(d.slice(238, 162), 238, 0, 250, 400, 1.0, 1.0, s);
+  check_close(s, full, 1e-9);
+  // The default (materialising) implementation agrees with the shift structure.
+  bayesid::Stats t(12);
+  const bayesid::Regression rows = bayesid::stream_rows(*fir, d.slice(238, 162), 238, 0, 250, 400);
+  CHECK(rows.y.size() == 150);
+  t.add(rows.phi, rows.y);
+  bayesid::Stats u(12);
+  fir->append_statistics(d.slice(238, 162), 238, 0, 250, 400, 1.0, 1.0, u);
+  check_close(u, t, 1e-9);
+}
+
+TEST_CASE("evidence under forgetting: (4.52) and (4.45) against the naive N×N formulas, ∂/∂γ by differences") {
+  const Index n = 8, N = 60;
+  const bayesid::Dataset d = fir_record(damped(n), N, 0.3, 11);
+  const auto fir = make<bayesid::Model>("fir(n=8)", bayesid::Kind::model);
+  const bayesid::Regression reg = fir->regression(d, 0);
+  const bayesid::Prior prior = tc_prior(n);
+  VectorXd eta(2);
+  eta << 1.3, 0.7;
+  const double sigma2 = 0.2;
+  MatrixXd K;
+  prior.matrix(eta, K);
+  // f(γ) = N log 2π + log det Σ + YᵀΣ⁻¹Y, Σ = ΦKΦᵀ + σ²Γ⁻¹ (4.50–4.53: the −ln det Γ term is in log det Σ).
+  const auto naive_452 = [&](double gamma) {
+    MatrixXd S = reg.phi * K * reg.phi.transpose();
+    for (Index t = 0; t < N; ++t) S(t, t) += sigma2 / std::pow(gamma, static_cast<double>(N - 1 - t));
+    Eigen::LLT<MatrixXd> llt(S);
+    return static_cast<double>(N) * std::log(2 * M_PI) + 2.0 * llt.matrixLLT().diagonal().array().log().sum() +
+           reg.y.dot(llt.solve(reg.y));
+  };
+  const auto stats_at = [&](double gamma) {
+    bayesid::Stats s(n);
+    fir->append_statistics(d, 0, 0, 0, N, gamma, 1.0, s);
+    return s;
+  };
+  for (const double gamma : {0.95, 0.99, 1.0}) {
+    bayesid::Stats s = stats_at(gamma);
+    bayesid::MarginalLikelihood ml(s, prior);
+    const bayesid::Evidence ev = ml.evaluate(eta, sigma2, true);
+    CHECK(ev.value == doctest::Approx(naive_452(gamma)).epsilon(1e-10));
+    // (4.45): the weighted rows Q̄Y = Q̄Φg + E, unit noise weights.
+    bayesid::Regression q = reg;
+    for (Index t = 0; t < N; ++t) {
+      const double w = std::sqrt(std::pow(gamma, static_cast<double>(N - 1 - t)));
+      q.phi.row(t) *= w;
+      q.y(t) *= w;
+    }
+    CHECK(ev.value + s.logdet_w == doctest::Approx(bayesid::naive_evidence(q, K, sigma2)).epsilon(1e-10));
+    // ∂f/∂γ along ∂S/∂γ = Σ (N−1−t) γ^{N−2−t} (row t), against central differences of (4.52).
+    bayesid::Stats ds(n);
+    for (Index t = 0; t < N; ++t) {
+      const double age = static_cast<double>(N - 1 - t);
+      const double w = age == 0 ? 0.0 : age * std::pow(gamma, age - 1);
+      ds.R += w * reg.phi.row(t).transpose() * reg.phi.row(t);
+      ds.r += w * reg.phi.row(t).transpose() * reg.y(t);
+      ds.yy += w * reg.y(t) * reg.y(t);
+      ds.logdet_w += age / gamma;
+    }
+    const double h = 1e-6;
+    const double fd = (naive_452(gamma + h) - naive_452(gamma - h)) / (2 * h);
+    CHECK(ml.derivative(ds, eta, sigma2) == doctest::Approx(fd).epsilon(1e-6));
+    // The log-determinant part of the η-gradient (SGP's V) against differences of log det Σ.
+    const auto logdet = [&](const VectorXd& e) {
+      MatrixXd Ke;
+      prior.matrix(e, Ke);
+      MatrixXd S = reg.phi * Ke * reg.phi.transpose();
+      for (Index t = 0; t < N; ++t) S(t, t) += sigma2 / std::pow(gamma, static_cast<double>(N - 1 - t));
+      return 2.0 * Eigen::LLT<MatrixXd>(S).matrixLLT().diagonal().array().log().sum();
+    };
+    const VectorXd fdl = bayesid::test::finite_difference(logdet, eta);
+    CHECK(ev.d_logdet(0) == doctest::Approx(fdl(0)).epsilon(1e-6));
+    CHECK(ev.d_logdet(1) == doctest::Approx(fdl(1)).epsilon(1e-6));
+    CHECK(ev.d_logdet(0) > 0);  // V_λ > 0 (4.20)
+    ml.force_generic(true);
+    const bayesid::Evidence gen = ml.evaluate(eta, sigma2, true);
+    CHECK((gen.d_logdet - ev.d_logdet).norm() < 1e-8 * ev.d_logdet.norm());
+  }
+}
+
+// ------------------------------------------------------------------ the stage
+
+namespace {
+
+nlohmann::json online(const std::string& args, const bayesid::Dataset& d, const bayesid::RunOptions& o = {}) {
+  return run("fir(n=30, kernel=tc) | online(" + args + ")", d, o);
+}
+
+double median_fit(const nlohmann::json& r, Index from_k, Index to_k = 1 << 30) {
+  std::vector<double> f;
+  for (const auto& u : r["updates"])
+    if (u["k"].get<Index>() >= from_k && u["k"].get<Index>() <= to_k) f.push_back(u["fit"].get<double>());
+  REQUIRE(!f.empty());
+  std::sort(f.begin(), f.end());
+  return f[f.size() / 2];
+}
+
+}  // namespace
+
+TEST_CASE("online: bad parameters are spec errors") {
+  const auto fails = [](const std::string& spec, const std::string& what) {
+    try {
+      (void)build(spec);
+      FAIL("no error for " << spec);
+    } catch (const bayesid::SpecError& e) {
+      CHECK_MESSAGE(std::string(e.what()).find(what) != std::string::npos, e.what());
+    }
+  };
+  fails("fir(n=30) | online(every=0)", "every");
+  fails("fir(n=30) | online(init=20)", "init = 20 is too small");
+  fails("fir(n=30) | online(forget=ff, gamma=0)", "gamma");
+  fails("fir(n=30) | online(forget=ff, gamma=1.5)", "gamma");
+  fails("fir(n=30) | online(forget=window, window=20)", "window = 20 is shorter");
+  fails("fir(n=30) | online(update=em1)", "hyper=scale");
+  fails("fir(n=30) | online(gamma=0.9)", "forget=ff or forget=estimate");
+  fails("fir(n=30) | online(forget=estimate, update=em)", "gradient step");
+  CHECK_NOTHROW((void)build("fir(n=30) | online(forget=ff, gamma=1)"));
+}
+
+TEST_CASE("online: every update rule runs, records finite updates and its chunking") {
+  const bayesid::Dataset d = fir_record(damped(30, 0.8), 1205, 0.3, 21);
+  bayesid::RunOptions o;
+  o.truth = damped(30, 0.8);
+  for (const std::string args :
+       {"update=sgp", "update=bb", "update=bfgs", "update=em", "update=opt", "update=sgp, hyper=scale",
+        "update=em1, hyper=scale", "update=em2, hyper=scale", "forget=ff", "forget=estimate", "forget=window, window=400",
+        "update=bfgs, forget=estimate, gamma=0.99"}) {
+    CAPTURE(args);
+    const nlohmann::json r = online("every=10, init=300, " + args, d, o);
+    const auto& ups = r["updates"];
+    // init at 300, 90 full chunks to 1200, a partial one of 5 samples.
+    REQUIRE(ups.size() == 92);
+    CHECK(ups[0]["k"] == 300);
+    CHECK(ups[1]["k"] == 310);
+    CHECK(ups[91]["k"] == 1205);
+    CHECK(ups[91]["partial"] == true);
+    CHECK(r["online"]["partial_last_chunk"] == true);
+    CHECK(r["online"]["rejected"] == 0);
+    double last = 0;
+    for (const auto& u : ups) {
+      CHECK(u["cumulative_seconds"].get<double>() >= last);
+      last = u["cumulative_seconds"].get<double>();
+      CHECK(u["sigma2"].get<double>() > 0);
+    }
+    CHECK(r["fit"].get<double>() > 70);  // SNR ≈ 10 and 1205 samples: a good estimate
+    if (args.find("hyper=scale") != std::string::npos)
+      CHECK(ups[91]["eta"]["beta"].get<double>() == ups[0]["eta"]["beta"].get<double>());
+  }
+}
+
+TEST_CASE("online: one SGP step per chunk stays within about one fit point of OPT (Table 4.1, fig. 4.1)") {
+  const bayesid::Dataset d = fir_record(damped(30, 0.85), 3000, 0.5, 31);
+  bayesid::RunOptions o;
+  o.truth = damped(30, 0.85);
+  const nlohmann::json sgp = online("every=10, init=300, update=sgp", d, o);
+  const nlohmann::json opt = online("every=10, init=300, update=opt", d, o);
+  CHECK(std::abs(median_fit(sgp, 1000) - median_fit(opt, 1000)) < 1.0);
+  // OPT ends at the batch optimum: its evidence matches ml's on the whole record.
+  const nlohmann::json ml = run("fir(n=30, kernel=tc) | ml | eb", d, o);
+  CHECK(opt["evidence"].get<double>() == doctest::Approx(ml["evidence"].get<double>()).epsilon(1e-5));
+  CHECK(opt["online"]["cumulative_seconds"].get<double>() > sgp["online"]["cumulative_seconds"].get<double>());
+}
+
+TEST_CASE("online: after a switch of the system a forgetting factor recovers faster than a window (fig. 4.4)") {
+  const VectorXd g1 = damped(30, 0.8), g2 = damped(30, 0.6, -1.5);
+  bayesid::Dataset a = fir_record(g1, 2000, 0.3, 41), b = fir_record(g2, 2000, 0.3, 41);
+  bayesid::Dataset d = a;
+  d.y.bottomRows(1000) = b.y.bottomRows(1000);  // same input; the system changes at sample 1001
+  bayesid::RunOptions o;
+  o.truths = {{1, g1}, {1001, g2}};
+  const nlohmann::json ff = online("every=10, init=300, forget=ff, gamma=0.99", d, o);
+  const nlohmann::json w = online("every=10, init=300, forget=window, window=800", d, o);
+  const nlohmann::json none = online("every=10, init=300", d, o);
+  CHECK(median_fit(ff, 1050, 1400) > median_fit(w, 1050, 1400) + 5);
+  CHECK(median_fit(w, 1850, 2000) > median_fit(none, 1850, 2000) + 5);  // the window forgets the first system
+  CHECK(median_fit(ff, 1850, 2000) > 80);
+  // The final fit is against the truth in force at the end.
+  CHECK(ff["fit"].get<double>() == doctest::Approx(ff["updates"].back()["fit"].get<double>()).epsilon(1e-9));
+}
+
+TEST_CASE("online: a stream pushed row by row equals one push of the whole record, pipeline streams") {
+  const bayesid::Dataset d = fir_record(damped(30), 700, 0.3, 51);
+  const auto p = build("fir(n=30, kernel=tc) | online(every=10, init=300, forget=window, window=350)");
+  bayesid::RunOptions o;
+  o.truths = {{1, damped(30)}};
+  bayesid::PipelineStream whole(p, d.slice(0, 0), o), rows(p, d.slice(0, 0), o);
+  const auto all = whole.push(d);
+  std::vector<nlohmann::json> one;
+  for (Index t = 0; t < d.samples(); ++t)
+    for (auto& u : rows.push(d.slice(t, 1))) one.push_back(u);
+  REQUIRE(all.size() == one.size());
+  REQUIRE(all.size() == 41);
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    CHECK(all[i]["k"] == one[i]["k"]);
+    CHECK(all[i]["eta"]["lambda"].get<double>() == one[i]["eta"]["lambda"].get<double>());
+    CHECK(all[i]["fit"].get<double>() == one[i]["fit"].get<double>());
+  }
+  const nlohmann::json r = whole.finish();
+  CHECK(r["updates"].size() == 41);
+  CHECK(r.contains("g"));
+  CHECK(r["online"]["partial_last_chunk"] == false);
+  // A NaN sample is a data error naming it.
+  bayesid::PipelineStream bad(p, d.slice(0, 0), o);
+  bayesid::Dataset chunk = d.slice(0, 400);
+  chunk.y(356, 0) = std::nan("");
+  try {
+    (void)bad.push(chunk);
+    FAIL("no error");
+  } catch (const bayesid::DataError& e) {
+    CHECK(std::string(e.what()).find("sample 357") != std::string::npos);
+  }
+  CHECK_THROWS_AS(bayesid::PipelineStream(build("fir(n=30) | ml | eb"), d.slice(0, 0)), bayesid::SpecError);
+}
