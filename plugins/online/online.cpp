@@ -42,9 +42,9 @@
 //   estimate  γ a hyperparameter, E_γ ~ N(0, σ²Γ_k⁻¹) (4.50): f(η, γ) = (4.52) with
 //             its − ln det Γ_k term, ∂f/∂γ from MarginalLikelihood::derivative along
 //             ∂S/∂γ (kept recursively: ∂S' = γ^T ∂S + Tγ^{T−1} S + ∂chunk). Trial γ in
-//             the step evaluates S + (γ' − γ)∂S (first order; |Δγ| ≤ 0.01 per update)
-//             and an accepted γ keeps that S — the recursive approximation of Alg. 9,
-//             whose past rows keep the weights of the γ in force when they were added.
+//             the step evaluates S + (γ' − γ)∂S (first order; |Δγ| ≤ 0.01 per update);
+//             an accepted γ weights the next chunks, the past rows keep the weights of
+//             the γ in force when they were added — the recursion of Algorithm 9.
 //   window    the last N_w rows, unweighted (Algorithm 10): add the chunk, remove the
 //             rows that leave the window.
 //
@@ -327,14 +327,13 @@ class OnlineStream final : public bayesid::StageStream {
     return ev_.value;
   }
 
-  // Accept z: η, and (estimate) γ with the statistics moved to it.
+  // Accept z: η, and (estimate) γ. The statistics keep the weights their rows were added
+  // with (Algorithm 9: the next chunks use the new γ; S stays a positive combination of
+  // rows, whereas moving it along ∂S/∂γ, accumulated over many updates, can make R
+  // indefinite). The first-order move is used only to evaluate trial points.
   void accept(const VectorXd& z) {
     eta_ = eta_of(z);
     if (o_.forget == Forget::estimate && z(d_ - 1) != gamma_) {
-      const double dg = z(d_ - 1) - gamma_;
-      S_.R += dg * dS_.R;
-      S_.r += dg * dS_.r;
-      S_.yy += dg * dS_.yy;
       gamma_ = z(d_ - 1);
       S_.logdet_w = age_sum_ * std::log(gamma_);
       dS_.logdet_w = age_sum_ / gamma_;
