@@ -85,7 +85,7 @@ struct Options {
 };
 
 constexpr double kArmijoC = 1e-4, kArmijoDelta = 0.4;
-constexpr int kMaxBacktracks = 12;  // 0.4^12 ≈ 2e-5: below that the step is not worth its evaluations
+constexpr int kMaxBacktracks = 8;  // 0.4^8 ≈ 7e-4: below that the step is not worth its evaluations
 constexpr double kAlphaMin = 1e-5, kAlphaMax = 1e5;  // Algorithm 4's bounds on α
 constexpr double kDMin = 1e-10, kDMax = 1e10;        // SGP's bounds on the scaling (4.22)
 constexpr double kGammaLower = 0.5;                  // the box of an estimated γ: [0.5, 1]
@@ -310,6 +310,7 @@ class OnlineStream final : public bayesid::StageStream {
       trial_.logdet_w = age_sum_ * std::log(z(d_ - 1));
       ml = ml_trial_.get();
     }
+    ++evaluations_;
     ml->evaluate(e, sigma2_, grad != nullptr, ev_);
     if (grad) {
       grad->resize(d_);
@@ -368,12 +369,14 @@ class OnlineStream final : public bayesid::StageStream {
   double bb_alpha(const VectorXd& r, const VectorXd& w, const VectorXd& dvec) {
     const VectorXd dinv_r = r.cwiseQuotient(dvec), d_w = w.cwiseProduct(dvec);
     const double rw = dinv_r.dot(w);  // rᵀD⁻¹w
-    double a1 = kAlphaMax, a2 = kAlphaMax;
-    if (rw > 0) {
-      a1 = dinv_r.squaredNorm() / rw;  // rᵀD⁻¹D⁻¹r / rᵀD⁻¹w
-      const double dw2 = d_w.squaredNorm();
-      if (dw2 > 0) a2 = r.dot(d_w) / dw2;  // rᵀDw / wᵀDDw
-    }
+    // No positive curvature along r (online, w mixes the gradients of two objectives, so
+    // this happens): not α_max, which would throw the step across the box, but the last
+    // accepted α·s.
+    if (!(rw > 0)) return alpha0_;
+    double a1 = dinv_r.squaredNorm() / rw;  // rᵀD⁻¹D⁻¹r / rᵀD⁻¹w
+    double a2 = a1;
+    const double dw2 = d_w.squaredNorm();
+    if (dw2 > 0) a2 = r.dot(d_w) / dw2;  // rᵀDw / wᵀDDw
     a1 = clamp(a1, kAlphaMin, kAlphaMax);
     a2 = clamp(a2, kAlphaMin, kAlphaMax);
     if (a2 / a1 <= tau_) {
@@ -394,6 +397,7 @@ class OnlineStream final : public bayesid::StageStream {
       w = g - g_prev_;
     }
     VectorXd direction;  // B ∇f
+    double alpha = 1.0;
     if (rule == Update::bfgs) {
       if (B_.rows() != d_) B_ = MatrixXd::Identity(d_, d_);
       if (have_pair) {
@@ -411,12 +415,10 @@ class OnlineStream final : public bayesid::StageStream {
       direction = B_ * g;
     } else {
       const VectorXd dvec = rule == Update::bb ? VectorXd::Ones(d_) : sgp_scaling(z, g, v);
-      const double alpha = have_pair && r.squaredNorm() > 0 ? bb_alpha(r, w, dvec) : alpha0_;
+      alpha = have_pair && r.squaredNorm() > 0 ? bb_alpha(r, w, dvec) : alpha0_;
       direction = alpha * dvec.cwiseProduct(g);
     }
-    z_prev_ = z;
-    g_prev_ = g;
-    has_prev_ = true;
+    const VectorXd z_old = z, g_old = g;
     // Π_Ω onto the box, kept off its faces: a scale with lower bound 0 falls at most 1000-fold
     // per step and a bounded coordinate stays 1e-6 of its span inside, so that no step lands
     // on λ = 0 (K = 0, where the scaling λ/V_λ of (4.22) vanishes and SGP could never leave).
@@ -434,7 +436,18 @@ class OnlineStream final : public bayesid::StageStream {
     VectorXd delta = target - z;
     if (o_.forget == Forget::estimate) delta(d_ - 1) = clamp(delta(d_ - 1), -kGammaStep, kGammaStep);
     const double slope = g.dot(delta);
-    if (!(delta.squaredNorm() > 0) || !(slope < 0)) return 0.0;
+    // The memory (r, w) is the last pair of points where a step was taken from; without a
+    // pair, α starts from the last accepted α·s (÷10 after a failed search).
+    const auto remember = [&](double s) {
+      z_prev_ = z_old;
+      g_prev_ = g_old;
+      has_prev_ = true;
+      alpha0_ = std::clamp(alpha * s, kAlphaMin, kAlphaMax);
+    };
+    if (!(delta.squaredNorm() > 0) || !(slope < 0)) {
+      remember(1.0);
+      return 0.0;
+    }
     double s = 1.0;
     for (int it = 0; it < kMaxBacktracks; ++it, s *= kArmijoDelta) {
       const VectorXd trial = z + s * delta;
@@ -445,11 +458,13 @@ class OnlineStream final : public bayesid::StageStream {
         continue;  // outside where the evidence can be evaluated: shorten the step
       }
       if (std::isfinite(ft) && ft <= f0 + kArmijoC * s * slope) {
+        remember(s);
         z = trial;
         f0 = ft;
         return s;
       }
     }
+    alpha0_ = std::max(alpha0_ * 0.1, kAlphaMin);
     return 0.0;
   }
 
@@ -630,6 +645,7 @@ class OnlineStream final : public bayesid::StageStream {
   nlohmann::json update(bayesid::Workspace& ws, Index end, bool partial) {
     const auto start = std::chrono::steady_clock::now();
     const Index first = k_;
+    const long evaluations_before = evaluations_;
     add_rows(first, end);
     k_ = end;
     const VectorXd eta_before = eta_;
@@ -687,6 +703,7 @@ class OnlineStream final : public bayesid::StageStream {
     cumulative_ += seconds;
     nlohmann::json u = record(ws, end, seconds, partial);
     u["step"] = step;
+    u["evaluations"] = evaluations_ - evaluations_before;
     if (!accepted) u["rejected"] = true;
     return u;
   }
@@ -747,6 +764,7 @@ class OnlineStream final : public bayesid::StageStream {
   bool initialised_ = false;
   int init_iterations_ = 0;
   long rejected_ = 0;
+  long evaluations_ = 0;  // evidence evaluations (with or without gradient) in all
   double cumulative_ = 0, init_seconds_ = 0;
   nlohmann::json updates_;
 };
