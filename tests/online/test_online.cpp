@@ -314,3 +314,21 @@ TEST_CASE("online: a stream pushed row by row equals one push of the whole recor
   }
   CHECK_THROWS_AS(bayesid::PipelineStream(build("fir(n=30) | ml | eb"), d.slice(0, 0)), bayesid::SpecError);
 }
+
+TEST_CASE("online: a numerically failed step is rejected with a warning, the previous η kept, no NaN in an update") {
+  const bayesid::Dataset d = fir_record(damped(30), 600, 0.3, 61);
+  const auto p = build("fir(n=30, kernel=tc) | online(every=10, init=300)");
+  bayesid::PipelineStream s(p, d.slice(0, 0));
+  auto before = s.push(d.slice(0, 400));
+  REQUIRE(before.size() == 11);
+  // Samples whose squares overflow: the statistics become infinite, no step can be evaluated.
+  bayesid::Dataset huge = d.slice(400, 30);
+  huge.y *= 1e160;
+  const auto after = s.push(huge);
+  REQUIRE(after.size() == 3);
+  for (const auto& u : after) {
+    CHECK(u["rejected"] == true);
+    CHECK(u["eta"] == before.back()["eta"]);
+    CHECK(std::isfinite(u["sigma2"].get<double>()));
+  }
+}
