@@ -19,3 +19,7 @@ add_dependencies(bench_samplers bayesid_all_plugins)
 add_executable(bench_rbd bench_rbd.cpp)
 target_link_libraries(bench_rbd PRIVATE bayesid bayesid_rbd bayesid_warnings)
 add_dependencies(bench_rbd bayesid_all_plugins)
+# Online identification (chapter 4): cumulative update time per rule, forgetting, windows.
+add_executable(bench_online bench_online.cpp)
+target_link_libraries(bench_online PRIVATE bayesid bayesid_warnings)
+add_dependencies(bench_online bayesid_all_plugins)

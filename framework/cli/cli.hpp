@@ -42,5 +42,6 @@ Command study_command();
 Command plot_command();
 Command check_command();
 Command robot_command();
+Command online_command();
 
 }  // namespace bayesid::cli

@@ -68,6 +68,7 @@ const std::vector<Command>& commands() {
       plot_command(),
       check_command(),
       robot_command(),
+      online_command(),
       {"help", "help [COMMAND]", "describe the commands, or one of them",
        [] {
          po::options_description d("help options");
