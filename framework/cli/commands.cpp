@@ -81,9 +81,16 @@ const std::vector<Command>& commands() {
   return list;
 }
 
+// "fit, explain, ..., help": the names of commands(), so the messages cannot go stale.
+std::string command_names() {
+  std::string names;
+  for (const auto& c : commands()) names += (names.empty() ? "" : ", ") + c.name;
+  return names;
+}
+
 int dispatch(const std::vector<std::string>& args) {
   if (args.empty())
-    throw UsageError("no command given (commands: fit, explain, plugins, simulate, help; see 'bayesid help')");
+    throw UsageError(fmt::format("no command given (commands: {}; see 'bayesid help')", command_names()));
   const std::string& first = args.front();
   if (first == "--version" || first == "-V" || first == "version") {
     std::cout << fmt::format("bayesid {} (plugin API {})\n", version(), plugin_api_version);
@@ -103,7 +110,7 @@ int dispatch(const std::vector<std::string>& args) {
       }
     return c.action(parse(c, rest));
   }
-  throw UsageError(fmt::format("unknown command '{}' (commands: fit, explain, plugins, simulate, study, plot, help)", first));
+  throw UsageError(fmt::format("unknown command '{}' (commands: {})", first, command_names()));
 }
 
 }  // namespace
