@@ -14,3 +14,8 @@ target_compile_definitions(bench_study PRIVATE BAYESID_CLI="$<TARGET_FILE:bayesi
 add_executable(bench_samplers bench_samplers.cpp)
 target_link_libraries(bench_samplers PRIVATE bayesid bayesid_warnings)
 add_dependencies(bench_samplers bayesid_all_plugins)
+
+# Chapter 3 speed: PPEM+BIC over 29 orders at N = 500, pem's confidence sets (one file per part).
+add_executable(bench_uncertainty bench_uncertainty.cpp bench_uncertainty_pem.cpp)
+target_link_libraries(bench_uncertainty PRIVATE bayesid bayesid_warnings)
+add_dependencies(bench_uncertainty bayesid_all_plugins)

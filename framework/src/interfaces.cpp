@@ -1,6 +1,7 @@
 // Key functions of the plugin interfaces (so their vtables live in libbayesid.so)
 // and the workspace stages share.
 #include "bayesid/interfaces.hpp"
+#include "bayesid/error.hpp"
 
 #include <limits>
 
@@ -26,6 +27,11 @@ bool TridiagonalInverse::representable(double max_magnitude) const {
 bool Kernel::tridiagonal_inverse(Eigen::Index, const Eigen::VectorXd&, TridiagonalInverse&) const { return false; }
 Model::~Model() = default;
 Optimizer::~Optimizer() = default;
+bool Optimizer::solves_least_squares() const { return false; }
+OptimizeResult Optimizer::minimize_least_squares(const LeastSquaresObjective&, const Eigen::VectorXd&) const {
+  throw PluginError("this optimizer does not solve least-squares problems (use optimizer=ceres)");
+}
+OutputErrorModel::~OutputErrorModel() = default;
 Sampler::~Sampler() = default;
 Stage::~Stage() = default;
 ImpulseUncertainty::~ImpulseUncertainty() = default;

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <set>
@@ -285,6 +286,22 @@ Pipeline Pipeline::build(std::string_view spec_text, Registry& registry, const D
                        "reported with hyperparameters it ignored (drop '{}', or estimate with a stage that uses "
                        "them, e.g. 'eb')",
                        schema.name, provided["hyperparameters"], provided["hyperparameters"]));
+    // An output-error model (oe) is nonlinear in θ and has no prior: the linear-regression
+    // stages (ml, fixed, eb, ls, ...) cannot estimate it; only stages that need the
+    // capability "output_error" (pem) may provide its estimate or hyperparameters.
+    if (model_call && provided.count("output_error") && !needs("output_error") &&
+        std::any_of(schema.provides.begin(), schema.provides.end(),
+                    [](const std::string& p) { return p == "estimate" || p == "hyperparameters"; })) {
+      std::vector<std::string> fitting;
+      for (const auto* e : registry.entries())
+        if (std::find(e->schema.needs.begin(), e->schema.needs.end(), "output_error") != e->schema.needs.end())
+          fitting.push_back(e->schema.name);
+      fail(fmt::format("'{}' works on linear-regression models (Y = Φθ + E with a prior); '{}' is an output-error "
+                       "model, nonlinear in θ{}",
+                       schema.name, model_call->name,
+                       fitting.empty() ? std::string()
+                                       : fmt::format(": estimate it with {}", text::quoted_list(fitting, " or "))));
+    }
     if (schema.kind == Kind::model) {
       element.model = registry.create<Model>(*element.config);
       provided["model"] = schema.name;
@@ -379,6 +396,14 @@ nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) co
     // seed + k, so that no two channels share a stream.
     Workspace ws(normalised, k, channel_seed(options.seed, k));
     ws.scaling = scaling;
+    // The truth in the stages' units (pem(select=oracle) compares against it): column i
+    // of g has the units of y / u_i, so it is divided by output/inputs(i).
+    if (k == 0 && options.truth.size() > 0) {
+      Eigen::MatrixXd truth = options.truth;
+      if (scaled && truth.cols() == normalised.inputs())
+        for (Eigen::Index i = 0; i < truth.cols(); ++i) truth.col(i) *= scaling.inputs(i) / scaling.output;
+      ws.truth = std::move(truth);
+    }
     for (const auto& e : elements_) {
       const auto stage_start = std::chrono::steady_clock::now();
       if (e.model)

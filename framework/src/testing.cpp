@@ -453,7 +453,9 @@ Violations check_model(const Model& model, const Dataset& data) {
 
   Prior prior;
   if (guard("prior", [&] { prior = model.prior(data); })) {
-    if (prior.dim() != dim) found.add("prior", "", 1, fmt::format("the prior has dim {}, the model {}", prior.dim(), dim));
+    // A model without a prior (an output-error model, estimated by pem) has no blocks at all.
+    if (prior.dim() != dim && !prior.blocks().empty())
+      found.add("prior", "", 1, fmt::format("the prior has dim {}, the model {}", prior.dim(), dim));
     MatrixXd K;
     if (guard("prior", [&] { prior.matrix(prior.initial(), K); }) && (!K.allFinite() || K.rows() != prior.dim()))
       found.add("prior", "", 1, "K at the initial hyperparameters is not finite or mis-sized");

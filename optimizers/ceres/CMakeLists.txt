@@ -1,1 +1,1 @@
-bayesid_add_plugin(optimizer_ceres SOURCES ceres.cpp LIBRARIES Ceres::ceres)
+bayesid_add_plugin(optimizer_ceres SOURCES ceres.cpp least_squares.cpp LIBRARIES Ceres::ceres)

@@ -42,6 +42,7 @@
 #include <stdexcept>
 
 #include "box_transform.hpp"
+#include "least_squares.hpp"
 
 namespace {
 
@@ -267,6 +268,19 @@ class CeresOptimizer final : public bayesid::Optimizer {
     return result;
   }
 
+  bool solves_least_squares() const override { return true; }
+
+  // least_squares.cpp: Ceres' trust-region solver with the caller's Jacobian.
+  bayesid::OptimizeResult minimize_least_squares(const bayesid::LeastSquaresObjective& objective,
+                                                 const VectorXd& x0) const override {
+    bayesid::ceres_lsq::Settings s;
+    s.max_iterations = settings_.max_iterations;
+    s.gradient_tolerance = settings_.gradient_tolerance;
+    s.function_tolerance = settings_.function_tolerance;
+    s.parameter_tolerance = settings_.parameter_tolerance;
+    return bayesid::ceres_lsq::minimize(objective, x0, s);
+  }
+
  private:
   /// Move each coordinate that the transform holds at a bound while f decreases
   /// inwards (the first-order condition of the box problem fails there) to
@@ -318,7 +332,12 @@ void register_components(bayesid::Registry& registry) {
       "coordinate sits at a bound while f decreases inwards, the run restarts from the best point (that coordinate "
       "moved 1e-2*max(1, |bound|) inside) with a fresh L-BFGS memory, at most `restarts` times and while it "
       "improves. The result is the best point evaluated. Converged means a tolerance was met: gradient, parameter, or |df| <= function_tolerance*|f| "
-      "(tested by bayesid: Ceres' own test cannot hold for negative f).");
+      "(tested by bayesid: Ceres' own test cannot hold for negative f).\n\n"
+      "Least-squares problems (min ||r(x)||^2 with an analytic Jacobian, as the pem stage poses them) go to "
+      "ceres::Solver instead: a trust region (Levenberg-Marquardt) "
+      "with a dense QR of the Jacobian and Ceres' bound constraints; max_iterations, gradient_tolerance, "
+      "function_tolerance (|dcost| <= this * cost) and parameter_tolerance apply to it too. A point the problem "
+      "declines (pem: an unstable F) is an unsuccessful step, and the region shrinks.");
   schema.add(param::integer("max_iterations", "most L-BFGS iterations").def(200).in(Range::closed(1, 1e6)));
   schema.add(param::real("gradient_tolerance",
                          "stop when the largest gradient component in z (the transformed coordinates) is below this")

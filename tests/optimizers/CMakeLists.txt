@@ -1,1 +1,2 @@
 bayesid_add_test(test_optimizers SOURCES test_optimizers.cpp)
+bayesid_add_test(test_least_squares SOURCES test_least_squares.cpp)

@@ -118,10 +118,30 @@ struct OptimizeResult {
   std::string message;
 };
 
+/// A nonlinear least-squares problem min_x ‖r(x)‖² over a box, with the Jacobian
+/// J = ∂r/∂x (m × dim) when asked for (PEM's criterion, thesis eq. 2.22, with ψ = −Jᵀ).
+struct LeastSquaresObjective {
+  Eigen::Index residuals = 0;  ///< m
+  Eigen::Index dim = 0;
+  /// Fill r(x) (length m) and, when `jacobian` is non-null, J(x) (m × dim). Return false
+  /// where x is not admissible (PEM: an unstable F): the solver treats it as a failed
+  /// step and shortens the step (a trust region, no line through the point).
+  std::function<bool(const Eigen::VectorXd& x, Eigen::VectorXd& r, Eigen::MatrixXd* jacobian)> evaluate;
+  Eigen::VectorXd lower;  ///< dim, may hold −inf; empty: unbounded
+  Eigen::VectorXd upper;  ///< dim, may hold +inf; empty: unbounded
+};
+
 class Optimizer {
  public:
   virtual ~Optimizer();
   [[nodiscard]] virtual OptimizeResult minimize(const Objective& objective, const Eigen::VectorXd& x0) const = 0;
+  /// Whether minimize_least_squares is implemented (stages check it before any work).
+  [[nodiscard]] virtual bool solves_least_squares() const;
+  /// min ‖r(x)‖² from x0 (admissible). OptimizeResult::value is ‖r(x)‖² at the result x
+  /// (the best admissible point evaluated). The default throws PluginError: "this
+  /// optimizer does not solve least-squares problems".
+  [[nodiscard]] virtual OptimizeResult minimize_least_squares(const LeastSquaresObjective& objective,
+                                                              const Eigen::VectorXd& x0) const;
 };
 
 // ---------------------------------------------------------------- sampler
@@ -228,6 +248,31 @@ class ImpulseUncertainty {
   [[nodiscard]] virtual Eigen::MatrixXd particles(const std::string& method, double alpha, Eigen::Index count,
                                                   Eigen::Index length, std::mt19937_64& rng,
                                                   nlohmann::json& diagnostics) const = 0;
+};
+
+// ---------------------------------------------------------------- output-error structure
+
+/// The orders of one output-error model ŷ(t|θ) = B(q)/F(q) u(t) (thesis eq. 3.1, H = 1):
+/// B(q) = b₁q^{−nk} + … + b_nb q^{−nk−nb+1}, F(q) = 1 + f₁q^{−1} + … + f_nf q^{−nf}.
+struct OutputErrorOrder {
+  Eigen::Index nb = 0;
+  Eigen::Index nf = 0;
+  Eigen::Index nk = 1;
+};
+
+/// What a model with output-error structure (plugins/oe) tells the stage that estimates
+/// it (pem) besides the Model interface. A Model implements this too; the stage finds it
+/// with dynamic_cast (the type's key function lives in libbayesid, so the cast works
+/// across plugins). θ = [b(1..NB); f(1..NF)] with NB, NF the largest orders of the
+/// family: an order (nb, nf) uses b(1..nb), f(1..nf) and holds the rest at zero, which is
+/// the same transfer function — so every order of the family is one θ of the model.
+class OutputErrorModel {
+ public:
+  virtual ~OutputErrorModel();
+  /// The candidate orders (one for `oe(nb, nf)`, lo..hi for `oe(orders=[lo, hi])`).
+  [[nodiscard]] virtual std::vector<OutputErrorOrder> orders() const = 0;
+  /// NB and NF (the layout of θ) and the common delay nk.
+  [[nodiscard]] virtual OutputErrorOrder layout() const = 0;
 };
 
 // ---------------------------------------------------------------- stage

@@ -1,0 +1,1 @@
+bayesid_add_plugin(model_oe SOURCES oe.cpp)
