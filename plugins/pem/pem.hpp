@@ -29,7 +29,8 @@ class Predictor {
  private:
   VectorXd u_, y_;
   OutputErrorOrder order_;
-  mutable VectorXd yhat_, w_, v_;
+  // Scratch for one evaluation at a time (a Predictor is not for concurrent use).
+  mutable VectorXd yhat_, w_, v_, r_;
 };
 
 /// What pem leaves for `confidence` (interfaces.hpp, ImpulseUncertainty): the asymptotic

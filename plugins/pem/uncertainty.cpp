@@ -15,9 +15,9 @@
 // The likelihood set (eq. 3.10–3.11, 3.21): a random-walk Metropolis chain (the sampler
 // given to pem, rwmh by default, through bayesid::mcmc::sample) on
 // p(Y|θ) ∝ exp(−‖ε(θ)‖²/(2σ̂²)) with σ̂² from least squares, on stable F, started at θ̂
-// with the proposal covariance Σ̂; of its draws the α fraction with the highest
-// likelihood is the set, and `count` of them (evenly spread over that sorted fraction)
-// are mapped to g.
+// with the proposal covariance Σ̂ (2000 transitions of burn-in, then 2·count/α draws kept,
+// every 5th transition); of its draws the α fraction with the highest likelihood is the
+// set, and `count` of them (evenly spread over that sorted fraction) are mapped to g.
 #include <fmt/format.h>
 
 #include <Eigen/Cholesky>
@@ -62,9 +62,8 @@ bool Predictor::residuals(const VectorXd& theta, VectorXd& r, MatrixXd* jacobian
 }
 
 double Predictor::sum_of_squares(const VectorXd& theta) const {
-  VectorXd r;
-  if (!residuals(theta, r, nullptr)) return HUGE_VAL;
-  const double s = r.squaredNorm();
+  if (!residuals(theta, r_, nullptr)) return HUGE_VAL;
+  const double s = r_.squaredNorm();
   return std::isfinite(s) ? s : HUGE_VAL;
 }
 
@@ -146,13 +145,15 @@ MatrixXd Uncertainty::theta_particles(const std::string& method, double alpha, I
     target.mode = theta_;
     target.covariance = covariance_;
     mcmc::SampleOptions options;
-    // Enough kept draws that the α fraction holds `count` distinct points or more;
-    // burn-in by Raftery–Lewis (and more draws if it asks for them).
+    // A fixed length, not Raftery–Lewis: the chain starts at the mode with the
+    // asymptotic covariance as its proposal, so a short burn-in suffices, and the set
+    // needs `count` well-spread points of the α fraction, not a tail quantile to ±0.005.
+    // 2·count/α kept draws, every 5th of the chain, after 2000 transitions.
     options.draws = static_cast<long>(std::ceil(2.0 * static_cast<double>(count) / alpha));
-    options.burn_in = -1;
+    options.burn_in = 2000;
+    options.thin = 5;
     options.chains = 1;
     options.seed = rng();
-    options.max_steps = 200000;
     const mcmc::ChainSet set = mcmc::sample(*sampler_, target, theta_, options);
     const MatrixXd draws = set.pooled();
     const VectorXd logp = set.pooled_log_density();
