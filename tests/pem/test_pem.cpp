@@ -73,7 +73,7 @@ std::string spec_error(const std::string& spec) {
 
 }  // namespace
 
-TEST_CASE("oe filtering and stability: the Schur–Cohn test agrees with the roots; reflection stabilises") {
+TEST_CASE("oe filtering and stability: the Schur–Cohn test agrees with the roots, reflection stabilises") {
   std::mt19937_64 rng(11);
   std::uniform_real_distribution<double> unit(-1.0, 1.0);
   int stable = 0, unstable = 0;
@@ -164,7 +164,7 @@ TEST_CASE("pem recovers a second-order OE system: exactly without noise, within 
   }
 }
 
-TEST_CASE("pem(select=bic) picks the true order on a clear case; aic and oracle report their curves") {
+TEST_CASE("pem(select=bic) picks the true order on a clear case, aic and oracle report their curves") {
   const Dataset d = record(1000, 0.3, 21);
   const auto bic = fit("oe(orders=[1, 6]) | pem(select=bic)", d);
   CHECK(bic["order"]["nb"] == 2);
