@@ -23,3 +23,7 @@ add_dependencies(bench_rbd bayesid_all_plugins)
 add_executable(bench_online bench_online.cpp)
 target_link_libraries(bench_online PRIVATE bayesid bayesid_warnings)
 add_dependencies(bench_online bayesid_all_plugins)
+# Chapter 3 speed: PPEM+BIC over 29 orders at N = 500, pem's confidence sets (one file per part).
+add_executable(bench_uncertainty bench_uncertainty.cpp bench_uncertainty_pem.cpp)
+target_link_libraries(bench_uncertainty PRIVATE bayesid bayesid_warnings)
+add_dependencies(bench_uncertainty bayesid_all_plugins)

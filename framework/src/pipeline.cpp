@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <map>
@@ -286,6 +287,22 @@ Pipeline Pipeline::build(std::string_view spec_text, Registry& registry, const D
                        "reported with hyperparameters it ignored (drop '{}', or estimate with a stage that uses "
                        "them, e.g. 'eb')",
                        schema.name, provided["hyperparameters"], provided["hyperparameters"]));
+    // An output-error model (oe) is nonlinear in θ and has no prior: the linear-regression
+    // stages (ml, fixed, eb, ls, ...) cannot estimate it; only stages that need the
+    // capability "output_error" (pem) may provide its estimate or hyperparameters.
+    if (model_call && provided.count("output_error") && !needs("output_error") &&
+        std::any_of(schema.provides.begin(), schema.provides.end(),
+                    [](const std::string& p) { return p == "estimate" || p == "hyperparameters"; })) {
+      std::vector<std::string> fitting;
+      for (const auto* e : registry.entries())
+        if (std::find(e->schema.needs.begin(), e->schema.needs.end(), "output_error") != e->schema.needs.end())
+          fitting.push_back(e->schema.name);
+      fail(fmt::format("'{}' works on linear-regression models (Y = Φθ + E with a prior); '{}' is an output-error "
+                       "model, nonlinear in θ{}",
+                       schema.name, model_call->name,
+                       fitting.empty() ? std::string()
+                                       : fmt::format(": estimate it with {}", text::quoted_list(fitting, " or "))));
+    }
     if (schema.kind == Kind::model) {
       element.model = registry.create<Model>(*element.config);
       provided["model"] = schema.name;
@@ -388,9 +405,17 @@ nlohmann::json Pipeline::run(const Dataset& record, const RunOptions& options) c
     // seed + k, so that no two channels share a stream.
     Workspace ws(normalised, k, channel_seed(options.seed, k));
     ws.scaling = scaling;
-    if (k == 0) {  // what a streaming stage scores its updates against (user's units)
-      if (options.truth.size() > 0) ws.truth = options.truth;
-      ws.truths = options.truths;
+    // The truths in the stages' units (pem(select=oracle), confidence's coverage and the
+    // online stage's fits compare against them): column i of g has the units of y / u_i,
+    // so it is divided by output/inputs(i).
+    if (k == 0) {
+      const auto to_stage_units = [&](Eigen::MatrixXd g) {
+        if (scaled && g.cols() == normalised.inputs())
+          for (Eigen::Index i = 0; i < g.cols(); ++i) g.col(i) *= scaling.inputs(i) / scaling.output;
+        return g;
+      };
+      if (options.truth.size() > 0) ws.truth = to_stage_units(options.truth);
+      for (const auto& t : options.truths) ws.truths.push_back({t.from, to_stage_units(t.g)});
     }
     for (const auto& e : elements_) {
       const auto stage_start = std::chrono::steady_clock::now();

@@ -720,10 +720,8 @@ class OnlineStream final : public bayesid::StageStream {
     if (o_.forget == Forget::ff || o_.forget == Forget::estimate) u["gamma"] = gamma_;
     if (partial) u["partial"] = true;
     if (k == k_ && updates_.empty()) u["init"] = true;
-    if (const Eigen::MatrixXd* g = ws.truth_at(k)) {
-      VectorXd theta = theta_;
-      if (ws.scaling.theta.size() == theta.size()) theta = theta.cwiseProduct(ws.scaling.theta);
-      const MatrixXd ghat = model_.impulse_response(theta, buffer_, g->rows());
+    if (const Eigen::MatrixXd* g = ws.truth_at(k)) {  // both in the stages' units
+      const MatrixXd ghat = model_.impulse_response(theta_, buffer_, g->rows());
       if (g->cols() == ghat.cols()) {
         double fit = 0;
         for (Index i = 0; i < g->cols(); ++i) fit += bayesid::impulse_fit(g->col(i), ghat.col(i));
