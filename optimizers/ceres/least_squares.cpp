@@ -1,5 +1,6 @@
-// min_x ‖r(x)‖² with ceres::Solver (trust region: Levenberg–Marquardt; dense QR of the m × d Jacobian). The residuals and the Jacobian come
-// from the caller (PEM: filtered signals, thesis eq. 3.5/3.7), never from differences.
+// min_x ‖r(x)‖² with ceres::Solver (trust region: Levenberg–Marquardt; dense QR of the
+// m × d Jacobian). The residuals and the Jacobian come from the caller (PEM: filtered
+// signals, thesis eq. 3.5/3.7), never from differences.
 //
 // Why a trust region and not a line search: PEM's parameter space has walls (an
 // unstable F makes the predictor diverge). An evaluation the caller declines (evaluate

@@ -48,7 +48,8 @@ class Uncertainty final : public ImpulseUncertainty {
   [[nodiscard]] double chi2_radius(double alpha) const;
   /// (θ − θ̂)ᵀ Σ̂⁻¹ (θ − θ̂).
   [[nodiscard]] double mahalanobis(const VectorXd& theta) const;
-  /// The θ particles of the last particles() call (dim × count), for tests.
+  /// `count` θ particles of the set (dim × count), drawn exactly as particles() draws
+  /// them before mapping to g; diagnostics as there.
   [[nodiscard]] MatrixXd theta_particles(const std::string& method, double alpha, Index count, std::mt19937_64& rng,
                                          nlohmann::json& diagnostics) const;
 
