@@ -14,3 +14,8 @@ target_compile_definitions(bench_study PRIVATE BAYESID_CLI="$<TARGET_FILE:bayesi
 add_executable(bench_samplers bench_samplers.cpp)
 target_link_libraries(bench_samplers PRIVATE bayesid bayesid_warnings)
 add_dependencies(bench_samplers bayesid_all_plugins)
+
+# ./run bench uncertainty: every bench_uncertainty_* (this one: fbs with 10 000 η draws, n = 100).
+add_executable(bench_uncertainty_fbs bench_uncertainty_fbs.cpp)
+target_link_libraries(bench_uncertainty_fbs PRIVATE bayesid bayesid_warnings)
+add_dependencies(bench_uncertainty_fbs bayesid_all_plugins)

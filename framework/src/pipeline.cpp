@@ -379,6 +379,9 @@ nlohmann::json Pipeline::run(const Dataset& input, const RunOptions& options) co
     // seed + k, so that no two channels share a stream.
     Workspace ws(normalised, k, channel_seed(options.seed, k));
     ws.scaling = scaling;
+    // The truth, in the user's units, for stages that score against it (confidence's
+    // coverage, pem(select=oracle)).
+    if (k == 0 && options.truth.size() > 0) ws.truth = options.truth;
     for (const auto& e : elements_) {
       const auto stage_start = std::chrono::steady_clock::now();
       if (e.model)

@@ -1,0 +1,1 @@
+bayesid_add_test(test_confidence SOURCES test_confidence.cpp)

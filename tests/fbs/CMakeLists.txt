@@ -1,0 +1,1 @@
+bayesid_add_test(test_fbs SOURCES test_fbs.cpp)
