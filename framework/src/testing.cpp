@@ -742,6 +742,37 @@ Violations check_sampler(const Sampler& sampler, std::uint64_t seed) {
 
 // --------------------------------------------------------------- stage
 
+namespace {
+
+// What the check gives a stage that needs 'uncertainty' (confidence): N(θ, s²I) about the
+// estimate, s = 0.1·RMS(θ), mapped through the model, for every method name.
+class CheckUncertainty final : public ImpulseUncertainty {
+ public:
+  CheckUncertainty(std::shared_ptr<const Model> model, const Dataset& data, VectorXd theta)
+      : model_(std::move(model)), data_(data), theta_(std::move(theta)) {}
+  std::vector<std::string> methods() const override { return {"eb", "fbs", "asymp", "lik"}; }
+  MatrixXd particles(const std::string&, double, Index count, Index length, std::mt19937_64& rng,
+                     nlohmann::json& diagnostics) const override {
+    const double s = 0.1 * std::max(1e-12, theta_.norm() / std::sqrt(static_cast<double>(std::max<Index>(1, theta_.size()))));
+    std::normal_distribution<double> normal;
+    MatrixXd out(length * data_.inputs(), count);
+    for (Index j = 0; j < count; ++j) {
+      VectorXd t = theta_;
+      for (Index i = 0; i < t.size(); ++i) t(i) += s * normal(rng);
+      out.col(j) = model_->impulse_response(t, data_, length).reshaped();
+    }
+    diagnostics = {{"check", "N(θ, s²I)"}};
+    return out;
+  }
+
+ private:
+  std::shared_ptr<const Model> model_;
+  Dataset data_;
+  VectorXd theta_;
+};
+
+}  // namespace
+
 Violations check_stage(const Stage& stage, const Schema& schema, std::shared_ptr<const Model> model,
                        const Dataset& data) {
   Collector found;
@@ -751,15 +782,17 @@ Violations check_stage(const Stage& stage, const Schema& schema, std::shared_ptr
     return std::find(schema.provides.begin(), schema.provides.end(), c) != schema.provides.end();
   };
   for (const auto& n : schema.needs)
-    if (n != "model" && n != "hyperparameters" && n != "estimate")
-      found.add("needs", n, 1, fmt::format("the check cannot provide '{}' (it knows model, hyperparameters, estimate)", n));
+    if (n != "model" && n != "hyperparameters" && n != "estimate" && n != "uncertainty")
+      found.add("needs", n, 1,
+                fmt::format("the check cannot provide '{}' (it knows model, hyperparameters, estimate, uncertainty)", n));
   try {
-    if (needs("model") || needs("hyperparameters") || needs("estimate")) ws.set_model(std::move(model));
+    if (needs("model") || needs("hyperparameters") || needs("estimate") || needs("uncertainty")) ws.set_model(model);
     if (needs("hyperparameters")) {
       ws.eta = ws.prior().initial();
       ws.sigma2 = ls_noise_variance(ws.stats());
     }
-    if (needs("estimate")) ws.theta = least_squares(ws.stats()).theta;
+    if (needs("estimate") || needs("uncertainty")) ws.theta = least_squares(ws.stats()).theta;
+    if (needs("uncertainty")) ws.uncertainty = std::make_shared<CheckUncertainty>(model, ws.data(), *ws.theta);
   } catch (const std::exception& e) {
     found.add("needs", "", 1, fmt::format("preparing the workspace failed: {}", e.what()));
     return found.result();
@@ -793,6 +826,25 @@ Violations check_stage(const Stage& stage, const Schema& schema, std::shared_ptr
         found.add("provides", "estimate", 1, fmt::format("θ has {} entries (expected {}) or is not finite", ws.theta->size(), dim));
       if (ws.covariance && (ws.covariance->rows() != dim || ws.covariance->cols() != dim || !ws.covariance->allFinite()))
         found.add("provides", "estimate", 1, "the covariance is mis-sized or not finite");
+    }
+  }
+  if (provides("uncertainty")) {
+    // An estimate that says it leaves a distribution leaves one that gives finite particles.
+    if (!ws.uncertainty || ws.uncertainty->methods().empty() || !ws.has_model()) {
+      found.add("provides", "uncertainty", 1, "no ImpulseUncertainty (or one with no methods) was left");
+    } else {
+      try {
+        std::mt19937_64 rng(7);
+        nlohmann::json d;
+        const Index length = ws.model().impulse_length();
+        const MatrixXd p = ws.uncertainty->particles(ws.uncertainty->methods().front(), 0.9, 20, length, rng, d);
+        if (p.rows() != length * data.inputs() || p.cols() != 20 || !p.allFinite())
+          found.add("provides", "uncertainty", 1,
+                    fmt::format("particles() gave a {}×{} set (expected {}×20, finite)", p.rows(), p.cols(),
+                                length * data.inputs()));
+      } catch (const std::exception& e) {
+        found.add("provides", "uncertainty", 1, fmt::format("particles() threw: {}", e.what()));
+      }
     }
   }
   // Every number a stage put in the result or diagnostics is finite.

@@ -209,3 +209,12 @@ TEST_CASE("§3.5 in small: FBS sets at least as large as EB's, EB ≈ FBS in fit
   CHECK(std::abs(median(fit_diff)) <= 2.0);          // Table 3.1 / Fig. 3.5: EB ≈ FBS
   CHECK(median(size_fb) >= median(size_eb));         // Fig. 3.8: FBS also carries η's uncertainty
 }
+
+TEST_CASE("confidence: `bayesid check` passes for confidence, eb and fbs (the check provides and tests 'uncertainty')") {
+  for (const char* name : {"confidence", "eb", "fbs(draws=200, burn_in=100)"}) {
+    CAPTURE(name);
+    const auto res = bayesid::test::run_cli({"check", "stage", name});
+    CHECK(res.code == 0);
+    CHECK(contains(res.out + res.err, "every property holds"));
+  }
+}
