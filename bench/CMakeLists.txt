@@ -15,7 +15,8 @@ add_executable(bench_samplers bench_samplers.cpp)
 target_link_libraries(bench_samplers PRIVATE bayesid bayesid_warnings)
 add_dependencies(bench_samplers bayesid_all_plugins)
 
-# ./run bench uncertainty: every bench_uncertainty_* (this one: fbs with 10 000 η draws, n = 100).
-add_executable(bench_uncertainty_fbs bench_uncertainty_fbs.cpp)
-target_link_libraries(bench_uncertainty_fbs PRIVATE bayesid bayesid_warnings)
-add_dependencies(bench_uncertainty_fbs bayesid_all_plugins)
+# Chapter 3 speed: PPEM+BIC over 29 orders at N = 500, pem's confidence sets; fbs with 10 000 η draws
+# at n = 100 (one file per part).
+add_executable(bench_uncertainty bench_uncertainty.cpp bench_uncertainty_pem.cpp bench_uncertainty_fbs.cpp)
+target_link_libraries(bench_uncertainty PRIVATE bayesid bayesid_warnings)
+add_dependencies(bench_uncertainty bayesid_all_plugins)

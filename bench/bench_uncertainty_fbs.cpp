@@ -1,20 +1,20 @@
-// The Full Bayes half of `./run bench uncertainty` (issue 8): the fbs stage with 10 000
-// kept η draws (burn-in 1 000) after ml, n = 100, DC kernel, on a D4-like bank record
-// (N = 500), and the confidence(method=fbs) set of 2 000 particles after it. Target:
-// fbs ≤ 2 s (median). Prints JSON: medians over 5 runs of the stage's own seconds (chain,
-// θ draws), the set's seconds, the distinct-η factorisations and the acceptance.
+// The Full Bayes part of `./run bench uncertainty` (issue 8; bench_uncertainty.cpp lists
+// the parts): the fbs stage with 10 000 kept η draws (burn-in 1 000) after ml, n = 100,
+// DC kernel, on D4-like bank records (N = 500), and the confidence(method=fbs) set of
+// 2 000 particles after it. Target: fbs ≤ 2 s (median). Medians over 5 runs of the
+// stage's own seconds (chain, θ draws), the set's seconds, the distinct-η factorisations
+// and the acceptance.
 #include <algorithm>
 #include <bayesid/pipeline.hpp>
 #include <bayesid/registry.hpp>
-#include <iostream>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
-using namespace bayesid;
+namespace bench_uncertainty {
 
-int main(int argc, char** argv) {
-  const bool quick = argc > 1 && std::string(argv[1]) == "--quick";
+nlohmann::json fbs(bool quick) {
+  using namespace bayesid;
   const int reps = quick ? 1 : 5;
   Registry& registry = Registry::instance();
   const auto bank = registry.create<DatasetGenerator>(*registry.bind_text("bank(systems=5, N=500, seed=1)", Kind::dataset));
@@ -39,7 +39,7 @@ int main(int argc, char** argv) {
     std::sort(v.begin(), v.end());
     return v[v.size() / 2];
   };
-  nlohmann::json out = {{"benchmark", "uncertainty.fbs"},
+  return {{"part", "fbs"},
                         {"spec", spec},
                         {"data", "bank(systems=5, N=500, seed=1), records 0..4"},
                         {"runs", reps},
@@ -53,5 +53,6 @@ int main(int argc, char** argv) {
                           {"acceptance", median(acceptance)},
                           {"factorisations", median(factorisations)}}},
                         {"fbs_seconds", fbs}};
-  std::cout << out.dump(2) << "\n";
 }
+
+}  // namespace bench_uncertainty

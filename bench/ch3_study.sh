@@ -13,7 +13,7 @@
 # scored by fit (3.27), coverage (3.28) and size (3.29), α = 0.95. Writes DOCS/results/ch3/:
 # summary.txt and summary.json (the tables), fit.svg, coverage.svg, size.svg (the boxplots of
 # Figs. 3.5, 3.7, 3.8), study.json (the canonical study: `bayesid study --study` reruns it)
-# and run.txt (what was run: systems, estimators, workers, seconds).
+# and run.txt (what was run: systems, estimators, workers, seconds). CH3_OUT=DIR writes elsewhere.
 #
 #   bench/ch3_study.sh [SYSTEMS] [JOBS] [BAYESID]     (default: 200 systems, 2 workers, build/bin/bayesid)
 #
@@ -24,7 +24,7 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 systems="${1:-200}"
 jobs="${2:-2}"
 cli="${3:-$root/build/bin/bayesid}"
-out="$root/docs/results/ch3"
+out="${CH3_OUT:-$root/docs/results/ch3}"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 
@@ -41,7 +41,7 @@ if [ "${BAYES_ONLY:-0}" != 1 ] &&
     done
   done
 else
-  half="the Bayesian half only (EB, FBS): this build has no oe/pem"
+  half="the Bayesian half only (EB, FBS): the build that ran it had no oe/pem"
   echo "ch3_study: $half" >&2
 fi
 

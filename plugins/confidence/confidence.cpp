@@ -75,7 +75,12 @@ class ConfidenceStage final : public bayesid::Stage {
                 {"upper", columns(upper, length, ws.data())},
                 {"size", (upper - lower).sum()}};
     if (ws.truth) {
-      const VectorXd g = ws.truth->reshaped();
+      // The workspace holds the truth in the stages' units (as pem's oracle compares it);
+      // the set is in the user's: convert it back the same way.
+      MatrixXd truth = *ws.truth;
+      for (Index i = 0; i < nu; ++i)
+        if (ws.scaling.inputs.size() > i) truth.col(i) *= ws.scaling.output / ws.scaling.inputs(i);
+      const VectorXd g = truth.reshaped();
       const double norm = g.norm();
       if (!(norm > 0))
         throw bayesid::DataError("confidence: the true impulse response is zero, so the coverage index (3.28) is undefined");

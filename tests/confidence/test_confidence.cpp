@@ -70,7 +70,7 @@ TEST_CASE("confidence: coverage (3.28), size (3.29) and band of a hand-checked s
   ws.scaling.output = 4.0;
   ws.scaling.theta = VectorXd::Constant(2, 2.0);
   ws.uncertainty = std::make_shared<FixedSet>(set);
-  ws.truth = MatrixXd::Constant(2, 1, 2.0);  // user units
+  ws.truth = MatrixXd::Constant(2, 1, 1.0);  // the stages' units: [2, 2] in the user's
   stage("confidence(method=fbs)")->run(ws);
   const auto& c = ws.result["confidence"];
   // user particles [2,0], [0,2], [4,4]; distances to [2,2]: 2, 2, 2√2; ‖g‖ = 2√2
