@@ -8,11 +8,12 @@
 
 namespace bench_uncertainty {
 nlohmann::json pem(bool quick);
+nlohmann::json fbs(bool quick);
 }
 
 int main(int argc, char** argv) {
   const bool quick = argc > 1 && std::string(argv[1]) == "--quick";
   nlohmann::json out = {{"benchmark", "uncertainty"}, {"quick", quick}};
-  out["parts"] = nlohmann::json::array({bench_uncertainty::pem(quick)});
+  out["parts"] = nlohmann::json::array({bench_uncertainty::pem(quick), bench_uncertainty::fbs(quick)});
   std::cout << out.dump(2) << "\n";
 }

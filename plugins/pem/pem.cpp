@@ -337,7 +337,7 @@ void register_components(bayesid::Registry& registry) {
                  .in(Range::closed(0, 2)));
   schema.add(param::component("sampler", Kind::sampler, "the MCMC sampler of the likelihood confidence set (lik)")
                  .def_spec("rwmh"));
-  schema.need("model").need("output_error").provide("estimate");
+  schema.need("model").need("output_error").provide("estimate").provide("uncertainty");
   registry.add<Stage>(schema, [](const Config& c) -> std::unique_ptr<Stage> {
     const std::string& s = c.string("select");
     const Select select = s == "bic" ? Select::bic : s == "aic" ? Select::aic : s == "oracle" ? Select::oracle : Select::none;
