@@ -14,3 +14,8 @@ target_compile_definitions(bench_study PRIVATE BAYESID_CLI="$<TARGET_FILE:bayesi
 add_executable(bench_samplers bench_samplers.cpp)
 target_link_libraries(bench_samplers PRIVATE bayesid bayesid_warnings)
 add_dependencies(bench_samplers bayesid_all_plugins)
+
+# Chapter 5: stabilisation cost per unstable ARX forward model (LMI, penalty, MCMC).
+add_executable(bench_stability bench_stability.cpp)
+target_link_libraries(bench_stability PRIVATE bayesid bayesid_warnings)
+add_dependencies(bench_stability bayesid_all_plugins)

@@ -5,8 +5,9 @@
 // eq. 2.13 writes −y, which only flips the sign of w^y).
 #include <fmt/format.h>
 
-#include <Eigen/Eigenvalues>
 #include <bayesid/plugin.hpp>
+
+#include "dominant_root.hpp"
 
 namespace {
 
@@ -109,16 +110,15 @@ class ArxModel final : public bayesid::Model {
     for (Index k = 1; k <= horizon_; ++k)
       for (Index j = 1; j <= na_ && j <= k; ++j) h(k) += theta(j - 1) * h(k - j);
     out["h"] = vec(h.tail(horizon_));
-    // Stability of the forward model: the roots of A(z) = z^na − Σ w^y(k) z^(na−k) (eq. 5.7).
-    if (na_ > 0) {
-      Eigen::MatrixXd companion = Eigen::MatrixXd::Zero(na_, na_);
-      companion.row(0) = theta.head(na_).transpose();
-      if (na_ > 1) companion.bottomLeftCorner(na_ - 1, na_ - 1).setIdentity();
-      const Eigen::VectorXcd roots = Eigen::EigenSolver<Eigen::MatrixXd>(companion, false).eigenvalues();
-      const double radius = roots.cwiseAbs().maxCoeff();
-      out["forward_pole_radius"] = radius;
-      out["forward_stable"] = radius < 1.0;
-    }
+    // Stability of the forward model: the roots of A(z) = z^na − Σ w^y(k) z^(na−k) (eq. 5.7),
+    // the dominant one ρ̄ and its gradient ∂ρ̄/∂w^y (dominant_root.hpp). With na = 0,
+    // A(z) = 1 has no roots: G = W^u is an FIR and stable (ρ̄ = 0).
+    const bayesid_arx::DominantRoot root = bayesid_arx::dominant_root(theta.head(na_), true);
+    out["forward_pole_radius"] = root.radius;
+    out["dominant_pole"] = root.radius;
+    out["dominant_pole_gradient"] = vec(root.gradient);
+    out["dominant_pole_smooth"] = root.smooth;
+    out["forward_stable"] = root.radius < 1.0;
   }
 
  private:
@@ -154,8 +154,10 @@ void register_components(bayesid::Registry& registry) {
   schema.describe(
       "The one-step-ahead predictor of y(t) = G(z)u(t) + H(z)e(t) truncated to na output lags and nb input lags. "
       "The result reports w^y, w^u, the forward-model impulse responses g (of G = W^u/(1 − W^y), 'g') and h "
-      "(of H = 1/(1 − W^y), 'h', lags 1..horizon; h(0) = 1), and the largest root modulus of "
-      "A(z) = z^na − Σ w^y(k) z^(na−k) (eq. 5.6–5.7; the forward model is stable when it is below 1).");
+      "(of H = 1/(1 − W^y), 'h', lags 1..horizon; h(0) = 1), and the dominant root ρ̄ = max |roots of "
+      "A(z) = z^na − Σ w^y(k) z^(na−k)| ('dominant_pole', also 'forward_pole_radius'; eq. 5.6–5.7: the forward "
+      "model is stable, 'forward_stable', when it is below 1; 0 for na = 0) with its gradient ∂ρ̄/∂w^y "
+      "('dominant_pole_gradient', eigenvalue perturbation; 'dominant_pole_smooth' is false where ρ̄ has a kink).");
   schema.add(param::integer("na", "number of output lags (length of w^y); 0 gives an FIR model").def(30).in(
       Range::closed(0, 100000)));
   schema.add(param::integer("nb", "number of input lags per input (length of w^u)").def(30).in(Range::closed(1, 100000)));

@@ -1,0 +1,75 @@
+// Stabilisation cost per unstable model (issue 9, thesis §5.6): the first `cases` armax
+// records (seed 1) whose arx(na=30, nb=30, kernel=ss) | ml | eb forward model is unstable,
+// then stabilize(method=…) on each, timed by the stage itself (result.stabilize.seconds:
+// the stage alone, not the fit before it). Prints JSON with the median, min and max per
+// method and the targets of the issue (LMI ≤ 50 ms, penalty ≤ 100 ms, MCMC ≤ 2 s).
+//   bench_stability [--cases K]   (default 10)
+#include <algorithm>
+#include <bayesid/interfaces.hpp>
+#include <bayesid/pipeline.hpp>
+#include <bayesid/registry.hpp>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+using namespace bayesid;
+
+namespace {
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n == 0 ? 0.0 : n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  long cases = 10;
+  for (int i = 1; i + 1 < argc; ++i)
+    if (std::string(argv[i]) == "--cases") cases = std::stol(argv[i + 1]);
+  Registry& registry = Registry::instance();
+  auto gen = registry.create<DatasetGenerator>(*registry.bind_text("armax(systems=100000, seed=1)", Kind::dataset));
+  const std::string model = "arx(na=30, nb=30, kernel=ss) | ml | eb";
+  const Pipeline eb = Pipeline::build(model, registry);
+  const std::vector<std::string> methods = {"stabilize(method=lmi)", "stabilize(method=penalty)",
+                                            "stabilize(method=mcmc, estimate=mean)",
+                                            "stabilize(method=mcmc, estimate=map)"};
+  std::vector<Pipeline> pipelines;
+  for (const auto& m : methods) pipelines.push_back(Pipeline::build(model + " | " + m, registry));
+  std::map<std::string, std::vector<double>> seconds;
+  std::vector<double> fit_seconds;
+  long scanned = 0, found = 0;
+  for (std::size_t i = 0; found < cases && i < 100000; ++i) {
+    const GeneratedData rec = gen->generate(i);
+    const Dataset train = rec.data.slice(0, 400);
+    ++scanned;
+    const nlohmann::json r = eb.run(train, {});
+    fit_seconds.push_back(r["timing"]["total"].get<double>());
+    if (r["forward_stable"].get<bool>()) continue;
+    ++found;
+    for (std::size_t m = 0; m < methods.size(); ++m) {
+      const nlohmann::json s = pipelines[m].run(train, {});
+      seconds[methods[m]].push_back(s["stabilize"]["seconds"].get<double>());
+    }
+  }
+  nlohmann::json out = {{"benchmark", "stability"},
+                        {"model", model},
+                        {"records_scanned", scanned},
+                        {"unstable", found},
+                        {"fit_median_s", median(fit_seconds)}};
+  const std::map<std::string, double> target = {{methods[0], 0.05}, {methods[1], 0.1}, {methods[2], 2.0}, {methods[3], 2.0}};
+  nlohmann::json rows = nlohmann::json::array();
+  for (const auto& m : methods) {
+    const auto& v = seconds[m];
+    rows.push_back({{"stage", m},
+                    {"median_s", median(v)},
+                    {"min_s", v.empty() ? 0.0 : *std::min_element(v.begin(), v.end())},
+                    {"max_s", v.empty() ? 0.0 : *std::max_element(v.begin(), v.end())},
+                    {"target_s", target.at(m)},
+                    {"within_target", median(v) <= target.at(m)}});
+  }
+  out["methods"] = rows;
+  std::cout << out.dump(2) << "\n";
+  return 0;
+}

@@ -1,0 +1,79 @@
+#!/usr/bin/env python3
+"""Tables and boxplots of the §5.6 study (bench/ch5_study.sh) from its runs.jsonl.
+
+usage: ch5_tables.py RUNS.jsonl OUT_DIR WALL_SECONDS JOBS
+
+Keeps the records whose EB forward model is unstable (EB's dominant_pole >= 1), then per
+method the median / mean / quartiles of cod, dominant_pole and ir_error on those records,
+the checks of Figs 5.2-5.4, and gnuplot boxplots (SVG) of the three metrics."""
+import json, statistics, subprocess, sys, os
+
+runs_file, out, wall, jobs = sys.argv[1], sys.argv[2], float(sys.argv[3]), sys.argv[4]
+runs = [json.loads(l) for l in open(runs_file) if l.strip()]
+by = {}
+for r in runs:
+    by.setdefault(r["record"], {})[r["estimator"]] = r
+methods = ["LMI", "ML+PF", "MCMC-mean", "MCMC-MAP"]
+records = sorted(by)
+unstable = [k for k in records if by[k].get("EB", {}).get("status") == "ok"
+            and by[k]["EB"]["metrics"]["dominant_pole"] >= 1.0]
+failed = {m: [k for k in unstable if by[k].get(m, {}).get("status") != "ok"] for m in methods}
+
+def q(v, p):
+    v = sorted(v); i = (len(v) - 1) * p; lo = int(i); hi = min(lo + 1, len(v) - 1)
+    return v[lo] + (v[hi] - v[lo]) * (i - lo)
+
+table = {}
+for m in ["EB"] + methods:
+    ok = [k for k in unstable if by[k].get(m, {}).get("status") == "ok"]
+    table[m] = {}
+    for metric in ["cod", "dominant_pole", "ir_error", "time"]:
+        v = [by[k][m]["metrics"][metric] for k in ok]
+        table[m][metric] = {"n": len(v), "median": statistics.median(v) if v else None,
+                            "mean": statistics.fmean(v) if v else None,
+                            "q25": q(v, 0.25) if v else None, "q75": q(v, 0.75) if v else None}
+stable_all = {m: all(by[k][m]["metrics"]["dominant_pole"] < 1.0 for k in unstable if k not in failed[m]) for m in methods}
+med = lambda m, x: table[m][x]["median"]
+checks = {
+    "every method stabilises every unstable case": all(stable_all.values()) and not any(failed.values()),
+    "dominant poles of the four in (0.996 - 0.05, 1)": all(med(m, "dominant_pole") is not None and 0.946 < med(m, "dominant_pole") < 1.0 for m in methods),
+    "MCMC-MAP the closest to 0.996 (median |rho - 0.996|)": min(methods, key=lambda m: abs(med(m, "dominant_pole") - 0.996)) == "MCMC-MAP" if unstable else None,
+    "MCMC-mean the lowest IR error (median)": min(methods, key=lambda m: med(m, "ir_error")) == "MCMC-mean" if unstable else None,
+    "COD of the four within 1 point of each other (median)": (max(med(m, "cod") for m in methods) - min(med(m, "cod") for m in methods)) < 1.0 if unstable else None,
+}
+summary = {"records": len(records), "unstable": len(unstable),
+           "unstable_fraction": len(unstable) / max(1, len(records)),
+           "failed_runs": {m: len(v) for m, v in failed.items()},
+           "wall_seconds": wall, "jobs": int(jobs), "per_method": table, "checks": checks}
+os.makedirs(out, exist_ok=True)
+json.dump(summary, open(os.path.join(out, "ch5.json"), "w"), indent=2)
+with open(os.path.join(out, "ch5.txt"), "w") as f:
+    f.write(f"§5.6 study: {len(records)} armax records, {len(unstable)} unstable EB forward models "
+            f"({100 * len(unstable) / max(1, len(records)):.2f} %; thesis: about 3 %), wall {wall:.0f} s with {jobs} workers\n\n")
+    f.write(f"{'method':<10} {'n':>4} {'COD median':>11} {'rho median':>11} {'IR err median':>14} {'stage+fit s':>12}\n")
+    for m in ["EB"] + methods:
+        t = table[m]
+        fmt = lambda x, s: ("{:" + s + "}").format(x) if x is not None else "-"
+        f.write(f"{m:<10} {t['cod']['n']:>4} {fmt(t['cod']['median'], '11.3f')} {fmt(t['dominant_pole']['median'], '11.5f')} "
+                f"{fmt(t['ir_error']['median'], '14.4f')} {fmt(t['time']['median'], '12.3f')}\n")
+    f.write("\nchecks (Figs 5.2-5.4):\n")
+    for k, v in checks.items():
+        f.write(f"  {'yes' if v else ('n/a' if v is None else 'NO ')}  {k}\n")
+# Boxplots: one column per method, on the unstable records.
+for metric, label in [("cod", "COD (%)"), ("dominant_pole", "dominant pole modulus"), ("ir_error", "IR error (g)")]:
+    data_file = os.path.join(out, f"{metric}.dat")
+    cols = ["EB"] + methods if metric != "dominant_pole" else ["EB"] + methods
+    with open(data_file, "w") as f:
+        for k in unstable:
+            f.write(" ".join(str(by[k][m]["metrics"][metric]) if by[k].get(m, {}).get("status") == "ok" else "NaN" for m in cols) + "\n")
+    if not unstable:
+        continue
+    gp = os.path.join(out, f"{metric}.gp")
+    with open(gp, "w") as f:
+        f.write(f"set terminal svg size 640,400\nset output '{metric}.svg'\nset style data boxplot\n"
+                f"set style fill solid 0.3\nunset key\nset ylabel '{label}'\n"
+                f"set xtics ({', '.join(repr(m) + ' ' + str(i + 1) for i, m in enumerate(cols))})\n"
+                + ("set arrow from graph 0, first 0.996 to graph 1, first 0.996 nohead dt 2\n" if metric == "dominant_pole" else "")
+                + "plot " + ", ".join(f"'{metric}.dat' using ({i + 1}):{i + 1}" for i in range(len(cols))) + "\n")
+    subprocess.run(["gnuplot", f"{metric}.gp"], cwd=out, check=True)
+print(open(os.path.join(out, "ch5.txt")).read())

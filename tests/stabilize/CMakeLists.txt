@@ -1,0 +1,1 @@
+bayesid_add_test(test_stabilize SOURCES test_stabilize.cpp)
