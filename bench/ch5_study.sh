@@ -22,7 +22,7 @@ start=$(date +%s.%N)
   --data "armax(systems=$systems, seed=1)" \
   --estimator "EB=$arx" \
   --estimator "LMI=$arx | stabilize(method=lmi)" \
-  --estimator "ML+PF=$arx | stabilize(method=penalty)" \
+  --estimator "MLPF=$arx | stabilize(method=penalty)" \
   --estimator "MCMC-mean=$arx | stabilize(method=mcmc, estimate=mean)" \
   --estimator "MCMC-MAP=$arx | stabilize(method=mcmc, estimate=map)" \
   --metric cod --metric dominant_pole --metric ir_error --metric time \

@@ -13,7 +13,7 @@ runs = [json.loads(l) for l in open(runs_file) if l.strip()]
 by = {}
 for r in runs:
     by.setdefault(r["record"], {})[r["estimator"]] = r
-methods = ["LMI", "ML+PF", "MCMC-mean", "MCMC-MAP"]
+methods = ["LMI", "MLPF", "MCMC-mean", "MCMC-MAP"]
 records = sorted(by)
 unstable = [k for k in records if by[k].get("EB", {}).get("status") == "ok"
             and by[k]["EB"]["metrics"]["dominant_pole"] >= 1.0]

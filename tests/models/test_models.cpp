@@ -364,10 +364,13 @@ TEST_CASE("arx forward_pole_radius is the largest root modulus of A(z) = z^na - 
     CHECK(out["forward_pole_radius"].get<double>() == doctest::Approx(largest).epsilon(1e-8));
     CHECK(out["forward_stable"] == (largest < 1.0));
   }
-  // na = 0: no output block, no forward poles to report.
+  // na = 0: no output block, A(z) = 1 has no roots: G = W^u is an FIR, stable, ρ̄ = 0.
   nlohmann::json out;
   make("arx(na=0, nb=3)")->report(VectorXd::Ones(3), random_record(30, 1, 1), out);
-  CHECK(!out.contains("forward_pole_radius"));
+  CHECK(out["forward_pole_radius"].get<double>() == 0.0);
+  CHECK(out["dominant_pole"].get<double>() == 0.0);
+  CHECK(out["forward_stable"] == true);
+  CHECK(out["dominant_pole_gradient"].empty());
 }
 
 // ------------------------------------------------------------------ priors

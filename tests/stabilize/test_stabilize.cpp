@@ -152,9 +152,11 @@ TEST_CASE("stabilize: dρ̄/dη through the posterior mean against finite differ
 TEST_CASE("stabilize: an already stable forward model is unchanged and says so (and na = 0)") {
   const auto rec = armax_record(0, 11);
   const Dataset train = rec.data.slice(0, 400);
+  int checked = 0;
   for (const std::string model : {"arx(na=4, nb=10)", "arx(na=0, nb=10)"}) {
     const json eb = bayesid::Pipeline::build(model + " | ml | eb", Registry::instance()).run(train, {});
-    if (!eb["forward_stable"].get<bool>()) continue;  // (not for this record)
+    REQUIRE(eb["forward_stable"].get<bool>());
+    ++checked;
     for (const std::string method : {"lmi", "penalty", "mcmc"}) {
       const json r =
           bayesid::Pipeline::build(model + " | ml | eb | stabilize(method=" + method + ")", Registry::instance())
@@ -167,6 +169,7 @@ TEST_CASE("stabilize: an already stable forward model is unchanged and says so (
       CHECK(r["stabilize"]["dominant_pole"].get<double>() == doctest::Approx(eb["dominant_pole"].get<double>()));
     }
   }
+  CHECK(checked == 2);
 }
 
 TEST_CASE("stabilize after a model without a forward model is a spec error with a hint, before any data") {
