@@ -295,3 +295,53 @@ TEST_CASE("metrics cod, dominant_pole, ir_error against their definitions") {
   CHECK(metric("dominant_pole")->score(in2) == 0.5);
   CHECK(metric("ir_error")->score(in2) == doctest::Approx(1.0));
 }
+
+TEST_CASE("stabilize: a solver that stops short is a numerical error naming it and never a result still unstable") {
+  const Unstable& u = unstable_case();
+  const Dataset train = u.record.data.slice(0, 400);
+  const std::string base = "arx(na=30, nb=30, kernel=ss) | ml | eb | ";
+  const auto message = [&](const std::string& stage) {
+    try {
+      (void)bayesid::Pipeline::build(base + stage, Registry::instance()).run(train, {});
+    } catch (const bayesid::NumericalError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  const std::string lmi = message("stabilize(method=lmi, max_iterations=2)");
+  CHECK(lmi.find("DSDP") != std::string::npos);
+  CHECK(lmi.find("maximum iterations") != std::string::npos);
+  CHECK(message("stabilize(method=penalty, max_rounds=1, optimizer=ipopt(max_iterations=1))").find("Algorithm 11") !=
+        std::string::npos);
+}
+
+TEST_CASE("stabilize on the fixed-seed unstable case: the relations of Figs 5.2-5.3 that hold run by run") {
+  const Unstable& u = unstable_case();
+  const Dataset& full = u.record.data;
+  bayesid::RunOptions options;
+  options.validate_from = 400;
+  const std::string base = "arx(na=30, nb=30, kernel=ss) | ml | eb | ";
+  auto& reg = Registry::instance();
+  const auto cod = reg.create<bayesid::Metric>(*reg.bind_text("cod", Kind::metric));
+  std::map<std::string, double> rho, c;
+  for (const std::string m : {"lmi", "penalty", "mcmc, estimate=mean", "mcmc, estimate=map"}) {
+    const json r = bayesid::Pipeline::build(base + "stabilize(method=" + m + ")", reg).run(full, options);
+    rho[m] = r["stabilize"]["dominant_pole"].get<double>();
+    c[m] = cod->score(bayesid::MetricInput{r, full, u.record.truth, 400});
+    // The metric reads the stabilize block; the pipeline's own validation COD agrees for θ-based methods.
+    if (m != "mcmc, estimate=mean") CHECK(c[m] == doctest::Approx(r["validation"]["cod"].get<double>()).epsilon(1e-9));
+  }
+  // Fig 5.3: every dominant pole between the true 0.996 − 0.01 and 1, MAP the closest to 0.996.
+  std::string closest;
+  for (const auto& [m, p] : rho) {
+    CAPTURE(m);
+    CHECK(p > 0.986);
+    CHECK(p < 1.0);
+    if (closest.empty() || std::abs(p - 0.996) < std::abs(rho[closest] - 0.996)) closest = m;
+  }
+  CHECK(closest == "mcmc, estimate=map");
+  // Fig 5.2: the four CODs within one point of each other.
+  double lo = 1e9, hi = -1e9;
+  for (const auto& [m, v] : c) lo = std::min(lo, v), hi = std::max(hi, v);
+  CHECK(hi - lo < 1.0);
+}
