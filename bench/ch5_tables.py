@@ -43,9 +43,16 @@ checks = {
 }
 summary = {"records": len(records), "unstable": len(unstable),
            "unstable_fraction": len(unstable) / max(1, len(records)),
-           "failed_runs": {m: len(v) for m, v in failed.items()},
+           "failed_runs": {m: len(v) for m, v in failed.items()}, "errors": summary_errors,
+           "unstable_records": unstable,
            "wall_seconds": wall, "jobs": int(jobs), "per_method": table, "checks": checks}
 os.makedirs(out, exist_ok=True)
+with open(os.path.join(out, "unstable_runs.jsonl"), "w") as f:  # every run on the unstable records
+    for k in unstable:
+        for m in ["EB"] + methods:
+            if m in by[k]:
+                f.write(json.dumps(by[k][m]) + "\n")
+summary_errors = [{"record": r["record"], "estimator": r["estimator"], "error": r.get("error")} for r in runs if r.get("status") != "ok"]
 json.dump(summary, open(os.path.join(out, "ch5.json"), "w"), indent=2)
 with open(os.path.join(out, "ch5.txt"), "w") as f:
     f.write(f"§5.6 study: {len(records)} armax records, {len(unstable)} unstable EB forward models "

@@ -27,6 +27,7 @@
 #include <Eigen/Dense>
 #include <bayesid/error.hpp>
 #include <chrono>
+#include <cmath>
 #include <map>
 #include <memory>
 #include <vector>
@@ -115,7 +116,7 @@ void call(int info, const char* what) {
 
 }  // namespace
 
-LmiResult lmi_projection(const VectorXd& wt, double radius, double gap_tolerance, int max_iterations) {
+LmiResult lmi_projection(const VectorXd& wt, double radius, double p_min, double gap_tolerance, int max_iterations) {
   const auto start = std::chrono::steady_clock::now();
   const int n = static_cast<int>(wt.size());
   if (n == 0) throw std::logic_error("lmi_projection: na = 0 has nothing to project");
@@ -159,14 +160,26 @@ LmiResult lmi_projection(const VectorXd& wt, double radius, double gap_tolerance
     epigraph.add(0, k + 1, k + 1, 1.0);
   }
 
+  // Block 2: P − p_min·I ⪰ 0. (5.13) asks P ⪰ 0 only; but ‖ψ − P w̃‖² = ‖P(w − w̃)‖² can then
+  // be driven toward 0 by a P that degenerates along w − w̃ (the infimum is not attained and
+  // the interior-point method stalls: DSDP's "indefinite Schur matrix"). A floor on P's
+  // eigenvalues (Tr P = n: their mean is 1) keeps the minimum attained and P̂⁻¹ well defined.
+  AffineBlock floor(n, m);
+  for (int a = 0; a < n; ++a) {
+    for (int b = 0; b <= a; ++b) add_p(floor, a, b, a, b, 1.0);
+    floor.add(0, a, a, -p_min);
+  }
+
   DsdpHandle h;
   call(DSDPCreate(m, &h.dsdp), "DSDPCreate");
   SDPCone cone = nullptr;
-  call(DSDPCreateSDPCone(h.dsdp, 2, &cone), "DSDPCreateSDPCone");
+  call(DSDPCreateSDPCone(h.dsdp, 3, &cone), "DSDPCreateSDPCone");
   call(SDPConeSetBlockSize(cone, 0, region.size()), "SDPConeSetBlockSize");
   call(SDPConeSetBlockSize(cone, 1, epigraph.size()), "SDPConeSetBlockSize");
+  call(SDPConeSetBlockSize(cone, 2, floor.size()), "SDPConeSetBlockSize");
   region.install(cone, 0);
   epigraph.install(cone, 1);
+  floor.install(cone, 2);
   call(DSDPSetDualObjective(h.dsdp, t_var, -1.0), "DSDPSetDualObjective");
   // A feasible start helps the dual-scaling method: P = I (Tr P = n), ψ = 0 (Q nilpotent),
   // t = ‖w̃‖² + 1.
@@ -193,12 +206,20 @@ LmiResult lmi_projection(const VectorXd& wt, double radius, double gap_tolerance
                      {"iterations", iterations},
                      {"duality_gap", gap},
                      {"variables", m},
-                     {"blocks", {2 * n, n + 1}}};
-  if (solve_info != 0 || reason != DSDP_CONVERGED || type != DSDP_PDFEASIBLE)
+                     {"blocks", {2 * n, n + 1, n}},
+                     {"p_min", p_min}};
+  // DSDP may stop on numerical trouble (short steps, an indefinite Schur matrix) at the end
+  // of the path, at a point that is primal and dual feasible with a small gap: accepted when
+  // the gap is within sqrt(gap_tolerance) of the objective's scale (diagnostics say so).
+  const bool stalled = reason == DSDP_SMALL_STEPS || reason == DSDP_INDEFINITE_SCHUR_MATRIX;
+  const bool near = stalled && type == DSDP_PDFEASIBLE && std::isfinite(gap) &&
+                    std::abs(gap) <= std::sqrt(gap_tolerance) * (1.0 + std::abs(dobj));
+  if (solve_info != 0 || type != DSDP_PDFEASIBLE || (reason != DSDP_CONVERGED && !near))
     throw bayesid::NumericalError(fmt::format("lmi: DSDP did not solve problem (5.13): status '{}', solution '{}' after "
-                                              "{} iterations (code {})",
-                                              stop_reason_name(reason), solution_type_name(type), iterations,
+                                              "{} iterations, duality gap {:.3g} (code {})",
+                                              stop_reason_name(reason), solution_type_name(type), iterations, gap,
                                               solve_info));
+  if (near) out.diagnostics["accepted"] = "near-optimal point at a numerical stop";
   std::vector<double> y(static_cast<std::size_t>(m));
   call(DSDPGetY(h.dsdp, y.data(), m), "DSDPGetY");
   const auto Y = [&](int var) { return y[static_cast<std::size_t>(var - 1)]; };

@@ -15,10 +15,11 @@ struct LmiResult {
 };
 
 /// Solves (5.13) for the preliminary estimate `wy` with the region |z| ≤ radius (radius 1
-/// is the thesis' closed unit disc). Throws NumericalError naming DSDP and its status when
+/// is the thesis' closed unit disc) and P ⪰ p_min·I (the thesis' P ⪰ 0 with a floor that keeps
+/// the minimum attained). Throws NumericalError naming DSDP and its status when
 /// the solver fails, declares the problem infeasible or returns a P̂ that is not positive
 /// definite.
-[[nodiscard]] LmiResult lmi_projection(const Eigen::VectorXd& wy, double radius, double gap_tolerance,
+[[nodiscard]] LmiResult lmi_projection(const Eigen::VectorXd& wy, double radius, double p_min, double gap_tolerance,
                                        int max_iterations);
 
 }  // namespace bayesid_stabilize

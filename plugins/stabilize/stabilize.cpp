@@ -236,7 +236,7 @@ class StabilizeStage final : public bayesid::Stage {
   Outcome lmi(Workspace& ws) const {
     const VectorXd wt = ws.theta->head(na_);
     const bayesid_stabilize::LmiResult r = bayesid_stabilize::lmi_projection(
-        wt, config_.real("radius"), config_.real("gap_tolerance"), static_cast<int>(config_.integer("max_iterations")));
+        wt, config_.real("radius"), config_.real("p_min"), config_.real("gap_tolerance"), static_cast<int>(config_.integer("max_iterations")));
     Outcome out;
     out.theta = *ws.theta;
     out.theta.head(na_) = r.wy;
@@ -292,6 +292,7 @@ class StabilizeStage final : public bayesid::Stage {
     VectorXd eta = *ws.eta;
     double rho = rho_of(eta);
     nlohmann::json history = nlohmann::json::array();
+    int stalls = 0;
     for (long round = 0; !stable(rho); ++round) {
       if (round >= rounds)
         throw NumericalError(fmt::format("penalty: ρ̄ = {:.6g} is still ≥ 1 after {} rounds of Algorithm 11 (α = {:.3g}, "
@@ -309,9 +310,50 @@ class StabilizeStage final : public bayesid::Stage {
         // Step 9–11: no progress — a softer barrier (smaller α); δ follows ρ̄ at the next round.
         alpha = std::max(eps, alpha - d_alpha);
         delta = std::max(1.0, delta - d_delta);
+        ++stalls;
       }
       history.push_back({{"alpha", alpha}, {"delta", delta}, {"value", r.value}, {"rho", rho}, {"progress", progress},
                          {"iterations", r.iterations}, {"message", r.message}});
+      if (!stable(rho) && (stalls >= 2 || round + 1 >= rounds)) {
+        // Remark 5.4.2: Ω_S is not empty because a scale hyperparameter of the w^y block
+        // taken to 0 gives ŵ^y → 0. The barrier cannot cross ρ̄ = δ, so when the rounds stall
+        // the stable start of steps 12–13 is the largest factor t (halving, then 30
+        // bisection steps) by which the block's scale hyperparameters can be multiplied
+        // for a stable posterior mean.
+        const auto& groups = prior.groups();
+        const auto& block0 = prior.blocks().front();
+        const auto& group = groups[static_cast<std::size_t>(block0.group)];
+        std::vector<Index> scales;
+        for (Index j = group.first; j < group.first + group.count; ++j)
+          if (hypers[static_cast<std::size_t>(j)].magnitude) scales.push_back(j);
+        if (scales.empty())
+          throw NumericalError(fmt::format("penalty: ρ̄ = {:.6g} ≥ 1 and Algorithm 11 stalls; the w^y block's kernel has "
+                                           "no scale hyperparameter to shrink toward a stable start (Remark 5.4.2)",
+                                           rho));
+        const auto scaled = [&](double t) {
+          VectorXd e = eta;
+          for (const Index j : scales) e(j) = std::max(objective.lower(j), t * eta(j));
+          return e;
+        };
+        double lo = 0.0, hi = 1.0;  // ρ̄(scaled(hi)) ≥ 1; find lo with a stable ρ̄
+        for (int k = 0; k < 60 && lo == 0.0; ++k) {
+          const double t = hi * 0.5;
+          if (stable(rho_of(scaled(t)))) lo = t;
+          else hi = t;
+        }
+        if (lo == 0.0)
+          throw NumericalError(fmt::format("penalty: no stable posterior mean even with the w^y block's scale "
+                                           "hyperparameters shrunk by 2^-60 (ρ̄ = {:.6g})",
+                                           rho_of(scaled(0.0))));
+        for (int k = 0; k < 30; ++k) {
+          const double t = 0.5 * (lo + hi);
+          if (stable(rho_of(scaled(t)))) lo = t;
+          else hi = t;
+        }
+        eta = scaled(lo);
+        rho = rho_of(eta);
+        history.push_back({{"remark_5_4_2_scale", lo}, {"rho", rho}});
+      }
     }
     // Step 12–13: α = ε, δ = 1 from the stable point, then the posterior mean (5.19–5.20).
     alpha = eps;
@@ -550,6 +592,11 @@ void register_components(bayesid::Registry& registry) {
   schema.add(param::real("radius", "method=lmi: the LMI region is the disc |z| ≤ radius (1: the closed unit disc)")
                  .def(0.999)
                  .in(Range{0.0, 1.0, true, false}));
+  schema.add(param::real("p_min",
+                         "method=lmi: P ⪰ p_min·I in (5.13) (Tr P = n, so 1 is the mean eigenvalue); 0: the thesis' "
+                         "P ⪰ 0, whose minimum need not be attained")
+                 .def(1e-3)
+                 .in(Range{0.0, 1.0, false, true}));
   schema.add(param::real("gap_tolerance", "method=lmi: DSDP's relative duality-gap tolerance").def(1e-7).in(
       Range{0.0, 1.0, true, true}));
   schema.add(param::integer("max_iterations", "method=lmi: DSDP's iteration limit").def(200).in(Range::closed(1, 100000)));

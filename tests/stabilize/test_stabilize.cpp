@@ -311,8 +311,13 @@ TEST_CASE("stabilize: a solver that stops short is a numerical error naming it a
   const std::string lmi = message("stabilize(method=lmi, max_iterations=2)");
   CHECK(lmi.find("DSDP") != std::string::npos);
   CHECK(lmi.find("maximum iterations") != std::string::npos);
-  CHECK(message("stabilize(method=penalty, max_rounds=1, optimizer=ipopt(max_iterations=1))").find("Algorithm 11") !=
-        std::string::npos);
+  // Penalty with rounds that cannot progress (one Ipopt iteration, one round): the stable start
+  // of Remark 5.4.2 still gives a stable ML+PF model, never an unstable one.
+  const json p = bayesid::Pipeline::build(base + "stabilize(method=penalty, max_rounds=1, optimizer=ipopt(max_iterations=1))",
+                                          Registry::instance())
+                     .run(train, {});
+  CHECK(p["stabilize"]["dominant_pole"].get<double>() < 1.0 - 1e-9);
+  CHECK(p["forward_stable"] == true);
 }
 
 TEST_CASE("stabilize on the fixed-seed unstable case: the relations of Figs 5.2-5.3 that hold run by run") {
