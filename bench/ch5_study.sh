@@ -13,8 +13,9 @@ cli="${1:-$root/build/bin/bayesid}"
 systems="${2:-5000}"
 jobs="${3:-2}"
 out="$root/docs/results/ch5"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
+# CH5_WORK=DIR keeps the study folder (runs.jsonl) there; default a temporary folder.
+if [ -n "${CH5_WORK:-}" ]; then work="$CH5_WORK"; rm -rf "$work/study"; mkdir -p "$work"
+else work="$(mktemp -d)"; trap 'rm -rf "$work"' EXIT; fi
 arx="arx(na=30, nb=30, kernel=ss) | ml | eb"
 start=$(date +%s.%N)
 # --split: ⌊0.28572 · 1400⌋ = 400 training rows, the remaining 1000 are the test part.

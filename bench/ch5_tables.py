@@ -33,7 +33,7 @@ for m in ["EB"] + methods:
                             "mean": statistics.fmean(v) if v else None,
                             "q25": q(v, 0.25) if v else None, "q75": q(v, 0.75) if v else None}
 stable_all = {m: all(by[k][m]["metrics"]["dominant_pole"] < 1.0 for k in unstable if k not in failed[m]) for m in methods}
-med = lambda m, x: table[m][x]["median"]
+med = lambda m, x: table[m][x]["median"] if table[m][x]["median"] is not None else float("nan")
 checks = {
     "every method stabilises every unstable case": all(stable_all.values()) and not any(failed.values()),
     "dominant poles of the four in (0.996 - 0.05, 1)": all(med(m, "dominant_pole") is not None and 0.946 < med(m, "dominant_pole") < 1.0 for m in methods),
@@ -41,6 +41,7 @@ checks = {
     "MCMC-mean the lowest IR error (median)": min(methods, key=lambda m: med(m, "ir_error")) == "MCMC-mean" if unstable else None,
     "COD of the four within 1 point of each other (median)": (max(med(m, "cod") for m in methods) - min(med(m, "cod") for m in methods)) < 1.0 if unstable else None,
 }
+summary_errors = [{"record": r["record"], "estimator": r["estimator"], "error": r.get("error")} for r in runs if r.get("status") != "ok"]
 summary = {"records": len(records), "unstable": len(unstable),
            "unstable_fraction": len(unstable) / max(1, len(records)),
            "failed_runs": {m: len(v) for m, v in failed.items()}, "errors": summary_errors,
@@ -52,7 +53,7 @@ with open(os.path.join(out, "unstable_runs.jsonl"), "w") as f:  # every run on t
         for m in ["EB"] + methods:
             if m in by[k]:
                 f.write(json.dumps(by[k][m]) + "\n")
-summary_errors = [{"record": r["record"], "estimator": r["estimator"], "error": r.get("error")} for r in runs if r.get("status") != "ok"]
+
 json.dump(summary, open(os.path.join(out, "ch5.json"), "w"), indent=2)
 with open(os.path.join(out, "ch5.txt"), "w") as f:
     f.write(f"§5.6 study: {len(records)} armax records, {len(unstable)} unstable EB forward models "

@@ -607,7 +607,8 @@ void register_components(bayesid::Registry& registry) {
       Range{0.0, 1.0, true, true}));
   schema.add(param::real("delta_delta", "method=penalty: Δδ when a round makes no progress").def(0.01).in(
       Range{0.0, 1.0, true, true}));
-  schema.add(param::integer("max_rounds", "method=penalty: the most rounds of Algorithm 11").def(50).in(
+  schema.add(param::integer("max_rounds", "method=penalty: the most rounds of Algorithm 11 (then, or after two rounds without progress, "
+                                               "the stable start of Remark 5.4.2)").def(50).in(
       Range::closed(1, 10000)));
   schema.add(param::component("sampler", Kind::sampler, "method=mcmc: the random walk on η (proposal γH⁻¹, 5.29)")
                  .def_spec("rwmh(scale=1)"));
