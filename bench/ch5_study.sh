@@ -16,7 +16,7 @@ out="$root/docs/results/ch5"
 # CH5_WORK=DIR keeps the study folder (runs.jsonl) there; default a temporary folder.
 if [ -n "${CH5_WORK:-}" ]; then work="$CH5_WORK"; rm -rf "$work/study"; mkdir -p "$work"
 else work="$(mktemp -d)"; trap 'rm -rf "$work"' EXIT; fi
-arx="arx(na=30, nb=30, kernel=ss) | ml | eb"
+arx="arx(na=30, nb=30, kernel=ss, horizon=1000) | ml | eb"   # g, h over the 1000 lags of (5.41)
 start=$(date +%s.%N)
 # --split: ⌊0.28572 · 1400⌋ = 400 training rows, the remaining 1000 are the test part.
 "$cli" study --quiet --seed 1 --jobs "$jobs" --plot none --split 0.28572 \
