@@ -28,3 +28,7 @@ add_dependencies(bench_online bayesid_all_plugins)
 add_executable(bench_uncertainty bench_uncertainty.cpp bench_uncertainty_pem.cpp bench_uncertainty_fbs.cpp)
 target_link_libraries(bench_uncertainty PRIVATE bayesid bayesid_warnings)
 add_dependencies(bench_uncertainty bayesid_all_plugins)
+# Chapter 5: stabilisation cost per unstable ARX forward model (LMI, penalty, MCMC).
+add_executable(bench_stability bench_stability.cpp)
+target_link_libraries(bench_stability PRIVATE bayesid bayesid_warnings)
+add_dependencies(bench_stability bayesid_all_plugins)
