@@ -4,6 +4,7 @@
 // NumericalError instead of a DataError naming the row).
 #include <doctest/doctest.h>
 
+#include <bayesid/error.hpp>
 #include <limits>
 
 #include "common.hpp"
