@@ -36,7 +36,7 @@ stable_all = {m: all(by[k][m]["metrics"]["dominant_pole"] < 1.0 for k in unstabl
 med = lambda m, x: table[m][x]["median"] if table[m][x]["median"] is not None else float("nan")
 checks = {
     "every method stabilises every unstable case": all(stable_all.values()) and not any(failed.values()),
-    "dominant poles of the four in (0.996 - 0.05, 1)": all(med(m, "dominant_pole") is not None and 0.946 < med(m, "dominant_pole") < 1.0 for m in methods),
+    "dominant poles of the four in [0.996, 1) (median)": all(0.996 <= med(m, "dominant_pole") < 1.0 for m in methods),
     "MCMC-MAP the closest to 0.996 (median |rho - 0.996|)": min(methods, key=lambda m: abs(med(m, "dominant_pole") - 0.996)) == "MCMC-MAP" if unstable else None,
     "MCMC-mean the lowest IR error (median)": min(methods, key=lambda m: med(m, "ir_error")) == "MCMC-mean" if unstable else None,
     "COD of the four within 1 point of each other (median)": (max(med(m, "cod") for m in methods) - min(med(m, "cod") for m in methods)) < 1.0 if unstable else None,
