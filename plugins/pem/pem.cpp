@@ -14,10 +14,10 @@
 //     roots reflected into the unit disc (oe/rational.hpp, `stabilized`).
 //  2. LM from the start with the lowest V_N. F stays stable throughout: an unstable F is
 //     an inadmissible point, which the trust region answers with a shorter step.
-//  3. restarts where it pays: when the run did not converge, LM runs again from the
-//     next-best start (at most `restarts` times); the lowest V_N wins. A fit that ends
-//     with a root of F within 1e-3 of the unit circle is reported (a warning naming the
-//     orders), not restarted: for overparameterised orders that is where V_N is least.
+//  3. restarts where it pays: when the run did not converge, or ended with a root of F
+//     within 1e-3 of the unit circle (pinned on the stability boundary by declined steps),
+//     LM runs again from the next-best start (at most `restarts` times); the lowest V_N
+//     wins. A fit still on the boundary is reported (a warning naming the orders).
 // Result: θ (the chosen order in the model's layout, interfaces.hpp OutputErrorModel),
 // σ̂² = N V_N(θ̂)/(N − d), the asymptotic covariance Σ̂ = σ̂²(Σ ψψᵀ)⁻¹ (eq. 3.6: P/N) from
 // a QR factor of the Jacobian (never the normal equations), g = I(θ̂) (eq. 3.19) published
@@ -215,10 +215,11 @@ class PemStage final : public bayesid::Stage {
         fit.message = r.message;
       }
       if (fit.theta.size() == d) fit.radius = bayesid::oe::spectral_radius(fit.theta.tail(order.nf));
-      // Restart only where it pays: a run that stopped before a tolerance was met. (A run
-      // that ends against |z| = 1 is not restarted: on overparameterised orders that is
-      // where the minimum of V_N lies, and a second start found the same in our tests.)
-      if (fit.converged) break;
+      // Restart only where it pays: a run that stopped before a tolerance was met, or one
+      // that ended pinned against |z| = 1 (declined steps shrink the trust region until LM
+      // "converges" on the stability boundary: a padded previous order stuck there would
+      // carry the same V_N to every higher order). The lowest V_N wins.
+      if (fit.converged && fit.radius < 1.0 - 1e-3) break;
     }
     if (fit.theta.size() == 0) throw bayesid::NumericalError("no admissible start (every F unstable)", "pem");
     if (!(fit.V > 0) || !std::isfinite(fit.V)) {
@@ -317,7 +318,7 @@ void register_components(bayesid::Registry& registry) {
       "filtering. Starts: the ARX least-squares estimate and one instrumental-variable step from it (and, "
       "when selecting, the previous order's estimate padded with zeros), each with its unstable roots of F "
       "reflected into the unit disc; LM runs from the best start, and again from the next ones (at most "
-      "`restarts` times) when it did not converge. F stays "
+      "`restarts` times) when it did not converge or ended on the stability boundary. F stays "
       "stable: an unstable F is a rejected step. Results: theta, sigma2 = N V_N/(N - d), the asymptotic "
       "covariance sigma2 (sum psi psi^T)^-1 (eq. 3.6, as theta_std), the criterion V_N and the order; g is "
       "the impulse response of the chosen model (the model's n lags). With oe(orders=[lo, hi]) every order "
@@ -332,7 +333,7 @@ void register_components(bayesid::Registry& registry) {
   schema.add(param::component("optimizer", Kind::optimizer, "the least-squares solver (Levenberg-Marquardt)")
                  .def_spec("ceres(max_iterations=100, function_tolerance=1e-6, parameter_tolerance=1e-10)"));
   schema.add(param::integer("restarts", "most further LM runs from the next-best starts, made only when a run did "
-                                        "not converge")
+                                        "not converge or ended on the stability boundary")
                  .def(1)
                  .in(Range::closed(0, 2)));
   schema.add(param::component("sampler", Kind::sampler, "the MCMC sampler of the likelihood confidence set (lik)")
