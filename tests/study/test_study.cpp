@@ -486,7 +486,9 @@ TEST_CASE("study: labels, run seeds and the study file") {
                           "none", "--quiet"});
   INFO(r.err);
   REQUIRE(r.code == 0);
-  const auto runs = runs_of(base / "s");
+  // runs.jsonl is in completion order (two workers may finish record 1 first).
+  auto runs = runs_of(base / "s");
+  std::sort(runs.begin(), runs.end(), [](const json& a, const json& b) { return a["id"] < b["id"]; });
   REQUIRE(runs.size() == 2);
   CHECK(runs[0]["id"] == "bank/0/LS");
   CHECK(runs[0]["metrics"].size() == 1);
