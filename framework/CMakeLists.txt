@@ -16,6 +16,7 @@ add_library(bayesid SHARED
   src/interfaces.cpp
   src/mcmc.cpp
   src/pipeline.cpp
+  src/truth.cpp
   src/io.cpp
   src/metrics.cpp
   src/text.cpp

@@ -71,6 +71,16 @@ std::string channel_summary(const nlohmann::json& r) {
   if (r.contains("forward_stable"))
     out += fmt::format("  forward model    {} (largest pole modulus {:.4f})\n",
                        r["forward_stable"].get<bool>() ? "stable" : "UNSTABLE", r["forward_pole_radius"].get<double>());
+  if (r.contains("stabilize")) {
+    const auto& st = r["stabilize"];
+    const std::string method = st.value("method", "");
+    if (st.value("changed", false))
+      out += fmt::format("  stabilized       {}largest pole modulus {:.6f}, {}\n", method.empty() ? "" : "by " + method + ": ",
+                         st["dominant_pole"].get<double>(), st.value("stable", false) ? "stable" : "UNSTABLE");
+    else
+      out += fmt::format("  stabilized       unchanged (already stable, largest pole modulus {:.6f})\n",
+                         st["dominant_pole"].get<double>());
+  }
   if (r.contains("timing")) {
     std::string t;
     for (const char* k : {"statistics", "tuning", "posterior", "total"}) {

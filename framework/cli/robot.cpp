@@ -151,6 +151,11 @@ int robot_torques(const po::variables_map& vm) {
     else
       chain.sensor_regressor(sensor, row.head(n), row.segment(n, n), row.tail(n), y);
     result.row(r) = (y * pi).transpose();
+    if (!result.row(r).allFinite())
+      throw NumericalError(fmt::format("state sample {}: the {} are not finite (the state or the robot's values are "
+                                       "too large for double precision)",
+                                       r + 1, sensor < 0 ? "joint torques" : "sensor wrenches"),
+                           state_file);
   }
   std::vector<std::string> names;
   if (sensor < 0)

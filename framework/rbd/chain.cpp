@@ -16,6 +16,7 @@
 #include <cstdlib>
 #include <mutex>
 #include <random>
+#include <set>
 
 namespace bayesid::rbd {
 
@@ -107,6 +108,14 @@ Eigen::Matrix3d to_rotation(const urdf::Rotation& q) {
 
 Eigen::Vector3d to_vector(const urdf::Vector3& v) { return {v.x, v.y, v.z}; }
 
+// urdfdom accepts a link that is the child of two joints (the later joint wins its parent,
+// the earlier parent keeps it as a child), so its tree can hold a cycle: every walk over
+// the tree here stops at a link seen twice.
+DataError cycle(const std::string& link, const std::string& source) {
+  return DataError(fmt::format("the URDF's links form a cycle through link '{}' (is it the child of two joints?)", link),
+                   source);
+}
+
 std::string join(const std::vector<std::string>& names) {
   std::string out;
   for (const auto& n : names) out += (out.empty() ? "" : ", ") + n;
@@ -163,6 +172,10 @@ Chain Chain::from_urdf(const std::string& text, const std::string& source, const
       model.reset();
     }
     console_bridge::restorePreviousOutputHandler();
+    // urdfdom logs some errors and goes on: a malformed <inertial> (mass="abc") is dropped
+    // with an error and its link read as massless (found by fuzz_urdf). Every error it
+    // reports is a rejected description, whether or not it returned a model.
+    if (!capture.first.empty()) model.reset();
     if (!model)
       throw DataError(fmt::format("not a URDF robot description: {}",
                                   capture.first.empty() ? "urdfdom could not parse it" : strip(capture.first)),
@@ -178,9 +191,11 @@ Chain Chain::from_urdf(const std::string& text, const std::string& source, const
   if (options.tip.empty()) {
     std::vector<std::string> leaves;
     std::vector<urdf::LinkConstSharedPtr> stack{base};
+    std::set<std::string> seen;
     while (!stack.empty()) {
       auto l = stack.back();
       stack.pop_back();
+      if (!seen.insert(l->name).second) throw cycle(l->name, source);
       if (l->child_links.empty()) leaves.push_back(l->name);
       for (const auto& c : l->child_links) stack.push_back(c);
     }
@@ -196,7 +211,9 @@ Chain Chain::from_urdf(const std::string& text, const std::string& source, const
   auto tip = model->getLink(chain.tip_);
   if (!tip) throw DataError(fmt::format("tip link '{}' is not a link of the URDF", chain.tip_), source);
   std::vector<urdf::LinkConstSharedPtr> path;
+  std::set<std::string> on_path;
   for (auto l = tip; l && l->name != chain.base_; l = l->getParent()) {
+    if (!on_path.insert(l->name).second) throw cycle(l->name, source);
     path.push_back(l);
     if (!l->getParent())
       throw DataError(fmt::format("tip link '{}' is not reachable from base link '{}' (the path up from the tip "
@@ -215,6 +232,8 @@ Chain Chain::from_urdf(const std::string& text, const std::string& source, const
     const auto& o = j->parent_to_joint_origin_transform;
     link.rotation = to_rotation(o.rotation);
     link.offset = to_vector(o.position);
+    if (!link.rotation.allFinite() || !link.offset.allFinite())
+      throw DataError(fmt::format("joint '{}' has a non-finite origin (xyz or rpy)", j->name), source);
     switch (j->type) {
       case urdf::Joint::REVOLUTE:
       case urdf::Joint::CONTINUOUS: link.type = JointType::revolute; break;
@@ -229,7 +248,7 @@ Chain Chain::from_urdf(const std::string& text, const std::string& source, const
     if (link.type != JointType::fixed) {
       const Eigen::Vector3d axis = to_vector(j->axis);
       if (!(axis.norm() > 0.0) || !axis.allFinite())
-        throw DataError(fmt::format("joint '{}' has a zero axis", j->name), source);
+        throw DataError(fmt::format("joint '{}' has a zero or non-finite axis", j->name), source);
       link.axis = axis.normalized();
       if (j->limits && j->type != urdf::Joint::CONTINUOUS && j->limits->lower < j->limits->upper) {
         link.lower = j->limits->lower;
@@ -257,6 +276,8 @@ Chain Chain::from_urdf(const std::string& text, const std::string& source, const
       link.body.mass = in.mass;
       link.body.com = to_vector(in.origin.position);
       link.body.inertia = r * ic * r.transpose();
+      if (!std::isfinite(link.body.mass) || !link.body.com.allFinite() || !link.body.inertia.allFinite())
+        throw DataError(fmt::format("link '{}' has a non-finite inertial (mass, origin or inertia)", l->name), source);
     }
     chain.links_.push_back(std::move(link));
   }

@@ -583,35 +583,4 @@ nlohmann::json PipelineStream::finish() {
   return result;
 }
 
-std::vector<Workspace::TimedTruth> read_timed_truth(const std::filesystem::path& file) {
-  const Table t = read_table(file);
-  if (!t.had_header) throw DataError("the truth file needs a header line (a column 'g' or columns 'g@K')", file.string());
-  std::vector<Workspace::TimedTruth> out;
-  bool timed = false;
-  for (const auto& n : t.names) timed = timed || n.rfind("g@", 0) == 0;
-  if (!timed) {
-    Eigen::MatrixXd g = t.values;
-    if (t.names.size() > 1 && std::find(t.names.begin(), t.names.end(), "g") != t.names.end())
-      g = t.values.col(t.column("g"));
-    out.push_back({1, g});
-    return out;
-  }
-  for (std::size_t c = 0; c < t.names.size(); ++c) {
-    const std::string& n = t.names[c];
-    Eigen::Index from = 0;
-    const char* b = n.data() + 2;
-    const char* e = n.data() + n.size();
-    const auto [p, ec] = std::from_chars(b, e, from);
-    if (n.rfind("g@", 0) != 0 || ec != std::errc() || p != e || from < 1)
-      throw DataError(fmt::format("truth column '{}': a time-varying truth has columns g@K (K ≥ 1, the first sample "
-                                  "it is valid from), e.g. g@1,g@1001",
-                                  n),
-                      file.string());
-    if (!out.empty() && from <= out.back().from)
-      throw DataError(fmt::format("truth column '{}': the columns g@K must be in increasing K", n), file.string());
-    out.push_back({from, t.values.col(static_cast<Eigen::Index>(c))});
-  }
-  return out;
-}
-
 }  // namespace bayesid

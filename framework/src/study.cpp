@@ -152,14 +152,6 @@ std::uint64_t study_run_seed(std::uint64_t study_seed, std::string_view label, s
   return z ^ (z >> 31);
 }
 
-Eigen::MatrixXd read_truth(const fs::path& file) {
-  const Table t = read_table(file);
-  if (!t.had_header) throw DataError("the truth file needs a header line (a column 'g')", file.string());
-  // One column per input: 'g' for a single input, or every column in order.
-  if (t.names.size() == 1 || std::find(t.names.begin(), t.names.end(), "g") == t.names.end()) return t.values;
-  return t.values.col(t.column("g"));
-}
-
 // ------------------------------------------------------------------ plan
 
 namespace {

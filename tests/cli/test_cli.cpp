@@ -380,6 +380,26 @@ TEST_CASE("fit fir(n=10) | ls estimates a known FIR system") {
   CHECK(j["sigma2"].get<double>() == doctest::Approx(noise_std * noise_std).epsilon(0.3));
 }
 
+TEST_CASE("fit --format summary reports the stabilize stage: an already stable forward model is unchanged") {
+  const fs::path dir = temp_dir("cli-summary-stabilize");
+  const FirSystem sys = make_system(12);
+  const fs::path data = write_csv(dir / "data.csv", sys);
+  const auto r = run_cli({"fit", "--spec", "arx(na=2, nb=10) | ml | eb | stabilize(method=lmi)", "--data", data.string(),
+                          "--format", "summary"});
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const auto l = lines(r.out);
+  const auto it = std::find_if(l.begin(), l.end(), [](const std::string& s) { return s.rfind("  stabilized ", 0) == 0; });
+  REQUIRE(it != l.end());
+  CHECK(contains(*it, "unchanged (already stable, largest pole modulus 0."));
+  // The JSON says the same: the stage ran and changed nothing.
+  const auto j = run_cli({"fit", "--spec", "arx(na=2, nb=10) | ml | eb | stabilize(method=lmi)", "--data", data.string()});
+  REQUIRE(j.code == 0);
+  const auto result = nlohmann::json::parse(j.out);
+  CHECK(result["stabilize"]["changed"] == false);
+  CHECK(result["stabilize"]["dominant_pole"].get<double>() < 1.0);
+}
+
 TEST_CASE("fit --out writes the result file whole, and a failed run leaves an old file untouched") {
   const fs::path dir = temp_dir("cli-out");
   const FirSystem sys = make_system(12);

@@ -23,7 +23,8 @@ for name in "${harnesses[@]}"; do
   mkdir -p "$work"
   echo "==> fuzzing $name: $runs runs (at most ${max}s)" >&2
   start=$(date +%s)
-  nice -n 19 "$exe" -runs="$runs" -max_total_time="$max" -timeout=120 -rss_limit_mb=2048 -print_final_stats=1 \
+  LSAN_OPTIONS="suppressions=$root/tests/sanitizers/lsan.supp:print_suppressions=0" \
+    nice -n 19 "$exe" -runs="$runs" -max_total_time="$max" -timeout=120 -rss_limit_mb=2048 -print_final_stats=1 \
     -artifact_prefix="$build/findings/$name-" "$work" "$seeds" >"$log" 2>&1
   rc=$?
   seconds=$(( $(date +%s) - start ))

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
+#include <tuple>
 
 #include "support.hpp"
 
@@ -75,6 +76,30 @@ const std::string kTwoLinks =
     "<robot name='two'><link name='a'/><link name='b'/>"
     "<joint name='j' type='revolute'><parent link='a'/><child link='b'/><axis xyz='0 0 1'/>"
     "<limit lower='-1' upper='1' effort='1' velocity='1'/></joint></robot>";
+
+// One revolute joint a → b; `joint` and `inertial` are spliced into the joint and link b.
+std::string one_joint(const std::string& joint, const std::string& inertial) {
+  return "<robot name='one'><link name='a'/><link name='b'>" + inertial +
+         "</link><joint name='j' type='revolute'><parent link='a'/><child link='b'/>" + joint +
+         "<limit lower='-1' upper='1' effort='1' velocity='1'/></joint></robot>";
+}
+// Link a is the child of r (j0) and of c (j3): urdfdom keeps the later parent, so a → b → c → a
+// is a cycle below the root (found by fuzz_urdf: every walk over it ran forever).
+const std::string kCycle = [] {
+  std::string s = "<robot name='c'><link name='r'/><link name='a'/><link name='b'/><link name='c'/>";
+  for (const auto& [j, parent, child] : {std::tuple{"j0", "r", "a"}, {"j1", "a", "b"}, {"j2", "b", "c"}, {"j3", "c", "a"}})
+    s += fmt::format("<joint name='{}' type='revolute'><parent link='{}'/><child link='{}'/><axis xyz='0 0 1'/>"
+                     "<limit lower='-1' upper='1' effort='1' velocity='1'/></joint>",
+                     j, parent, child);
+  return s + "</robot>";
+}();
+const std::string kNanOrigin = one_joint("<origin xyz='nan 0 0'/><axis xyz='0 0 1'/>", "");
+const std::string kInfAxis = one_joint("<axis xyz='inf 0 1'/>", "");
+const std::string kNanMass = one_joint(
+    "<axis xyz='0 0 1'/>", "<inertial><mass value='nan'/><inertia ixx='1' ixy='0' ixz='0' iyy='1' iyz='0' izz='1'/></inertial>");
+const std::string kOneArm = one_joint(
+    "<axis xyz='0 1 0'/>",
+    "<inertial><mass value='2'/><origin xyz='0.3 0 0'/><inertia ixx='1' ixy='0' ixz='0' iyy='1' iyz='0' izz='1'/></inertial>");
 
 }  // namespace
 
@@ -169,6 +194,20 @@ TEST_CASE("robot: bad input is one line and a distinct exit code, and nothing is
       {"URDF that does not parse", {"robot", "describe", "--json", "--urdf", "@r.urdf"}, {{"r.urdf", kBrokenUrdf}}, 3,
        "r.urdf"},
       {"URDF file missing", {"robot", "describe", "--json", "--urdf", "@none.urdf"}, {}, 3, "none.urdf"},
+      {"URDF with a non-finite joint origin", {"robot", "describe", "--json", "--urdf", "@r.urdf"},
+       {{"r.urdf", kNanOrigin}}, 3, "Unable to parse component [nan]"},
+      {"URDF with a non-finite axis", {"robot", "describe", "--json", "--urdf", "@r.urdf"}, {{"r.urdf", kInfAxis}}, 3,
+       "Malformed axis element for joint [j]"},
+      {"URDF with a malformed mass (urdfdom dropped the inertial: read as massless before)", {"robot", "describe", "--json", "--urdf", "@r.urdf"}, {{"r.urdf", kNanMass}}, 3,
+       "not a URDF robot description"},
+      {"URDF whose links form a cycle (hung before)", {"robot", "describe", "--json", "--urdf", "@r.urdf"},
+       {{"r.urdf", kCycle}}, 3, "the URDF's links form a cycle through link"},
+      {"URDF cycle reached from a given tip (hung before)",
+       {"robot", "describe", "--json", "--urdf", "@r.urdf", "--tip", "c"}, {{"r.urdf", kCycle}}, 3,
+       "the URDF's links form a cycle through link"},
+      {"torques that overflow", {"robot", "torques", "--urdf", "@r.urdf", "--state", "@s.csv", "--out", "@t.csv"},
+       {{"r.urdf", kOneArm}, {"s.csv", "q1,dq1,ddq1\n0,0,0\n0.5,1e200,1e200\n"}}, 5,
+       "state sample 2: the joint torques are not finite"},
       {"tip not reachable", {"robot", "describe", "franka-panda", "--json", "--base", "panda_link5", "--tip", "panda_link2"},
        {}, 3, "tip link 'panda_link2' is not reachable from base link 'panda_link5'"},
       {"unknown tip", {"robot", "describe", "ur10", "--json", "--tip", "tool0"}, {}, 3, "tip link 'tool0'"},
