@@ -75,7 +75,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   } catch (const bayesid::DataError& e) {
     if (e.file() != "fuzz.urdf") bug("a DataError names another file");
     if (std::string_view(e.what()).empty()) bug("an empty error message");
-    if (std::string_view(e.what()).find('\n') != std::string_view::npos) bug("a multi-line error message");
+    // what() quotes the file as it is; the report, what every command prints, is one line.
+    if (e.report().find('\n') != std::string::npos) bug("a report of more than one line");
   }
   return 0;
 }
