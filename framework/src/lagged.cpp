@@ -138,16 +138,22 @@ void lagged_statistics_append(const std::vector<LaggedSignal>& signals, const Ei
       const auto& sb = signals[b];
       const Index na = sa.lags, nb = sb.lags;
       Eigen::MatrixXd d(na, nb);
-      // Last column and (off the diagonal) last row by weighted dot products.
+      // Last column and last row by weighted dot products (a diagonal block's last row is
+      // its last column, by symmetry).
       for (Index k = 1; k <= na; ++k) d(k - 1, nb - 1) = dot(sa.values, k, sb.values, nb);
       if (a != b)
         for (Index l = 1; l < nb; ++l) d(na - 1, l - 1) = dot(sa.values, na, sb.values, l);
-      for (Index k = na - 1; k >= 1; --k)
-        for (Index l = nb - 1; l >= 1; --l) {
-          if (a == b && l < k) continue;  // upper triangle of a diagonal block
-          d(k - 1, l - 1) = gamma * d(k, l) + weight * x_at(sa.values, end - 1, k) * x_at(sb.values, end - 1, l) -
-                            w_before * x_at(sa.values, first - 1, k) * x_at(sb.values, first - 1, l);
-        }
+      else
+        d.row(na - 1).head(nb - 1) = d.col(nb - 1).head(na - 1).transpose();
+      // The rest by the shift recurrence d(k−1, l−1) = γ d(k, l) + w·x_a(end−1, k) x_b(end−1, l)
+      // − w_before·x_a(first−1, k) x_b(first−1, l), a whole column at a time (column l−1 from
+      // column l; vectorised), with the boundary values x(·, k) gathered first.
+      Eigen::VectorXd ea(na), fa(na), eb(nb), fb(nb);
+      for (Index k = 1; k <= na; ++k) ea(k - 1) = x_at(sa.values, end - 1, k), fa(k - 1) = x_at(sa.values, first - 1, k);
+      for (Index l = 1; l <= nb; ++l) eb(l - 1) = x_at(sb.values, end - 1, l), fb(l - 1) = x_at(sb.values, first - 1, l);
+      for (Index l = nb - 1; l >= 1 && na > 1; --l)
+        d.col(l - 1).head(na - 1) = gamma * d.col(l).segment(1, na - 1) + (weight * eb(l - 1)) * ea.head(na - 1) -
+                                    (w_before * fb(l - 1)) * fa.head(na - 1);
       if (a == b) {
         d.triangularView<Eigen::StrictlyLower>() = d.transpose();
         stats.R.block(offset[a], offset[a], na, na) += d;

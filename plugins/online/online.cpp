@@ -81,6 +81,7 @@ struct Options {
   Index window = 0;
   double tol = 1e-9;
   int max_iterations = 500;
+  bool reuse = true;  // false: every evaluation and θ through MarginalLikelihood afresh (the reference path)
   std::string update_name, forget_name;
 };
 
@@ -92,6 +93,104 @@ constexpr double kGammaLower = 0.5;                  // the box of an estimated 
 constexpr double kGammaStep = 0.01;                  // at most this change of γ per update
 
 double clamp(double x, double lo, double hi) { return std::min(std::max(x, lo), hi); }
+
+// X = L⁻¹ for lower-triangular L by recursive blocking (BLAS-3 products, n³/3 flops):
+// inv([A 0; B C]) = [A⁻¹ 0; −C⁻¹BA⁻¹ C⁻¹]; `work` (n/2+1 square) holds BA⁻¹. The same
+// routine as framework/src/evidence.cpp's (not exported).
+void lower_inverse(const Eigen::Ref<const MatrixXd>& L, Eigen::Ref<MatrixXd> X, Eigen::Ref<MatrixXd> work) {
+  const Index n = L.rows();
+  if (n <= 48) {
+    X.setIdentity();
+    L.triangularView<Eigen::Lower>().solveInPlace(X);
+    X.triangularView<Eigen::StrictlyUpper>().setZero();
+    return;
+  }
+  const Index n1 = n / 2, n2 = n - n1;
+  lower_inverse(L.topLeftCorner(n1, n1), X.topLeftCorner(n1, n1), work);
+  lower_inverse(L.bottomRightCorner(n2, n2), X.bottomRightCorner(n2, n2), work);
+  auto tmp = work.topLeftCorner(n2, n1);
+  tmp.noalias() = L.bottomLeftCorner(n2, n1) * X.topLeftCorner(n1, n1).triangularView<Eigen::Lower>();
+  tmp = -tmp;
+  X.bottomLeftCorner(n2, n1).noalias() = X.bottomRightCorner(n2, n2).triangularView<Eigen::Lower>() * tmp;
+  X.topRightCorner(n1, n2).setZero();
+}
+
+// The fast path of MarginalLikelihood (core.hpp; K⁻¹ = T tridiagonal in closed form):
+// M = σ²T + R = LLᵀ,
+//   f = N log 2π − log det W + (N−c) log σ² + log det K + log det M + (yy − rᵀα)/σ²,  α = M⁻¹r,
+//   ∂f/∂η_j = ∂ log det K + σ² tr(M⁻¹∂T) + αᵀ∂T α  (the band of M⁻¹ from L⁻¹),
+// the same operations as the framework's, with what the online step needs kept: α is
+// the posterior mean (R + σ²K⁻¹)⁻¹r at (η, σ²) (eq. 2.59, Algorithm 2 step 7), so the
+// step's accepted trial evaluation gives θ without another factorisation. Every buffer
+// is sized at construction: no allocation per evaluation. evaluate() returns false
+// where the framework would leave its fast path (no tridiagonal K⁻¹ at η, M not
+// positive definite) or would throw (η outside its box, σ² ≤ 0, a non-finite result):
+// the caller then goes through MarginalLikelihood, which handles (or reports) them.
+class FastEvidence {
+ public:
+  FastEvidence(const bayesid::Prior& prior, Index c)
+      : prior_(prior), M_(c, c), Linv_(c, c), work_(c / 2 + 1, c / 2 + 1), alpha_(c), zdiag_(c),
+        zsub_(std::max<Index>(c - 1, 0)) {}
+
+  bool evaluate(const Stats& st, const VectorXd& eta, double sigma2, bool gradient, Evidence& out) {
+    constexpr double log_2pi = 1.8378770664093454835606594728112;
+    if (!eta.allFinite() || !prior_.contains(eta) || !(sigma2 > 0) || !std::isfinite(sigma2) || !(st.n > 0))
+      return false;
+    if (!prior_.tridiagonal_inverse(eta, tri_)) return false;
+    const Index c = st.dim();
+    M_ = st.R;
+    M_.diagonal() += sigma2 * tri_.diag;
+    if (c > 1) M_.diagonal(-1) += sigma2 * tri_.sub;
+    Eigen::LLT<Eigen::Ref<MatrixXd>, Eigen::Lower> llt(M_);
+    if (llt.info() != Eigen::Success) return false;
+    double logdet_m = 0;
+    for (Index i = 0; i < c; ++i) logdet_m += std::log(M_(i, i));
+    logdet_m *= 2;
+    alpha_ = st.r;
+    llt.solveInPlace(alpha_);
+    const double quad = std::max(0.0, st.yy - st.r.dot(alpha_));
+    out.fast_path = true;
+    out.clamped = false;
+    out.value = st.n * log_2pi - st.logdet_w + (st.n - static_cast<double>(c)) * std::log(sigma2) + tri_.logdet +
+                logdet_m + quad / sigma2;
+    if (!std::isfinite(out.value) || !alpha_.allFinite()) return false;
+    if (!gradient) return true;
+    lower_inverse(M_, Linv_, work_);
+    for (Index i = 0; i < c; ++i) zdiag_(i) = Linv_.col(i).tail(c - i).squaredNorm();
+    for (Index i = 0; i + 1 < c; ++i) zsub_(i) = Linv_.col(i + 1).tail(c - i - 1).dot(Linv_.col(i).tail(c - i - 1));
+    const Index h = prior_.hyper_count();
+    out.d_eta.resize(h);
+    out.d_logdet.resize(h);
+    for (Index j = 0; j < h; ++j) {
+      const auto& dd = tri_.ddiag[static_cast<std::size_t>(j)];
+      const auto& ds = tri_.dsub[static_cast<std::size_t>(j)];
+      out.d_logdet(j) = tri_.dlogdet(j) + sigma2 * band_dot(dd, ds);
+      out.d_eta(j) = out.d_logdet(j) + tridiagonal_form(alpha_, dd, ds);
+    }
+    out.d_sigma2 = (st.n - static_cast<double>(c)) / sigma2 + band_dot(tri_.diag, tri_.sub) +
+                   tridiagonal_form(alpha_, tri_.diag, tri_.sub) / sigma2 - quad / (sigma2 * sigma2);
+    return out.d_eta.allFinite() && std::isfinite(out.d_sigma2);
+  }
+
+  /// α = M⁻¹r of the last successful evaluation: the posterior mean there.
+  [[nodiscard]] const VectorXd& mean() const noexcept { return alpha_; }
+
+ private:
+  // tr(Z D) for the band (zdiag_, zsub_) of Z = M⁻¹ and the symmetric tridiagonal D = (d, s).
+  double band_dot(const VectorXd& d, const VectorXd& s) const { return zdiag_.dot(d) + 2.0 * zsub_.dot(s); }
+  // xᵀ D x for the symmetric tridiagonal D = (d, s).
+  static double tridiagonal_form(const VectorXd& x, const VectorXd& d, const VectorXd& s) {
+    const Index n = x.size();
+    double q = x.cwiseAbs2().dot(d);
+    if (n > 1) q += 2.0 * s.dot(x.head(n - 1).cwiseProduct(x.tail(n - 1)));
+    return q;
+  }
+
+  const bayesid::Prior& prior_;
+  bayesid::TridiagonalInverse tri_;
+  MatrixXd M_, Linv_, work_;
+  VectorXd alpha_, zdiag_, zsub_;
+};
 
 class OnlineStream final : public bayesid::StageStream {
  public:
@@ -113,6 +212,9 @@ class OnlineStream final : public bayesid::StageStream {
     trial_ = Stats(c_);
     ml_ = std::make_unique<bayesid::MarginalLikelihood>(S_, prior_);
     ml_trial_ = std::make_unique<bayesid::MarginalLikelihood>(trial_, prior_);
+    fast_ = std::make_unique<FastEvidence>(prior_, c_);
+    e_ = prior_.initial();
+    for (auto& slot : slots_) slot.eta = e_, slot.mean.resize(c_);
     for (Index j = 0; j < h_; ++j)
       if (!o_.scale_only || hypers_[static_cast<std::size_t>(j)].magnitude) free_.push_back(j);
     if (free_.empty() && o_.forget != Forget::estimate)
@@ -287,8 +389,42 @@ class OnlineStream final : public bayesid::StageStream {
   // η with the free coordinates z placed in it (γ, when estimated, is the last of z).
   VectorXd eta_of(const VectorXd& z) const {
     VectorXd e = eta_;
-    for (Index i = 0; i < static_cast<Index>(free_.size()); ++i) e(free_[static_cast<std::size_t>(i)]) = z(i);
+    place(z, e);
     return e;
+  }
+  void place(const VectorXd& z, VectorXd& e) const {
+    for (Index i = 0; i < static_cast<Index>(free_.size()); ++i) e(free_[static_cast<std::size_t>(i)]) = z(i);
+  }
+
+  // −2 log p at (e, σ²) on `stats` (S_ or trial_): the kept fast path when it applies
+  // (its α, the posterior mean, remembered in slot 0 after a gradient evaluation and in
+  // slot 1 otherwise), else MarginalLikelihood. Throws NumericalError as the latter does.
+  void evaluate(bayesid::MarginalLikelihood& ml, const Stats& stats, const VectorXd& e, bool gradient) {
+    if (o_.reuse && fast_->evaluate(stats, e, sigma2_, gradient, ev_)) {
+      Slot& slot = slots_[gradient ? 0 : 1];
+      slot.eta = e;
+      slot.sigma2 = sigma2_;
+      slot.stats = &stats;
+      slot.mean = fast_->mean();
+      slot.valid = true;
+      return;
+    }
+    ml.evaluate(e, sigma2_, gradient, ev_);
+  }
+
+  // θ = (R + σ²K⁻¹)⁻¹r at (η, σ²) on S_ (Algorithm 2 step 7): the α of an evaluation of
+  // this step at exactly that point when there is one (no factorisation), else afresh.
+  void posterior_mean(VectorXd& theta) {
+    if (o_.reuse)
+      for (const Slot& slot : slots_)
+        if (slot.valid && slot.stats == &S_ && slot.sigma2 == sigma2_ && slot.eta == eta_) {
+          theta = slot.mean;
+          return;
+        }
+    theta = ml_->posterior(eta_, sigma2_, false).mean;
+  }
+  void forget_slots() {
+    for (Slot& slot : slots_) slot.valid = false;
   }
   VectorXd z_of() const {
     VectorXd z(d_);
@@ -299,8 +435,11 @@ class OnlineStream final : public bayesid::StageStream {
 
   // f(z) and (optionally) ∇f over the free coordinates, and the split V of ∇f.
   double objective(const VectorXd& z, VectorXd* grad, VectorXd* split_v) {
-    const VectorXd e = eta_of(z);
+    e_ = eta_;
+    place(z, e_);
+    const VectorXd& e = e_;
     bayesid::MarginalLikelihood* ml = ml_.get();
+    const Stats* stats = &S_;
     if (o_.forget == Forget::estimate && z(d_ - 1) != gamma_) {
       const double dg = z(d_ - 1) - gamma_;
       trial_.R = S_.R + dg * dS_.R;
@@ -309,9 +448,10 @@ class OnlineStream final : public bayesid::StageStream {
       trial_.n = S_.n;
       trial_.logdet_w = age_sum_ * std::log(z(d_ - 1));
       ml = ml_trial_.get();
+      stats = &trial_;
     }
     ++evaluations_;
-    ml->evaluate(e, sigma2_, grad != nullptr, ev_);
+    evaluate(*ml, *stats, e, grad != nullptr);
     if (grad) {
       grad->resize(d_);
       if (split_v) split_v->resize(d_);
@@ -586,6 +726,7 @@ class OnlineStream final : public bayesid::StageStream {
     const auto start = std::chrono::steady_clock::now();
     if (end < 0) end = o_.init;
     add_rows(0, end);
+    forget_slots();
     k_ = end;
     window_lo_ = 0;
     if (o_.forget == Forget::window && end > o_.window) {
@@ -636,7 +777,7 @@ class OnlineStream final : public bayesid::StageStream {
     has_prev_ = false;
     tau_ = 0.5;
     last_value_ = f0;
-    theta_ = ml_->posterior(eta_, sigma2_, false).mean;
+    posterior_mean(theta_);
     initialised_ = true;
     init_seconds_ = bayesid::seconds_since(start);  // not in cumulative_seconds: that counts the updates
     ws.diagnostics["online_init"] = {{"samples", end}, {"iterations", init_iterations_}};
@@ -647,6 +788,7 @@ class OnlineStream final : public bayesid::StageStream {
     const Index first = k_;
     const long evaluations_before = evaluations_;
     add_rows(first, end);
+    forget_slots();
     k_ = end;
     const VectorXd eta_before = eta_;
     const double gamma_before = gamma_;
@@ -660,7 +802,8 @@ class OnlineStream final : public bayesid::StageStream {
         case Update::em2:
           em_step(o_.update);
           step = 1.0;
-          last_value_ = ml_->evaluate(eta_, sigma2_, false).value;
+          evaluate(*ml_, S_, eta_, false);
+          last_value_ = ev_.value;
           break;
         case Update::opt: {
           double f0 = 0;
@@ -677,10 +820,10 @@ class OnlineStream final : public bayesid::StageStream {
           last_value_ = f0;
         }
       }
-      const VectorXd theta = ml_->posterior(eta_, sigma2_, false).mean;
-      if (!theta.allFinite() || !eta_.allFinite() || !std::isfinite(sigma2_))
+      posterior_mean(theta_new_);
+      if (!theta_new_.allFinite() || !eta_.allFinite() || !std::isfinite(sigma2_))
         throw bayesid::NumericalError("a non-finite estimate", "online");
-      theta_ = theta;
+      theta_.swap(theta_new_);
     } catch (const bayesid::NumericalError& e) {
       // Rejected: the previous η (and γ) stay; θ from them on the new statistics when it can be.
       accepted = false;
@@ -746,6 +889,16 @@ class OnlineStream final : public bayesid::StageStream {
   Stats S_, dS_, trial_;
   double age_sum_ = 0;  // Σ (k − t) over the rows (estimate: log det Γ = age_sum_ log γ)
   std::unique_ptr<bayesid::MarginalLikelihood> ml_, ml_trial_;
+  std::unique_ptr<FastEvidence> fast_;
+  // The points of the last fast evaluations with and without a gradient, and their α.
+  struct Slot {
+    VectorXd eta, mean;
+    double sigma2 = 0;
+    const Stats* stats = nullptr;
+    bool valid = false;
+  };
+  Slot slots_[2];
+  VectorXd e_, theta_new_;
   Evidence ev_;
   Eigen::LLT<MatrixXd> llt_;
   VectorXd theta_ls_, theta_;
@@ -840,6 +993,10 @@ void register_components(bayesid::Registry& registry) {
   schema.add(param::integer("max_iterations", "update=opt and the initial fit: at most this many SGP iterations")
                  .def(500)
                  .in(Range::closed(1, 1000000)));
+  schema.add(param::boolean("reuse", "keep the factorisations of a step's evaluations for θ (false: θ and every "
+                                     "evaluation through the framework's MarginalLikelihood afresh, the reference "
+                                     "path; the same numbers, slower)")
+                 .def(true));
   schema.need("model").provide("hyperparameters").provide("estimate");
   registry.add<Stage>(schema, [](const Config& c) -> std::unique_ptr<Stage> {
     Options o;
@@ -863,6 +1020,7 @@ void register_components(bayesid::Registry& registry) {
     o.window = c.integer("window");
     o.tol = c.real("tol");
     o.max_iterations = static_cast<int>(c.integer("max_iterations"));
+    o.reuse = c.boolean("reuse");
     if ((o.update == Update::em1 || o.update == Update::em2) && !o.scale_only)
       c.fail("update", "em1 and em2 update λ only (§4.2.3): add hyper=scale");
     if (o.update != Update::sgp && o.update != Update::bb && o.update != Update::bfgs && o.update != Update::opt &&

@@ -332,3 +332,37 @@ TEST_CASE("online: a numerically failed step is rejected with a warning, the pre
     CHECK(std::isfinite(u["sigma2"].get<double>()));
   }
 }
+
+TEST_CASE("online: the kept factorisations (reuse=true) give the reference path's updates (reuse=false)") {
+  // reuse=false evaluates every f, ∇f and θ through MarginalLikelihood afresh; the fast
+  // path keeps α = M⁻¹r of the step's evaluations as θ. Same numbers to rounding.
+  const bayesid::Dataset d = fir_record(damped(60, 0.85), 1105, 0.3, 71);
+  bayesid::RunOptions o;
+  o.truth = damped(60, 0.85);
+  const auto rel = [](double a, double b) { return std::abs(a - b) / std::max(1.0, std::abs(b)); };
+  for (const std::string model : {"fir(n=30, kernel=tc)", "fir(n=60, kernel=tc)", "fir(n=60, kernel=dc)"})
+    for (const std::string args :
+         {"update=sgp", "update=bb", "update=bfgs", "update=em", "update=opt, max_iterations=20", "update=sgp, hyper=scale",
+          "update=em2, hyper=scale", "forget=ff", "forget=estimate", "forget=window, window=400"}) {
+      CAPTURE(model);
+      CAPTURE(args);
+      const std::string spec = model + " | online(every=10, init=300, " + args;
+      const nlohmann::json fast = run(spec + ")", d, o), ref = run(spec + ", reuse=false)", d, o);
+      const auto &a = fast["updates"], &b = ref["updates"];
+      REQUIRE(a.size() == b.size());
+      REQUIRE(a.size() == 82);
+      double worst = 0;
+      for (std::size_t i = 0; i < a.size(); ++i) {
+        REQUIRE(a[i]["k"] == b[i]["k"]);
+        for (const auto& [name, value] : b[i]["eta"].items())
+          worst = std::max(worst, rel(a[i]["eta"][name].get<double>(), value.get<double>()));
+        worst = std::max(worst, rel(a[i]["sigma2"].get<double>(), b[i]["sigma2"].get<double>()));
+        worst = std::max(worst, rel(a[i]["fit"].get<double>(), b[i]["fit"].get<double>()));
+        if (b[i].contains("gamma")) worst = std::max(worst, rel(a[i]["gamma"].get<double>(), b[i]["gamma"].get<double>()));
+      }
+      CHECK(worst <= 1e-10);
+      CHECK(rel(fast["fit"].get<double>(), ref["fit"].get<double>()) <= 1e-10);
+      CHECK(rel(fast["evidence"].get<double>(), ref["evidence"].get<double>()) <= 1e-10);
+      CHECK(fast["online"]["rejected"] == ref["online"]["rejected"]);
+    }
+}
