@@ -2,7 +2,9 @@
 // `fir(n=80, kernel=tc) | online(every=10, init=300, update=U)` over N = 5000 samples of
 // a §4.2.3 system (bank method=dt, order 5–10, SNR 5) for every update rule, and TC FF
 // (n = 100, γ = 0.998) over N = 3000; the statistics update alone (O(T·n)); medians over
-// repetitions, JSON. Targets: SGP ≤ 25 ms, TC FF ≤ 30 ms (cumulative, init excluded).
+// repetitions, JSON. Targets: SGP ≤ 25 ms, TC FF ≤ 30 ms (cumulative, init excluded);
+// recursive PEM, orders 1–20, N = 3000 ≤ 1 s. SGP and TC FF also with reuse=false (the
+// reference path: every evaluation and θ afresh), the before/after in one run.
 #include <algorithm>
 #include <bayesid/pipeline.hpp>
 #include <bayesid/registry.hpp>
@@ -36,16 +38,19 @@ nlohmann::json time_stream(Registry& registry, const std::string& spec, const Da
     (void)s.push(data);
     last = s.finish();
     total.push_back(seconds_since(start));
-    cum.push_back(last["online"]["cumulative_seconds"].get<double>());
-    init.push_back(last["online"]["init_seconds"].get<double>());
+    const nlohmann::json& info = last.contains("online") ? last["online"] : last["rpem"];
+    cum.push_back(info["cumulative_seconds"].get<double>());
+    init.push_back(info.value("init_seconds", 0.0));
   }
+  const nlohmann::json& info = last.contains("online") ? last["online"] : last["rpem"];
   return {{"spec", spec},
-          {"updates", last["online"]["updates"]},
-          {"rejected", last["online"]["rejected"]},
+          {"updates", info["updates"]},
+          {"rejected", info.value("rejected", 0)},
           {"cumulative_seconds_median", median(cum)},
+          {"cumulative_seconds_min", *std::min_element(cum.begin(), cum.end())},
           {"init_seconds_median", median(init)},
           {"total_seconds_median", median(total)},
-          {"per_update_us", 1e6 * median(cum) / std::max(1.0, last["online"]["updates"].get<double>() - 1)},
+          {"per_update_us", 1e6 * median(cum) / std::max(1.0, info["updates"].get<double>() - 1)},
           {"reps", reps}};
 }
 
@@ -59,6 +64,10 @@ int main() {
   nlohmann::json out;
   out["benchmark"] = "online";
   nlohmann::json runs = nlohmann::json::array();
+  // The reference path (every evaluation and θ through MarginalLikelihood afresh, as
+  // before the kept factorisations): the same updates, for the before/after in one run.
+  runs.push_back(time_stream(registry, "fir(n=80, kernel=tc) | online(every=10, init=300, update=sgp, reuse=false)",
+                             d5000, 9));
   for (const std::string u : {"sgp", "bb", "bfgs", "em", "opt"})
     runs.push_back(time_stream(registry, "fir(n=80, kernel=tc) | online(every=10, init=300, update=" + u + ")", d5000,
                                u == "opt" ? 3 : 9));
@@ -67,10 +76,14 @@ int main() {
         registry, "fir(n=80, kernel=tc) | online(every=10, init=300, update=" + u + ", hyper=scale)", d5000, 9));
   runs.push_back(time_stream(registry,
                              "fir(n=100, kernel=tc) | online(every=10, init=300, forget=ff, gamma=0.998)", d3000, 9));
+  runs.push_back(time_stream(
+      registry, "fir(n=100, kernel=tc) | online(every=10, init=300, forget=ff, gamma=0.998, reuse=false)", d3000, 9));
   runs.push_back(time_stream(registry,
                              "fir(n=100, kernel=tc) | online(every=10, init=300, forget=estimate, gamma=0.995)", d3000, 5));
   runs.push_back(time_stream(registry,
                              "fir(n=100, kernel=tc) | online(every=10, init=300, forget=window, window=800)", d3000, 9));
+  // Recursive PEM over orders 1–20 (PPEM BIC of Table 4.3; target ≤ 1 s for N = 3000).
+  runs.push_back(time_stream(registry, "oe(orders=[1, 20]) | rpem(forget=0.998, select=bic)", d3000, 5));
   out["runs"] = runs;
   // The statistics update alone: one chunk of T = 10 rows into n = 80 statistics.
   {
