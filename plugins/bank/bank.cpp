@@ -43,6 +43,42 @@ class BankGenerator final : public bayesid::DatasetGenerator {
   std::string spec_;
 };
 
+// The time-varying bank of thesis §4.4 (system.hpp, draw_switch_record): one record per
+// system, the first `switch` samples from a D4 system, the rest from it with two added
+// poles and zeros. A generator hands one truth to the pipeline (GeneratedData::truth):
+// `truth` chooses which — the second system's (default, in force at the end) or the
+// first's; the bench (bench/ch4_table42.sh) writes both with `bayesid simulate` and joins
+// them into one g@1, g@K truth file for `bayesid online --truth`.
+class SwitchGenerator final : public bayesid::DatasetGenerator {
+ public:
+  SwitchGenerator(Options options, std::size_t systems, Eigen::Index switch_at, bool first, std::string spec)
+      : options_(std::move(options)), systems_(systems), switch_(switch_at), first_(first), spec_(std::move(spec)) {}
+
+  std::size_t count() const override { return systems_; }
+
+  bayesid::GeneratedData generate(std::size_t index) const override {
+    if (index >= systems_)
+      throw std::out_of_range(fmt::format("tvbank record {} requested, the bank has {}", index, systems_));
+    const auto record = bayesid::bank::draw_switch_record(options_, switch_, index);
+    bayesid::GeneratedData out;
+    out.data.source = fmt::format("{} record {} of {}", spec_, index + 1, systems_);
+    out.data.input_names = {"u"};
+    out.data.output_names = {"y"};
+    out.data.u = record.u;
+    out.data.y = record.y;
+    out.data.ts = 1.0;
+    out.truth = first_ ? record.g1 : record.g2;
+    return out;
+  }
+
+ private:
+  Options options_;
+  std::size_t systems_;
+  Eigen::Index switch_;
+  bool first_;
+  std::string spec_;
+};
+
 const char* const bank_doc =
     "Record i (0-based) depends only on (seed, i): three std::mt19937_64 engines seeded with "
     "std::seed_seq{seed lo32, seed hi32, i lo32, i hi32, s}, s = 0 system, 1 input, 2 noise; uniforms are "
@@ -161,6 +197,51 @@ void register_components(bayesid::Registry& registry) {
                                     "generate); use fewer systems or shorter records",
                                     c.integer("systems"), o.samples, o.truth_length, total, kMaxBankValues));
     return std::make_unique<BankGenerator>(o, static_cast<std::size_t>(c.integer("systems")), c.canonical());
+  });
+
+  Schema tv(Kind::dataset, "tvbank",
+            "the time-varying bank of thesis §4.4: a D4 system until sample `switch`, then the same system with two "
+            "added poles and zeros");
+  tv.describe(
+      "Record i: the system, input and noise streams of bank record i (bank's defaults: D4, method=ct, order 30, "
+      "poles |z| < radius, rgs input [0, band]); after the system, a conjugate pair of poles is drawn from the "
+      "same stream (modulus 0.6 + 0.35 U, angle π(0.1 + 0.8 U'), B and C entries N(0, 1)), scaled to unit H2 norm "
+      "and added to the modal realisation: two more poles and two more zeros (a real order change, no pole-zero "
+      "cancellation, a visible change of the frequency response); that second system is renormalised to unit H2 "
+      "norm. Samples 1..switch are the first system's output, the rest the second's (both simulated from rest over "
+      "the whole input), plus white noise of variance var(y0)/snr over the whole record. The truth is the second "
+      "system's impulse response (truth=second) or the first's (truth=first): a time-varying truth file "
+      "(columns g@1, g@<switch+1>) joins the two (bench/ch4_table42.sh).");
+  tv.add(param::integer("systems", "number of systems (records)").def(200).in(Range::closed(1, 1e7)));
+  tv.add(param::integer("N", "record length").def(3000).in(Range::closed(10, 1e8)));
+  tv.add(param::integer("switch", "the last sample of the first system").def(1000).in(Range::closed(1, 1e8)));
+  tv.add(param::integer("order", "order of the first system").def(30).in(Range::closed(1, 200)));
+  tv.add(param::real("radius", "every pole of the first system has modulus below radius").def(0.95).in(
+      Range{0.0, 1.0, true, true}));
+  tv.add(param::real("band", "rgs pass band [0, band] (units of the Nyquist frequency)").def(0.8).in(
+      Range{0.0, 1.0, true, false}));
+  tv.add(param::real("snr", "signal-to-noise ratio var(y0)/var(e)").def(1.0).in(Range::above(0.0)));
+  tv.add(param::integer("truth_length", "length of the true impulse responses").def(100).in(Range::closed(1, 1e7)));
+  tv.add(param::enumeration("truth", {"second", "first"}, "which system's impulse response is the record's truth")
+             .def_spec("second"));
+  tv.add(param::integer("seed", "seed of the bank; record i depends on (seed, i) only").def(1).in(Range::closed(0, 9.2e18)));
+  registry.add<DatasetGenerator>(tv, [](const Config& c) -> std::unique_ptr<DatasetGenerator> {
+    Options o;
+    o.samples = c.integer("N");
+    o.order = static_cast<int>(c.integer("order"));
+    o.radius = c.real("radius");
+    o.band = c.real("band");
+    if (bayesid::bank::band_bins(o.samples, o.band) < 1) c.fail("band", "band keeps no frequency bin of the record");
+    o.snr = c.real("snr");
+    o.truth_length = c.integer("truth_length");
+    o.seed = static_cast<std::uint64_t>(c.integer("seed"));
+    const Eigen::Index switch_at = c.integer("switch");
+    if (switch_at >= o.samples)
+      c.fail("switch", fmt::format("switch={} must be below N={}", switch_at, o.samples));
+    const double total = static_cast<double>(c.integer("systems")) * static_cast<double>(o.samples + 2 * o.truth_length);
+    if (total > kMaxBankValues) c.fail("systems", "the bank would hold more than 1e9 samples: use fewer systems");
+    return std::make_unique<SwitchGenerator>(o, static_cast<std::size_t>(c.integer("systems")), switch_at,
+                                             c.string("truth") == "first", c.canonical());
   });
 }
 

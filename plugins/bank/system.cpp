@@ -477,4 +477,45 @@ Record draw_record(const Options& o, std::uint64_t index) {
   return r;
 }
 
+SwitchRecord draw_switch_record(const Options& o, Index switch_at, std::uint64_t index) {
+  if (switch_at < 1 || switch_at >= o.samples)
+    throw std::invalid_argument(fmt::format("bank: the switch at sample {} is outside the record of {}", switch_at, o.samples));
+  SwitchRecord r;
+  Random system_rng(o.seed, index, Stream::system);
+  r.first = draw_system(o, system_rng);
+  System::PairMode pair{};
+  pair.rho = 0.6 + 0.35 * system_rng.uniform();
+  pair.theta = std::numbers::pi * (0.1 + 0.8 * system_rng.uniform());
+  pair.a = pair.rho * std::cos(pair.theta);
+  pair.w = pair.rho * std::sin(pair.theta);
+  pair.b1 = system_rng.normal();
+  pair.b2 = system_rng.normal();
+  pair.c1 = system_rng.normal();
+  pair.c2 = system_rng.normal();
+  System added;
+  added.pairs.push_back(pair);
+  const double h2 = added.h2_squared();
+  if (!(h2 > 0.0) || !std::isfinite(h2)) throw NumericalError(fmt::format("record {}: the added pair has H2 norm {}", index, h2), "bank");
+  added.scale_output(1.0 / std::sqrt(h2));
+  r.second = r.first;
+  r.second.pairs.push_back(added.pairs.front());
+  r.second.scale_output(1.0 / std::sqrt(r.second.h2_squared()));
+  Random input_rng(o.seed, index, Stream::input);
+  r.u = draw_input(o, input_rng);
+  const Eigen::VectorXd a = r.first.simulate(r.u), b = r.second.simulate(r.u);
+  r.y0 = b;
+  r.y0.head(switch_at) = a.head(switch_at);
+  const double var_y0 = sample_variance(r.y0);
+  if (!(var_y0 > 0.0) || !std::isfinite(var_y0))
+    throw NumericalError(fmt::format("record {}: the noiseless output has variance {}", index, var_y0), "bank");
+  const double sigma = std::sqrt(var_y0 / o.snr);
+  Random noise_rng(o.seed, index, Stream::noise);
+  r.e.resize(o.samples);
+  for (Index t = 0; t < o.samples; ++t) r.e(t) = sigma * noise_rng.normal();
+  r.y = r.y0 + r.e;
+  r.g1 = r.first.impulse_response(o.truth_length);
+  r.g2 = r.second.impulse_response(o.truth_length);
+  return r;
+}
+
 }  // namespace bayesid::bank

@@ -276,4 +276,23 @@ struct Record {
 /// Record `index`: a function of (options, index) only.
 [[nodiscard]] Record draw_record(const Options& options, std::uint64_t index);
 
+/// The time-varying record of thesis §4.4 (the `tvbank` generator): samples 1..switch_at
+/// from `first` (draw_system of `options`, as bank's record `index`), the rest from
+/// `second` = first plus one conjugate pair of poles (two added poles and, the pair's
+/// residue being non-zero, two added zeros: a real order change, no pole–zero
+/// cancellation), drawn after the system from the same stream: modulus ρ = 0.6 + 0.35 U,
+/// angle θ = π (0.1 + 0.8 U'), B and C entries N(0, 1) (b1, b2, c1, c2 in that order); the
+/// pair is scaled to unit H2 norm (as large as the first system: a visible change of
+/// the frequency response), then `second` is renormalised to unit H2 norm. Both are
+/// simulated over the whole input from rest (the second keeps the first's modes, so the
+/// switch is a change of the output map at t = switch_at, no transient restart). The
+/// noise σ² = var(y0)/snr over the whole record (stream 2), as draw_record. g1, g2: the
+/// impulse responses g(1..truth_length) of the two systems (in force from sample 1 and
+/// from sample switch_at + 1).
+struct SwitchRecord {
+  System first, second;
+  Eigen::VectorXd u, y0, e, y, g1, g2;
+};
+[[nodiscard]] SwitchRecord draw_switch_record(const Options& options, Eigen::Index switch_at, std::uint64_t index);
+
 }  // namespace bayesid::bank

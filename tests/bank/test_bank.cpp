@@ -874,3 +874,44 @@ TEST_CASE("method=dt records are bit-identical to the bank before method=ct exis
     CHECK(hg == r.g);
   }
 }
+
+TEST_CASE("tvbank (§4.4): the first system until the switch, then it with two added poles and zeros") {
+  namespace bk = bayesid::bank;
+  bk::Options o;
+  o.samples = 3000;
+  o.seed = 44;
+  for (std::uint64_t index : {0u, 1u, 2u}) {
+    CAPTURE(index);
+    const bk::SwitchRecord r = bk::draw_switch_record(o, 1000, index);
+    // The first system is bank's record `index` (same stream, drawn first).
+    bk::Random rng(o.seed, index, bk::Stream::system);
+    const bk::System s = bk::draw_system(o, rng);
+    REQUIRE(s.order() == r.first.order());
+    CHECK(r.second.order() == r.first.order() + 2);  // a real order change
+    CHECK(r.first.h2_squared() == doctest::Approx(1.0).epsilon(1e-10));
+    CHECK(r.second.h2_squared() == doctest::Approx(1.0).epsilon(1e-10));
+    // Every pole inside the radius; the added pair's residue is not zero (no cancellation).
+    for (const auto& p : r.second.poles()) CHECK(std::abs(p) < o.radius);
+    const auto res = r.second.residues();
+    CHECK(std::abs(res.back()) > 1e-6);
+    // y0: the first system's output up to the switch, the second's after.
+    const Eigen::VectorXd a = r.first.simulate(r.u), b = r.second.simulate(r.u);
+    CHECK((r.y0.head(1000) - a.head(1000)).norm() == 0.0);
+    CHECK((r.y0.tail(2000) - b.tail(2000)).norm() == 0.0);
+    // A visible change of the impulse (and so frequency) response; the noise at SNR 1.
+    CHECK((r.g2 - r.g1).norm() > 0.3 * r.g1.norm());
+    CHECK(bk::sample_variance(r.y0) / bk::sample_variance(r.e) == doctest::Approx(1.0).epsilon(0.1));
+  }
+  // The generator: truth=second (default) is g2, truth=first g1; the data are the same.
+  auto& registry = bayesid::Registry::instance();
+  const auto second = registry.create<DatasetGenerator>(*registry.bind_text("tvbank(systems=2, seed=44)", bayesid::Kind::dataset));
+  const auto first =
+      registry.create<DatasetGenerator>(*registry.bind_text("tvbank(systems=2, seed=44, truth=first)", bayesid::Kind::dataset));
+  const auto g2 = second->generate(1), g1 = first->generate(1);
+  const bk::SwitchRecord r = bk::draw_switch_record(o, 1000, 1);
+  CHECK(g2.data.y == g1.data.y);
+  CHECK(g2.truth.col(0) == r.g2);
+  CHECK(g1.truth.col(0) == r.g1);
+  CHECK_THROWS_AS(registry.create<DatasetGenerator>(*registry.bind_text("tvbank(N=500, switch=600)", bayesid::Kind::dataset)),
+                  bayesid::SpecError);
+}
