@@ -387,11 +387,6 @@ class OnlineStream final : public bayesid::StageStream {
   // ---------------------------------------------------------------- objective
 
   // η with the free coordinates z placed in it (γ, when estimated, is the last of z).
-  VectorXd eta_of(const VectorXd& z) const {
-    VectorXd e = eta_;
-    place(z, e);
-    return e;
-  }
   void place(const VectorXd& z, VectorXd& e) const {
     for (Index i = 0; i < static_cast<Index>(free_.size()); ++i) e(free_[static_cast<std::size_t>(i)]) = z(i);
   }
@@ -426,11 +421,10 @@ class OnlineStream final : public bayesid::StageStream {
   void forget_slots() {
     for (Slot& slot : slots_) slot.valid = false;
   }
-  VectorXd z_of() const {
-    VectorXd z(d_);
+  void z_into(VectorXd& z) const {
+    z.resize(d_);
     for (Index i = 0; i < static_cast<Index>(free_.size()); ++i) z(i) = eta_(free_[static_cast<std::size_t>(i)]);
     if (o_.forget == Forget::estimate) z(d_ - 1) = gamma_;
-    return z;
   }
 
   // f(z) and (optionally) ∇f over the free coordinates, and the split V of ∇f.
@@ -473,7 +467,7 @@ class OnlineStream final : public bayesid::StageStream {
   // rows, whereas moving it along ∂S/∂γ, accumulated over many updates, can make R
   // indefinite). The first-order move is used only to evaluate trial points.
   void accept(const VectorXd& z) {
-    eta_ = eta_of(z);
+    place(z, eta_);
     if (o_.forget == Forget::estimate && z(d_ - 1) != gamma_) {
       gamma_ = z(d_ - 1);
       S_.logdet_w = age_sum_ * std::log(gamma_);
@@ -482,8 +476,8 @@ class OnlineStream final : public bayesid::StageStream {
   }
 
   // SGP's diagonal scaling D (4.22 and its box analogue), from the split ∇f = V − U.
-  VectorXd sgp_scaling(const VectorXd& z, const VectorXd& g, const VectorXd& v) const {
-    VectorXd dvec(d_);
+  void sgp_scaling(const VectorXd& z, const VectorXd& g, const VectorXd& v, VectorXd& dvec) const {
+    dvec.resize(d_);
     for (Index i = 0; i < d_; ++i) {
       const double lo = lower_(i), hi = upper_(i);
       double di = 1.0;
@@ -502,12 +496,12 @@ class OnlineStream final : public bayesid::StageStream {
       }
       dvec(i) = clamp(std::isfinite(di) ? di : kDMax, kDMin, kDMax);
     }
-    return dvec;
   }
 
   // Algorithm 4 (with the scaling D of SGP; D = I for bb): α and τ ← 0.9τ / 1.1τ.
   double bb_alpha(const VectorXd& r, const VectorXd& w, const VectorXd& dvec) {
-    const VectorXd dinv_r = r.cwiseQuotient(dvec), d_w = w.cwiseProduct(dvec);
+    const auto dinv_r = r.cwiseQuotient(dvec);
+    const auto d_w = w.cwiseProduct(dvec);
     const double rw = dinv_r.dot(w);  // rᵀD⁻¹w
     // No positive curvature along r (online, w mixes the gradients of two objectives, so
     // this happens): not α_max, which would throw the step across the box, but the last
@@ -531,12 +525,12 @@ class OnlineStream final : public bayesid::StageStream {
   // step length (0: no decrease found), updating z, f0 and the memory.
   double gradient_step(VectorXd& z, double& f0, VectorXd& g, const VectorXd& v, Update rule) {
     const bool have_pair = has_prev_;
-    VectorXd r, w;
+    // Members as scratch (sized once: no allocation per step).
+    VectorXd &r = r_, &w = w_, &direction = direction_;  // direction = B ∇f
     if (have_pair) {
       r = z - z_prev_;
       w = g - g_prev_;
     }
-    VectorXd direction;  // B ∇f
     double alpha = 1.0;
     if (rule == Update::bfgs) {
       if (B_.rows() != d_) B_ = MatrixXd::Identity(d_, d_);
@@ -554,15 +548,20 @@ class OnlineStream final : public bayesid::StageStream {
       }
       direction = B_ * g;
     } else {
-      const VectorXd dvec = rule == Update::bb ? VectorXd::Ones(d_) : sgp_scaling(z, g, v);
+      VectorXd& dvec = dvec_;
+      if (rule == Update::bb) dvec.setOnes(d_);
+      else sgp_scaling(z, g, v, dvec);
       alpha = have_pair && r.squaredNorm() > 0 ? bb_alpha(r, w, dvec) : alpha0_;
       direction = alpha * dvec.cwiseProduct(g);
     }
-    const VectorXd z_old = z, g_old = g;
+    z_old_ = z;
+    g_old_ = g;
+    const VectorXd &z_old = z_old_, &g_old = g_old_;
     // Π_Ω onto the box, kept off its faces: a scale with lower bound 0 falls at most 1000-fold
     // per step and a bounded coordinate stays 1e-6 of its span inside, so that no step lands
     // on λ = 0 (K = 0, where the scaling λ/V_λ of (4.22) vanishes and SGP could never leave).
-    VectorXd target = z - direction;
+    VectorXd& target = target_;
+    target = z - direction;
     for (Index i = 0; i < d_; ++i) {
       double lo = lower_(i), hi = upper_(i);
       if (std::isfinite(lo) && std::isfinite(hi)) {
@@ -573,7 +572,8 @@ class OnlineStream final : public bayesid::StageStream {
       }
       target(i) = clamp(target(i), std::min(lo, z(i)), std::max(hi, z(i)));
     }
-    VectorXd delta = target - z;
+    VectorXd& delta = delta_;
+    delta = target - z;
     if (o_.forget == Forget::estimate) delta(d_ - 1) = clamp(delta(d_ - 1), -kGammaStep, kGammaStep);
     const double slope = g.dot(delta);
     // The memory (r, w) is the last pair of points where a step was taken from; without a
@@ -590,7 +590,8 @@ class OnlineStream final : public bayesid::StageStream {
     }
     double s = 1.0;
     for (int it = 0; it < kMaxBacktracks; ++it, s *= kArmijoDelta) {
-      const VectorXd trial = z + s * delta;
+      VectorXd& trial = trial_z_;
+      trial = z + s * delta;
       double ft;
       try {
         ft = objective(trial, nullptr, nullptr);
@@ -610,11 +611,13 @@ class OnlineStream final : public bayesid::StageStream {
 
   // SGP to convergence from z (init and update=opt). Returns the iterations.
   int converge(double& f0) {
-    VectorXd z = z_of(), g, v;
+    VectorXd &z = z_, &g = g_, &v = v_;
+    z_into(z);
     f0 = objective(z, &g, &v);
     int it = 0;
     for (; it < o_.max_iterations; ++it) {
-      const VectorXd before = z;
+      before_ = z;
+      const VectorXd& before = before_;
       const double s = gradient_step(z, f0, g, v, Update::sgp);
       accept(z);
       if (s == 0.0) break;
@@ -790,7 +793,8 @@ class OnlineStream final : public bayesid::StageStream {
     add_rows(first, end);
     forget_slots();
     k_ = end;
-    const VectorXd eta_before = eta_;
+    eta_before_ = eta_;
+    const VectorXd& eta_before = eta_before_;
     const double gamma_before = gamma_;
     double step = 0.0;
     bool accepted = true;
@@ -813,7 +817,8 @@ class OnlineStream final : public bayesid::StageStream {
           break;
         }
         default: {
-          VectorXd z = z_of(), g, v;
+          VectorXd &z = z_, &g = g_, &v = v_;
+          z_into(z);
           double f0 = objective(z, &g, &v);
           step = gradient_step(z, f0, g, v, o_.update);
           accept(z);
@@ -907,6 +912,8 @@ class OnlineStream final : public bayesid::StageStream {
   // step memory
   bool has_prev_ = false, bfgs_scaled_ = false;
   VectorXd z_prev_, g_prev_;
+  // scratch of a step (members: sized once, no allocation per update)
+  VectorXd z_, g_, v_, r_, w_, direction_, dvec_, z_old_, g_old_, target_, delta_, trial_z_, eta_before_, before_;
   MatrixXd B_;
   double tau_ = 0.5, alpha0_ = 1.0;
   // EM scratch
