@@ -144,10 +144,14 @@ int fit_main(const po::variables_map& vm) {
     // Check the truth against the data before the run, naming the truth file.
     const std::string truth_file = vm["truth"].as<std::string>();
     options.truth = read_truth(truth_file);
-    if (options.truth.cols() != data.inputs())
-      throw DataError(fmt::format("the true impulse response has {} column{} but the data have {} input{}",
-                                  options.truth.cols(), options.truth.cols() == 1 ? "" : "s", data.inputs(),
-                                  data.inputs() == 1 ? "" : "s"),
+    // One column per input (the first output's truth), or one block of them per output.
+    const Eigen::Index nu = data.inputs(), ny = data.outputs();
+    if (options.truth.cols() != nu && options.truth.cols() != nu * ny)
+      throw DataError(fmt::format("the true impulse response has {} column{} but the data have {} input{}{}",
+                                  options.truth.cols(), options.truth.cols() == 1 ? "" : "s", nu, nu == 1 ? "" : "s",
+                                  ny > 1 ? fmt::format(" (or give {} columns: {} per output, output by output)",
+                                                       nu * ny, nu)
+                                         : ""),
                       truth_file);
     for (Eigen::Index i = 0; i < options.truth.cols(); ++i)
       if (!(options.truth.col(i).norm() > 0))

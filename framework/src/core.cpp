@@ -22,9 +22,79 @@ void check_block(const Stats& s, const Eigen::Ref<const Eigen::MatrixXd>& phi, c
   if (!(weight > 0) || !std::isfinite(weight))
     throw std::invalid_argument("bayesid::Stats: weights must be positive and finite");
 }
+
+void single_output_only(const Stats& s, const char* what) {
+  if (s.outputs() > 1 || s.mean_dim() > 0)
+    throw std::logic_error(fmt::format("bayesid::Stats::{}: statistics with several outputs or a mean are built "
+                                       "whole (Stats::shared, Model::statistics)",
+                                       what));
+}
 }  // namespace
 
+Eigen::Ref<const Eigen::VectorXd> Stats::r_of(Eigen::Index k) const {
+  if (k < 0 || k >= outputs()) throw std::out_of_range(fmt::format("bayesid::Stats: no output {}", k));
+  if (k == 0) return r;
+  return r_more.col(k - 1);
+}
+
+double Stats::yy_of(Eigen::Index k) const {
+  if (k < 0 || k >= outputs()) throw std::out_of_range(fmt::format("bayesid::Stats: no output {}", k));
+  return k == 0 ? yy : yy_more(k - 1);
+}
+
+Stats Stats::output(Eigen::Index k) const {
+  Stats s;
+  s.R = R;
+  s.r = r_of(k);
+  s.yy = yy_of(k);
+  s.n = n;
+  s.logdet_w = logdet_w;
+  if (const Eigen::Index p = mean_dim(); p > 0) {
+    s.mean_cross = mean_cross.middleCols(k * p, p);
+    s.mean_gram = mean_gram.middleCols(k * p, p);
+    s.mean_rhs = mean_rhs.col(k);
+  }
+  return s;
+}
+
+Stats Stats::shared(const Eigen::MatrixXd& phi, const Eigen::MatrixXd& Y, const std::vector<Eigen::MatrixXd>& psi) {
+  const Eigen::Index N = phi.rows(), c = phi.cols(), m = Y.cols();
+  if (Y.rows() != N || m < 1)
+    throw std::invalid_argument(fmt::format("bayesid::Stats::shared: {} regressor rows but Y is {}x{}", N, Y.rows(), m));
+  if (!psi.empty() && static_cast<Eigen::Index>(psi.size()) != m)
+    throw std::invalid_argument(fmt::format("bayesid::Stats::shared: {} mean regressors for {} outputs", psi.size(), m));
+  Stats s(c);
+  s.R.selfadjointView<Eigen::Lower>().rankUpdate(phi.transpose());
+  s.R.triangularView<Eigen::StrictlyUpper>() = s.R.transpose();
+  const Eigen::MatrixXd rY = phi.transpose() * Y;
+  s.r = rY.col(0);
+  s.yy = Y.col(0).squaredNorm();
+  if (m > 1) {
+    s.r_more = rY.rightCols(m - 1);
+    s.yy_more = Y.rightCols(m - 1).colwise().squaredNorm().transpose();
+  }
+  s.n = static_cast<double>(N);
+  if (!psi.empty()) {
+    const Eigen::Index p = psi[0].cols();
+    s.mean_cross.resize(c, p * m);
+    s.mean_gram.resize(p, p * m);
+    s.mean_rhs.resize(p, m);
+    for (Eigen::Index k = 0; k < m; ++k) {
+      const Eigen::MatrixXd& P = psi[static_cast<std::size_t>(k)];
+      if (P.rows() != N || P.cols() != p)
+        throw std::invalid_argument(fmt::format("bayesid::Stats::shared: mean regressors of output {} are {}x{}, "
+                                                "expected {}x{}",
+                                                k, P.rows(), P.cols(), N, p));
+      s.mean_cross.middleCols(k * p, p).noalias() = phi.transpose() * P;
+      s.mean_gram.middleCols(k * p, p).noalias() = P.transpose() * P;
+      s.mean_rhs.col(k).noalias() = P.transpose() * Y.col(k);
+    }
+  }
+  return s;
+}
+
 void Stats::add(const Eigen::Ref<const Eigen::MatrixXd>& phi, const Eigen::Ref<const Eigen::VectorXd>& y, double weight) {
+  single_output_only(*this, "add");
   check_block(*this, phi, y, weight);
   R.selfadjointView<Eigen::Lower>().rankUpdate(phi.transpose(), weight);
   R.triangularView<Eigen::StrictlyUpper>() = R.transpose();
@@ -36,6 +106,7 @@ void Stats::add(const Eigen::Ref<const Eigen::MatrixXd>& phi, const Eigen::Ref<c
 
 void Stats::remove(const Eigen::Ref<const Eigen::MatrixXd>& phi, const Eigen::Ref<const Eigen::VectorXd>& y,
                    double weight) {
+  single_output_only(*this, "remove");
   check_block(*this, phi, y, weight);
   R.selfadjointView<Eigen::Lower>().rankUpdate(phi.transpose(), -weight);
   R.triangularView<Eigen::StrictlyUpper>() = R.transpose();
@@ -50,10 +121,16 @@ void Stats::scale(double gamma) {
   R *= gamma;
   r *= gamma;
   yy *= gamma;
+  r_more *= gamma;
+  yy_more *= gamma;
+  mean_cross *= gamma;
+  mean_gram *= gamma;
+  mean_rhs *= gamma;
   logdet_w += n * std::log(gamma);
 }
 
 Stats Stats::from_regression(const Regression& regression) {
+  if (regression.psi.cols() > 0) return shared(regression.phi, regression.y, {regression.psi});
   Stats s(regression.phi.cols());
   s.R.selfadjointView<Eigen::Lower>().rankUpdate(regression.phi.transpose());
   s.R.triangularView<Eigen::StrictlyUpper>() = s.R.transpose();
@@ -65,6 +142,9 @@ Stats Stats::from_regression(const Regression& regression) {
 
 void Prior::add_block(std::shared_ptr<const Kernel> kernel, Eigen::Index size, std::string prefix) {
   if (!kernel) throw std::invalid_argument("bayesid::Prior::add_block: null kernel");
+  if (!extra_.empty())
+    throw std::logic_error("bayesid::Prior::add_block: add every block before add_hyperparameters (η lists the "
+                           "kernels' hyperparameters first)");
   Group g;
   g.prefix = std::move(prefix);
   g.first = hyper_count_;
@@ -92,6 +172,67 @@ void Prior::add_block(std::shared_ptr<const Kernel> kernel, Eigen::Index size, s
   hyper_count_ += g.count;
 }
 
+Eigen::Index Prior::add_hyperparameters(const std::vector<Hyper>& hypers, const std::string& prefix) {
+  check_hyperparameter_names(hypers, "prior", true);
+  const std::vector<Hyper> existing = hyperparameters();
+  const Eigen::Index first = hyper_count_;
+  for (Hyper h : hypers) {
+    h.name = prefix + h.name;
+    if (!valid_hyper_name(h.name, true))
+      throw PluginError(fmt::format("prior: hyperparameter name '{}' breaks the rule [a-z][a-z0-9_]* (segments joined "
+                                    "by '.')",
+                                    h.name));
+    for (const auto& e : existing)
+      if (e.name == h.name) throw PluginError(fmt::format("prior: hyperparameter '{}' appears twice", h.name));
+    for (const auto& e : extra_)
+      if (e.name == h.name) throw PluginError(fmt::format("prior: hyperparameter '{}' appears twice", h.name));
+    lower_.conservativeResize(hyper_count_ + 1);
+    upper_.conservativeResize(hyper_count_ + 1);
+    lower_(hyper_count_) = h.lower;
+    upper_(hyper_count_) = h.upper;
+    extra_.push_back(std::move(h));
+    ++hyper_count_;
+  }
+  return first;
+}
+
+void Prior::set_mean(Eigen::Index p, MeanFunction mean) {
+  if (p < 1 || !mean) throw std::invalid_argument("bayesid::Prior::set_mean: a mean needs p ≥ 1 and a function");
+  mean_dim_ = p;
+  mean_ = std::move(mean);
+}
+
+void Prior::set_mean_from_hyperparameters(Eigen::Index first, Eigen::Index p) {
+  if (first < 0 || p < 1 || first + p > hyper_count_)
+    throw std::invalid_argument(fmt::format("bayesid::Prior::set_mean_from_hyperparameters: η[{}..{}) is not among "
+                                            "the prior's {} hyperparameters",
+                                            first, first + p, hyper_count_));
+  set_mean(p, [first, p](const Eigen::VectorXd& eta, Eigen::VectorXd& beta, Eigen::MatrixXd* jacobian) {
+    beta = eta.segment(first, p);
+    if (jacobian) {
+      jacobian->setZero(p, eta.size());
+      jacobian->middleCols(first, p).setIdentity();
+    }
+  });
+}
+
+void Prior::set_fixed_mean(Eigen::VectorXd fixed) {
+  const Eigen::Index p = fixed.size();
+  set_mean(p, [fixed = std::move(fixed)](const Eigen::VectorXd& eta, Eigen::VectorXd& beta, Eigen::MatrixXd* jacobian) {
+    beta = fixed;
+    if (jacobian) jacobian->setZero(fixed.size(), eta.size());
+  });
+}
+
+void Prior::mean(const Eigen::VectorXd& eta, Eigen::VectorXd& beta, Eigen::MatrixXd* jacobian) const {
+  if (!mean_) throw std::logic_error("bayesid::Prior::mean: this prior has no mean");
+  mean_(eta, beta, jacobian);
+  if (beta.size() != mean_dim_ || (jacobian && (jacobian->rows() != mean_dim_ || jacobian->cols() != hyper_count_)))
+    throw std::logic_error(fmt::format("bayesid::Prior::mean: the mean function returned {} coefficients (expected "
+                                       "{}) or a Jacobian of the wrong shape",
+                                       beta.size(), mean_dim_));
+}
+
 void Prior::add_shared_block(std::size_t block_index, Eigen::Index size) {
   const Block& source = blocks_.at(block_index);
   blocks_.push_back(Block{source.kernel, dim_, size, source.group});
@@ -105,6 +246,7 @@ std::vector<Hyper> Prior::hyperparameters() const {
       h.name = g.prefix + h.name;
       out.push_back(std::move(h));
     }
+  out.insert(out.end(), extra_.begin(), extra_.end());
   return out;
 }
 
@@ -145,15 +287,16 @@ void shape(std::vector<Eigen::VectorXd>& v, std::size_t count, Eigen::Index n) {
 
 // Whether the prior is one block covering θ (FIR SISO, the common case): the kernel's
 // answer is then the prior's, without copies.
-bool single_block(const std::vector<Prior::Block>& blocks, Eigen::Index dim) {
-  return blocks.size() == 1 && blocks[0].size == dim;
+// (Hyperparameters outside K, add_hyperparameters, make η longer than the kernel's.)
+bool single_block(const std::vector<Prior::Block>& blocks, Eigen::Index dim, std::size_t extra) {
+  return blocks.size() == 1 && blocks[0].size == dim && extra == 0;
 }
 }  // namespace
 
 
 void Prior::matrix(const Eigen::VectorXd& eta, Eigen::MatrixXd& K, Scratch& scratch) const {
   check_eta(eta, hyper_count_);
-  if (single_block(blocks_, dim_)) {
+  if (single_block(blocks_, dim_, extra_.size())) {
     blocks_[0].kernel->matrix(blocks_[0].size, eta, K);
     return;
   }
@@ -170,7 +313,7 @@ void Prior::matrix(const Eigen::VectorXd& eta, Eigen::MatrixXd& K, Scratch& scra
 
 bool Prior::tridiagonal_inverse(const Eigen::VectorXd& eta, TridiagonalInverse& out, Scratch& scratch) const {
   check_eta(eta, hyper_count_);
-  if (single_block(blocks_, dim_)) return blocks_[0].kernel->tridiagonal_inverse(blocks_[0].size, eta, out);
+  if (single_block(blocks_, dim_, extra_.size())) return blocks_[0].kernel->tridiagonal_inverse(blocks_[0].size, eta, out);
   const Eigen::Index c = dim_, h = hyper_count_, cs = std::max<Eigen::Index>(c - 1, 0);
   out.diag.setZero(c);
   out.sub.setZero(cs);
@@ -200,7 +343,7 @@ bool Prior::tridiagonal_inverse(const Eigen::VectorXd& eta, TridiagonalInverse& 
 
 void Prior::gradient(const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK, Scratch& scratch) const {
   check_eta(eta, hyper_count_);
-  if (single_block(blocks_, dim_)) {
+  if (single_block(blocks_, dim_, extra_.size())) {
     blocks_[0].kernel->gradient(blocks_[0].size, eta, dK);
     if (dK.size() != static_cast<std::size_t>(hyper_count_))
       throw std::logic_error(fmt::format("bayesid::Prior: a kernel returned {} derivatives for {} hyperparameters",

@@ -55,7 +55,7 @@ double band_dot(const VectorXd& a, const VectorXd& b, const VectorXd& d, const V
 }
 
 // xᵀ T x for the symmetric tridiagonal T = (d, s).
-double tridiagonal_form(const VectorXd& x, const VectorXd& d, const VectorXd& s) {
+double tridiagonal_form(const Eigen::Ref<const VectorXd>& x, const VectorXd& d, const VectorXd& s) {
   const Index n = x.size();
   double q = x.cwiseAbs2().dot(d);
   if (n > 1) q += 2.0 * s.dot(x.head(n - 1).cwiseProduct(x.tail(n - 1)));
@@ -73,11 +73,14 @@ double tridiagonal_form(const VectorXd& x, const VectorXd& d, const VectorXd& s)
 // Eigen allocates them per product (O(1) allocations against O(c³) flops).
 struct MarginalLikelihood::Buffers {
   // The generic path's buffers are sized on its first use (most priors never need it).
-  explicit Buffers(Index c, Index h)
-      : eta(h), M(c, c), Linv(c, c), work(c / 2 + 1, c / 2 + 1), zdiag(c), zsub(std::max<Index>(c - 1, 0)), alpha(c) {}
+  explicit Buffers(Index c, Index h, Index m, Index p)
+      : eta(h), M(c, c), Linv(c, c), work(c / 2 + 1, c / 2 + 1), zdiag(c), zsub(std::max<Index>(c - 1, 0)), alpha(c, m),
+        rt(c, m), yyt(m), beta(p), jacobian(p, h), dbeta(p), gbeta(p) {}
   void size_generic(Index c) {
+    const Index m = rt.cols();
     for (MatrixXd* x : {&K, &Lt, &RL, &S, &X, &Q, &Cinv}) x->resize(c, c);
-    for (VectorXd* x : {&d, &w, &v, &u, &bvec, &vp, &tmp}) x->resize(c);
+    for (MatrixXd* x : {&w, &v, &u, &bvec, &vp}) x->resize(c, m);
+    for (VectorXd* x : {&d, &tmp}) x->resize(c);
     // Constructed in place (GCC 12 at -O2 reports the move-assignment of a fresh
     // decomposition as a use of its uninitialised members).
     ldlt.emplace(c);
@@ -89,10 +92,18 @@ struct MarginalLikelihood::Buffers {
   MatrixXd M;       // σ²T + R, then its Cholesky factor (lower)
   MatrixXd Linv;    // L⁻¹
   MatrixXd work;    // lower_inverse's workspace
-  VectorXd zdiag, zsub, alpha;
-  // generic path
+  VectorXd zdiag, zsub;
+  MatrixXd alpha;   // M⁻¹ r̃_k, one column per output (the posterior means)
+  // The outputs' right-hand sides with the mean taken out: r̃_k = r_k − ΦᵀWΨ_kβ and
+  // ỹ_kᵀWỹ_k (prepare()); β(η), ∂β/∂η, ∂value/∂β, G_kβ.
+  MatrixXd rt;
+  VectorXd yyt, beta;
+  MatrixXd jacobian;
+  VectorXd dbeta, gbeta;
+  // generic path (w, v, u, bvec, vp: one column per output)
   MatrixXd K, Lt, RL, S, X, Q, Cinv;
-  VectorXd d, w, v, u, bvec, vp, tmp;
+  MatrixXd w, v, u, bvec, vp;
+  VectorXd d, tmp;
   std::vector<MatrixXd> dK;
   std::optional<Eigen::LDLT<MatrixXd>> ldlt;
   std::optional<Eigen::LLT<MatrixXd>> llt;
@@ -104,7 +115,49 @@ MarginalLikelihood::MarginalLikelihood(const Stats& stats, const Prior& prior)
     throw std::invalid_argument(fmt::format("bayesid::MarginalLikelihood: statistics of dimension {} but a prior of "
                                             "dimension {}",
                                             stats.dim(), prior.dim()));
-  buffers_ = std::make_unique<Buffers>(stats.dim(), prior.hyper_count());
+  if (stats.mean_dim() != prior.mean_dim())
+    throw std::invalid_argument(fmt::format("bayesid::MarginalLikelihood: statistics with {} mean regressors but a "
+                                            "prior with a mean of {} coefficients",
+                                            stats.mean_dim(), prior.mean_dim()));
+  buffers_ = std::make_unique<Buffers>(stats.dim(), prior.hyper_count(), stats.outputs(), stats.mean_dim());
+}
+
+// r̃_k, ỹ_kᵀWỹ_k and (with `gradient`) ∂β/∂η into the buffers. Without a mean, r̃ = r.
+void MarginalLikelihood::prepare(const VectorXd& eta, bool gradient) {
+  Buffers& b = *buffers_;
+  const Stats& st = *stats_;
+  const Index m = st.outputs(), p = st.mean_dim();
+  if (st.r_more.cols() != m - 1 || st.yy_more.size() != m - 1 || b.rt.cols() != m || b.rt.rows() != st.dim())
+    throw std::invalid_argument("bayesid::MarginalLikelihood: the statistics changed shape since construction");
+  b.rt.col(0) = st.r;
+  b.yyt(0) = st.yy;
+  if (m > 1) {
+    b.rt.rightCols(m - 1) = st.r_more;
+    b.yyt.tail(m - 1) = st.yy_more;
+  }
+  if (p == 0) return;
+  prior_->mean(eta, b.beta, gradient ? &b.jacobian : nullptr);
+  for (Index k = 0; k < m; ++k) {
+    b.rt.col(k).noalias() -= st.mean_cross.middleCols(k * p, p) * b.beta;
+    b.gbeta.noalias() = st.mean_gram.middleCols(k * p, p) * b.beta;
+    b.yyt(k) += b.beta.dot(b.gbeta) - 2.0 * st.mean_rhs.col(k).dot(b.beta);
+  }
+}
+
+// ∂value/∂β = (1/σ²) Σ_k (2G_kβ − 2q_k + 2P_kᵀθ̂_k), θ̂_k = column k of `theta`; d_eta += Jᵀ ∂value/∂β.
+void MarginalLikelihood::mean_gradient(const MatrixXd& theta, double sigma2, Evidence& out) {
+  Buffers& b = *buffers_;
+  const Stats& st = *stats_;
+  const Index m = st.outputs(), p = st.mean_dim();
+  if (p == 0) return;
+  b.dbeta.setZero();
+  for (Index k = 0; k < m; ++k) {
+    b.dbeta.noalias() += st.mean_gram.middleCols(k * p, p) * b.beta;
+    b.dbeta -= st.mean_rhs.col(k);
+    b.dbeta.noalias() += st.mean_cross.middleCols(k * p, p).transpose() * theta.col(k);
+  }
+  b.dbeta *= 2.0 / sigma2;
+  out.d_eta.noalias() += b.jacobian.transpose() * b.dbeta;
 }
 
 MarginalLikelihood::~MarginalLikelihood() = default;
@@ -145,6 +198,7 @@ void MarginalLikelihood::evaluate(const Eigen::Ref<const VectorXd>& eta_in, doub
     out.d_eta.setConstant(std::numeric_limits<double>::quiet_NaN());
     out.d_logdet.setConstant(std::numeric_limits<double>::quiet_NaN());
   }
+  prepare(eta, gradient);
   if (force_generic_ || !fast(eta, sigma2, gradient, out)) generic(eta, sigma2, gradient, out);
   if (!std::isfinite(out.value) || (gradient && (!out.d_eta.allFinite() || !std::isfinite(out.d_sigma2))))
     throw NumericalError(fmt::format("the marginal likelihood is not finite at this η (σ² = {})", sigma2), "evidence");
@@ -164,12 +218,16 @@ bool MarginalLikelihood::fast(const VectorXd& eta, double sigma2, bool gradient,
   double logdet_m = 0;
   for (Index i = 0; i < c; ++i) logdet_m += std::log(b.M(i, i));
   logdet_m *= 2;
-  b.alpha = st.r;
+  const Index m = st.outputs();
+  const double outputs = static_cast<double>(m);
+  b.alpha = b.rt;
   llt.solveInPlace(b.alpha);
-  const double quad = std::max(0.0, st.yy - st.r.dot(b.alpha));
+  double quad = 0.0;
+  for (Index k = 0; k < m; ++k) quad += std::max(0.0, b.yyt(k) - b.rt.col(k).dot(b.alpha.col(k)));
   out.fast_path = true;
-  out.value = st.n * log_2pi - st.logdet_w + (st.n - static_cast<double>(c)) * std::log(sigma2) + b.tri.logdet +
-              logdet_m + quad / sigma2;
+  out.value = outputs * (st.n * log_2pi - st.logdet_w + (st.n - static_cast<double>(c)) * std::log(sigma2) +
+                         b.tri.logdet + logdet_m) +
+              quad / sigma2;
   if (!gradient) return true;
 
   // Band of M⁻¹ = L⁻ᵀL⁻¹ from L⁻¹: Z_ii = ‖L⁻¹ e_i‖², Z_{i+1,i} = (L⁻¹e_{i+1})·(L⁻¹e_i).
@@ -183,11 +241,15 @@ bool MarginalLikelihood::fast(const VectorXd& eta, double sigma2, bool gradient,
   for (Index j = 0; j < h; ++j) {
     const auto& dd = b.tri.ddiag[static_cast<std::size_t>(j)];
     const auto& ds = b.tri.dsub[static_cast<std::size_t>(j)];
-    out.d_logdet(j) = b.tri.dlogdet(j) + sigma2 * band_dot(b.zdiag, b.zsub, dd, ds);
-    out.d_eta(j) = out.d_logdet(j) + tridiagonal_form(b.alpha, dd, ds);
+    out.d_logdet(j) = outputs * (b.tri.dlogdet(j) + sigma2 * band_dot(b.zdiag, b.zsub, dd, ds));
+    out.d_eta(j) = out.d_logdet(j);
+    for (Index k = 0; k < m; ++k) out.d_eta(j) += tridiagonal_form(b.alpha.col(k), dd, ds);
   }
-  out.d_sigma2 = (st.n - static_cast<double>(c)) / sigma2 + band_dot(b.zdiag, b.zsub, b.tri.diag, b.tri.sub) +
-                 tridiagonal_form(b.alpha, b.tri.diag, b.tri.sub) / sigma2 - quad / (sigma2 * sigma2);
+  double alpha_t_alpha = 0.0;
+  for (Index k = 0; k < m; ++k) alpha_t_alpha += tridiagonal_form(b.alpha.col(k), b.tri.diag, b.tri.sub);
+  out.d_sigma2 = outputs * ((st.n - static_cast<double>(c)) / sigma2 + band_dot(b.zdiag, b.zsub, b.tri.diag, b.tri.sub)) +
+                 alpha_t_alpha / sigma2 - quad / (sigma2 * sigma2);
+  mean_gradient(b.alpha, sigma2, out);
   return true;
 }
 
@@ -224,11 +286,15 @@ void MarginalLikelihood::generic(const VectorXd& eta, double sigma2, bool gradie
   double logdet_s = 0;
   for (Index i = 0; i < c; ++i) logdet_s += std::log(C(i, i));
   logdet_s *= 2;
-  b.w.noalias() = b.Lt.transpose() * st.r;
+  const Index m = st.outputs();
+  const double outputs = static_cast<double>(m);
+  b.w.noalias() = b.Lt.transpose() * b.rt;
   b.v = b.w;
   llt.matrixL().solveInPlace(b.v);
-  const double quad = std::max(0.0, st.yy - b.v.squaredNorm());
-  out.value = st.n * log_2pi - st.logdet_w + (st.n - static_cast<double>(c)) * std::log(sigma2) + logdet_s + quad / sigma2;
+  double quad = 0.0;
+  for (Index k = 0; k < m; ++k) quad += std::max(0.0, b.yyt(k) - b.v.col(k).squaredNorm());
+  out.value = outputs * (st.n * log_2pi - st.logdet_w + (st.n - static_cast<double>(c)) * std::log(sigma2) + logdet_s) +
+              quad / sigma2;
   if (!gradient) return;
 
   // Q = ΦᵀΣ⁻¹Φ = (R − RL̃ S⁻¹ L̃ᵀR)/σ²,  bvec = ΦᵀΣ⁻¹Y = (r − RL̃ u)/σ²,  u = S⁻¹L̃ᵀr.
@@ -239,7 +305,7 @@ void MarginalLikelihood::generic(const VectorXd& eta, double sigma2, bool gradie
   b.Q = st.R;
   b.Q.noalias() -= b.X.transpose() * b.X;
   b.Q /= sigma2;
-  b.bvec = st.r;
+  b.bvec = b.rt;
   b.bvec.noalias() -= b.RL * b.u;
   b.bvec /= sigma2;
   prior_->gradient(eta, b.dK, b.prior);
@@ -248,32 +314,42 @@ void MarginalLikelihood::generic(const VectorXd& eta, double sigma2, bool gradie
   out.d_logdet.resize(h);
   for (Index j = 0; j < h; ++j) {
     const MatrixXd& dK = b.dK[static_cast<std::size_t>(j)];
-    b.tmp.noalias() = dK * b.bvec;
-    out.d_logdet(j) = b.Q.cwiseProduct(dK).sum();
-    out.d_eta(j) = out.d_logdet(j) - b.bvec.dot(b.tmp);
+    out.d_logdet(j) = outputs * b.Q.cwiseProduct(dK).sum();
+    out.d_eta(j) = out.d_logdet(j);
+    for (Index k = 0; k < m; ++k) {
+      b.tmp.noalias() = dK * b.bvec.col(k);
+      out.d_eta(j) -= b.bvec.col(k).dot(b.tmp);
+    }
   }
   // ∂/∂σ²: tr(Σ⁻¹W⁻¹) − YᵀΣ⁻¹W⁻¹Σ⁻¹Y, with tr(S⁻¹) = ‖C⁻¹‖²_F and v' = L̃u.
   lower_inverse(C, b.Cinv, b.work);
   const double trace_sinv = b.Cinv.squaredNorm();
-  b.vp.noalias() = b.Lt * b.u;
-  b.tmp.noalias() = st.R * b.vp;
-  const double resid = std::max(0.0, st.yy - 2.0 * st.r.dot(b.vp) + b.vp.dot(b.tmp));
-  out.d_sigma2 = (st.n - static_cast<double>(c) + sigma2 * trace_sinv) / sigma2 - resid / (sigma2 * sigma2);
+  b.vp.noalias() = b.Lt * b.u;  // the posterior means θ̂_k
+  double resid = 0.0;
+  for (Index k = 0; k < m; ++k) {
+    b.tmp.noalias() = st.R * b.vp.col(k);
+    resid += std::max(0.0, b.yyt(k) - 2.0 * b.rt.col(k).dot(b.vp.col(k)) + b.vp.col(k).dot(b.tmp));
+  }
+  out.d_sigma2 = outputs * (st.n - static_cast<double>(c) + sigma2 * trace_sinv) / sigma2 - resid / (sigma2 * sigma2);
+  mean_gradient(b.vp, sigma2, out);
 }
 
 Posterior MarginalLikelihood::posterior(const VectorXd& eta, double sigma2, bool covariance) {
   check(eta, sigma2);
   Buffers& b = *buffers_;
   const Stats& st = *stats_;
-  const Index c = st.dim();
+  const Index c = st.dim(), m = st.outputs();
+  prepare(eta, false);
   Posterior post;
+  // θ̂_1..θ̂_m stacked (column-major c × m is exactly that).
+  const auto stacked = [&](const MatrixXd& A) { return VectorXd(Eigen::Map<const VectorXd>(A.data(), c * m)); };
   if (!force_generic_ && prior_->tridiagonal_inverse(eta, b.tri, b.prior)) {
     b.M = st.R;
     b.M.diagonal() += sigma2 * b.tri.diag;
     if (c > 1) b.M.diagonal(-1) += sigma2 * b.tri.sub;
     Eigen::LLT<Eigen::Ref<MatrixXd>, Eigen::Lower> llt(b.M);
     if (llt.info() == Eigen::Success) {
-      post.mean = llt.solve(st.r);  // (R + σ²K⁻¹)⁻¹ r, eq. (2.59)
+      post.mean = stacked(llt.solve(b.rt));  // (R + σ²K⁻¹)⁻¹ r, eq. (2.59), per output
       if (covariance) {
         lower_inverse(b.M, b.Linv, b.work);
         post.covariance.noalias() = sigma2 * (b.Linv.transpose() * b.Linv);  // σ² M⁻¹
@@ -286,8 +362,8 @@ Posterior MarginalLikelihood::posterior(const VectorXd& eta, double sigma2, bool
   Evidence scratch;
   generic(eta, sigma2, false, scratch);
   const Eigen::LLT<MatrixXd>& llt = *b.llt;  // of b.S, from generic()
-  const VectorXd u = llt.solve(b.Lt.transpose() * st.r);
-  post.mean = b.Lt * u;
+  const MatrixXd u = llt.solve(b.Lt.transpose() * b.rt);
+  post.mean = stacked(b.Lt * u);
   if (covariance) {
     const MatrixXd A = llt.matrixL().solve(b.Lt.transpose());  // C⁻¹ L̃ᵀ
     post.covariance.noalias() = sigma2 * (A.transpose() * A);
@@ -298,23 +374,84 @@ Posterior MarginalLikelihood::posterior(const VectorXd& eta, double sigma2, bool
 
 double MarginalLikelihood::derivative(const Stats& direction, const VectorXd& eta, double sigma2) {
   check(eta, sigma2);
-  if (direction.dim() != stats_->dim())
-    throw std::invalid_argument("bayesid::MarginalLikelihood::derivative: a direction of another dimension");
   Buffers& b = *buffers_;
+  prepare(eta, false);
   Evidence scratch;
-  generic(eta, sigma2, false, scratch);  // leaves L̃ (b.Lt), the Cholesky of S (b.llt), w = L̃ᵀr (b.w)
+  generic(eta, sigma2, false, scratch);  // leaves L̃ (b.Lt), the Cholesky of S (b.llt), w = L̃ᵀr̃ (b.w)
+  b.u = b.w;
+  b.llt->solveInPlace(b.u);
+  return direction_term(direction, sigma2);
+}
+
+// The derivative along `direction` from the generic path's factors (b.Lt, b.llt) and
+// u_k = S⁻¹L̃ᵀr̃_k (b.u), β in b.beta:
+//   −m d log det W + m tr(S⁻¹L̃ᵀdRL̃) + Σ_k (dỹỹ_k − 2u_kᵀL̃ᵀdr̃_k + u_kᵀL̃ᵀdRL̃u_k)/σ²,
+//   dr̃_k = dr_k − dP_kβ,  dỹỹ_k = dyy_k − 2dq_kᵀβ + βᵀdG_kβ (empty members: 0).
+double MarginalLikelihood::direction_term(const Stats& direction, double sigma2) {
+  Buffers& b = *buffers_;
+  const Stats& st = *stats_;
+  const Index c = st.dim(), m = st.outputs(), p = st.mean_dim();
+  if (direction.dim() != c || direction.R.rows() != c || direction.R.cols() != c)
+    throw std::invalid_argument("bayesid::MarginalLikelihood::derivative: a direction of another dimension");
+  if ((direction.r_more.size() > 0 && direction.r_more.cols() != m - 1) ||
+      (direction.mean_cross.size() > 0 && (p == 0 || direction.mean_cross.cols() != p * m)))
+    throw std::invalid_argument("bayesid::MarginalLikelihood::derivative: a direction of another shape");
   const Eigen::LLT<MatrixXd>& llt = *b.llt;
-  const VectorXd u = llt.solve(b.w);
   const MatrixXd A = b.Lt.transpose() * direction.R * b.Lt;  // L̃ᵀ dR L̃
-  const double dlogdet_s = llt.solve(A).trace();
-  const double dquad = direction.yy - 2.0 * u.dot(b.Lt.transpose() * direction.r) + u.dot(A * u);
-  const double d = -direction.logdet_w + dlogdet_s + dquad / sigma2;
+  const double outputs = static_cast<double>(m);
+  double d = outputs * (-direction.logdet_w + llt.solve(A).trace());
+  VectorXd dr(c);
+  for (Index k = 0; k < m; ++k) {
+    double dyy = 0.0;
+    if (k == 0) {
+      dr = direction.r;
+      dyy = direction.yy;
+    } else {
+      if (direction.r_more.size() > 0) dr = direction.r_more.col(k - 1);
+      else dr.setZero();
+      if (direction.yy_more.size() > 0) dyy = direction.yy_more(k - 1);
+    }
+    if (p > 0) {
+      if (direction.mean_cross.size() > 0) dr.noalias() -= direction.mean_cross.middleCols(k * p, p) * b.beta;
+      if (direction.mean_rhs.size() > 0) dyy -= 2.0 * direction.mean_rhs.col(k).dot(b.beta);
+      if (direction.mean_gram.size() > 0) dyy += b.beta.dot(direction.mean_gram.middleCols(k * p, p) * b.beta);
+    }
+    const auto u = b.u.col(k);
+    d += (dyy - 2.0 * u.dot(b.Lt.transpose() * dr) + u.dot(A * u)) / sigma2;
+  }
   if (!std::isfinite(d)) throw NumericalError("the derivative of the marginal likelihood is not finite", "evidence");
   return d;
 }
 
-double naive_evidence(const Regression& regression, const MatrixXd& K, double sigma2) {
+void MarginalLikelihood::evaluate(const Eigen::Ref<const VectorXd>& eta, double sigma2,
+                                  const std::vector<Stats>& directions, Evidence& out) {
+  evaluate(eta, sigma2, true, out);
+  bool any = false;
+  for (const Stats& d : directions) any = any || d.dim() > 0;
+  if (!any) return;
+  if (static_cast<Index>(directions.size()) != prior_->hyper_count())
+    throw std::invalid_argument(fmt::format("bayesid::MarginalLikelihood::evaluate: {} directions for {} "
+                                            "hyperparameters",
+                                            directions.size(), prior_->hyper_count()));
+  Buffers& b = *buffers_;
+  Evidence scratch;
+  generic(b.eta, sigma2, false, scratch);  // the factors direction_term reads (b.rt, b.beta are current)
+  b.u = b.w;
+  b.llt->solveInPlace(b.u);
+  for (std::size_t j = 0; j < directions.size(); ++j)
+    if (directions[j].dim() > 0) {
+      const double t = direction_term(directions[j], sigma2);
+      out.d_eta(static_cast<Index>(j)) += t;
+      // Φ(η) moves the data part: log det W is fixed, so only the log det S part of the
+      // term belongs to d_logdet; it is not split here (d_logdet keeps K's and the mean's).
+    }
+  if (!out.d_eta.allFinite()) throw NumericalError("the marginal likelihood's gradient is not finite", "evidence");
+}
+
+double naive_evidence(const Regression& regression, const MatrixXd& K, double sigma2, const VectorXd& beta) {
   const Index N = regression.y.size();
+  VectorXd y = regression.y;
+  if (beta.size() > 0) y -= regression.psi * beta;
   MatrixXd sigma = regression.phi * K * regression.phi.transpose();
   sigma.diagonal().array() += sigma2;
   Eigen::LLT<MatrixXd> llt(sigma);
@@ -322,22 +459,29 @@ double naive_evidence(const Regression& regression, const MatrixXd& K, double si
   double logdet = 0;
   for (Index i = 0; i < N; ++i) logdet += std::log(llt.matrixLLT()(i, i));
   logdet *= 2;
-  return static_cast<double>(N) * log_2pi + logdet + regression.y.dot(llt.solve(regression.y));
+  return static_cast<double>(N) * log_2pi + logdet + y.dot(llt.solve(y));
 }
 
 LeastSquares least_squares(const Stats& stats) {
   Eigen::CompleteOrthogonalDecomposition<MatrixXd> cod(stats.R);
   LeastSquares ls;
   ls.rank = cod.rank();
+  const Index c = stats.dim(), m = stats.outputs();
   const double dof = stats.n - static_cast<double>(ls.rank);
   if (!(dof > 0))
     throw NumericalError(fmt::format("no residual degrees of freedom for the noise variance ({} rows, {} parameters)",
                                      stats.n, ls.rank),
                          "least squares");
-  ls.theta = cod.solve(stats.r);
-  // ‖Y − Φθ‖² = yy − 2rᵀθ + θᵀRθ (not yy − rᵀθ, which assumes θ solves Rθ = r exactly)
-  const double rss = stats.yy - 2.0 * stats.r.dot(ls.theta) + ls.theta.dot(stats.R * ls.theta);
-  ls.sigma2 = rss / dof;
+  ls.theta.resize(c * m);
+  double rss = 0.0, yy = 0.0;
+  for (Index k = 0; k < m; ++k) {
+    const VectorXd theta = cod.solve(stats.r_of(k));
+    ls.theta.segment(k * c, c) = theta;
+    // ‖Y − Φθ‖² = yy − 2rᵀθ + θᵀRθ (not yy − rᵀθ, which assumes θ solves Rθ = r exactly)
+    rss += stats.yy_of(k) - 2.0 * stats.r_of(k).dot(theta) + theta.dot(stats.R * theta);
+    yy += stats.yy_of(k);
+  }
+  ls.sigma2 = rss / (dof * static_cast<double>(m));
   if (!ls.theta.allFinite() || !std::isfinite(ls.sigma2))
     throw NumericalError("the least-squares solution is not finite (are the data finite and of moderate size?)",
                          "least squares");
@@ -345,7 +489,7 @@ LeastSquares least_squares(const Stats& stats) {
   // error is a few ε·yy (growing like √N with the sums in R, r, yy; measured ≤ 3ε at
   // N = 500 and ≤ 12ε at N = 20000 on noise-free FIR data). A residual below 2ε√N·yy
   // cannot be told from zero, so noise-free data are an exact fit, not a tiny σ².
-  const double resolvable = 2.0 * std::numeric_limits<double>::epsilon() * std::sqrt(std::max(1.0, stats.n)) * stats.yy;
+  const double resolvable = 2.0 * std::numeric_limits<double>::epsilon() * std::sqrt(std::max(1.0, stats.n)) * yy;
   if (!(rss > resolvable))
     throw NumericalError("the least-squares residual is zero: the data are fitted exactly (noise-free or too few "
                          "samples); the noise variance cannot be estimated from it",

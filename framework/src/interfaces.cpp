@@ -39,8 +39,39 @@ DatasetGenerator::~DatasetGenerator() = default;
 Metric::~Metric() = default;
 
 Stats Model::statistics(const Dataset& data, Eigen::Index output) const {
-  return Stats::from_regression(regression(data, output));
+  if (output != all_outputs) return Stats::from_regression(regression(data, output));
+  // Every output at once (a model that shares_outputs): Φ of output 0, each output's y and Ψ.
+  const Eigen::Index m = data.outputs();
+  Regression first = regression(data, 0);
+  Eigen::MatrixXd Y(first.y.size(), m);
+  std::vector<Eigen::MatrixXd> psi;
+  Y.col(0) = first.y;
+  if (first.psi.cols() > 0) psi.push_back(first.psi);
+  for (Eigen::Index k = 1; k < m; ++k) {
+    Regression rk = regression(data, k);
+    if (rk.phi.rows() != first.phi.rows() || rk.phi.cols() != first.phi.cols() || rk.phi != first.phi ||
+        rk.psi.cols() != first.psi.cols())
+      throw std::logic_error("bayesid::Model::statistics: a model that shares its outputs gave output " +
+                             std::to_string(k) + " another regressor than output 0");
+    Y.col(k) = rk.y;
+    if (rk.psi.cols() > 0) psi.push_back(std::move(rk.psi));
+  }
+  return Stats::shared(first.phi, Y, psi);
 }
+
+bool Model::shares_outputs(const Dataset&) const { return false; }
+bool Model::regressors_depend_on_hyperparameters() const { return false; }
+Stats Model::statistics_at(const Dataset& data, Eigen::Index output, const Eigen::VectorXd&,
+                           std::vector<Stats>* derivatives) const {
+  if (derivatives) derivatives->clear();
+  return statistics(data, output);
+}
+
+Eigen::MatrixXd Model::impulse_response(const Eigen::VectorXd&, const Dataset& data, Eigen::Index) const {
+  throw DataError("this model has no impulse response (a static map: no true impulse response or 'g' applies)",
+                  data.source);
+}
+Eigen::Index Model::impulse_length() const { return 0; }
 
 void Model::report(const Eigen::VectorXd&, const Dataset&, nlohmann::json&) const {}
 bool Model::theta_scale(const Dataset&, const Eigen::VectorXd&, double, Eigen::VectorXd&) const { return false; }
@@ -119,6 +150,7 @@ void Workspace::set_model(std::shared_ptr<const Model> model) {
   model_ = std::move(model);
   regression_.reset();
   stats_.reset();
+  stats_eta_.reset();
   prior_.reset();
   eta.reset();
   sigma2.reset();
@@ -132,6 +164,10 @@ const Model& Workspace::model() const {
 }
 
 const Regression& Workspace::regression() {
+  if (output_ == Model::all_outputs)
+    throw DataError("this stage works on the rows of one output, but the model shares its regressors across every "
+                    "output (one workspace for all): use ml, fixed and eb",
+                    data().source);
   if (!regression_) {
     const auto start = std::chrono::steady_clock::now();
     regression_ = model().regression(data(), output_);
@@ -141,6 +177,16 @@ const Regression& Workspace::regression() {
 }
 
 const Stats& Workspace::stats() {
+  if (model().regressors_depend_on_hyperparameters()) {
+    const Eigen::VectorXd at = eta ? *eta : prior().initial();
+    if (!stats_ || !stats_eta_ || stats_eta_->size() != at.size() || *stats_eta_ != at) {
+      const auto start = std::chrono::steady_clock::now();
+      stats_ = model().statistics_at(data(), output_, at, nullptr);
+      stats_eta_ = at;
+      add_time("statistics", seconds_since(start));
+    }
+    return *stats_;
+  }
   if (!stats_) {
     const auto start = std::chrono::steady_clock::now();
     stats_ = model().statistics(data(), output_);

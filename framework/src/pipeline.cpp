@@ -77,9 +77,12 @@ void publish_estimate(Workspace& ws, nlohmann::json& out, const std::optional<Ei
   const Eigen::VectorXd& theta = *ws.theta;
   out["theta"] = vector_json(theta);
   if (theta_std) out["theta_std"] = vector_json(*theta_std);
-  out["g"] = columns_json(model.impulse_response(theta, ws.data(), model.impulse_length()), ws.data());
+  // A model without an impulse response (impulse_length() == 0: the static maps of ch. 6)
+  // publishes none, and Pipeline::run refuses a truth for it.
+  if (model.impulse_length() > 0)
+    out["g"] = columns_json(model.impulse_response(theta, ws.data(), model.impulse_length()), ws.data());
   publish_hyperparameters(ws, out);
-  if (ws.truth) {
+  if (ws.truth && model.impulse_length() > 0) {
     // Impulse-response fit, thesis eq. (3.27): 100 (1 − ‖g − ĝ‖ / ‖g‖), per input.
     const Eigen::MatrixXd& g = *ws.truth;
     if (g.cols() != ws.data().inputs())
@@ -131,6 +134,28 @@ nlohmann::json validate(const Model& model, const Eigen::VectorXd& theta, const 
                                 record.output_names[static_cast<std::size_t>(output)]),
                     record.source);
   }
+}
+
+// The truth of output k (RunOptions::truth): length × nu is output 1's, length × nu·ny has
+// one block of nu columns per output. Checked by Pipeline::run.
+std::optional<Eigen::MatrixXd> truth_of(const Eigen::MatrixXd& truth, const Dataset& data, Eigen::Index k) {
+  const Eigen::Index nu = data.inputs(), ny = data.outputs();
+  if (truth.size() == 0) return std::nullopt;
+  if (ny > 1 && truth.cols() == nu * ny) return Eigen::MatrixXd(truth.middleCols(k * nu, nu));
+  if (k == 0 && truth.cols() == nu) return truth;
+  return std::nullopt;
+}
+
+void check_truth(const Model& model, const RunOptions& options, const Dataset& data) {
+  if (options.truth.size() == 0 && options.truths.empty()) return;
+  if (model.impulse_length() == 0)
+    throw DataError("a true impulse response was given, but this model has no impulse response (a static map)",
+                    data.source);
+  const Eigen::Index nu = data.inputs(), ny = data.outputs(), cols = options.truth.cols();
+  if (options.truth.size() > 0 && cols != nu && cols != nu * ny)
+    throw DataError(fmt::format("the true impulse response has {} column(s): give {} (the first output's){}", cols, nu,
+                                ny > 1 ? fmt::format(" or {} ({} per output, output by output)", nu * ny, nu) : ""),
+                    data.source);
 }
 
 std::uint64_t channel_seed(std::uint64_t seed, Eigen::Index channel) {
@@ -389,6 +414,9 @@ nlohmann::json Pipeline::run(const Dataset& record, const RunOptions& options) c
   if (from > 0) result["data"]["estimation_rows"] = from;
   const std::shared_ptr<const Model>& model = elements_.front().model;
   check_estimation_rows(*model, data, from, full.samples(), options.detrend);
+  check_truth(*model, options, data);
+  if (data.outputs() > 1 && model->shares_outputs(data))
+    return run_shared(data, full, from, separate, options, std::move(result), start);
   nlohmann::json outputs = nlohmann::json::array();
   for (Eigen::Index k = 0; k < data.outputs(); ++k) {
     const auto channel_start = std::chrono::steady_clock::now();
@@ -408,14 +436,17 @@ nlohmann::json Pipeline::run(const Dataset& record, const RunOptions& options) c
     // The truths in the stages' units (pem(select=oracle), confidence's coverage and the
     // online stage's fits compare against them): column i of g has the units of y / u_i,
     // so it is divided by output/inputs(i).
-    if (k == 0) {
+    const std::optional<Eigen::MatrixXd> truth = truth_of(options.truth, data, k);
+    {
       const auto to_stage_units = [&](Eigen::MatrixXd g) {
         if (scaled && g.cols() == normalised.inputs())
           for (Eigen::Index i = 0; i < g.cols(); ++i) g.col(i) *= scaling.inputs(i) / scaling.output;
         return g;
       };
-      if (options.truth.size() > 0) ws.truth = to_stage_units(options.truth);
-      for (const auto& t : options.truths) ws.truths.push_back({t.from, to_stage_units(t.g)});
+      if (truth) ws.truth = to_stage_units(*truth);
+      // A time-varying truth (read_timed_truth: one input, one output's) is output 1's.
+      if (k == 0)
+        for (const auto& t : options.truths) ws.truths.push_back({t.from, to_stage_units(t.g)});
     }
     for (const auto& e : elements_) {
       const auto stage_start = std::chrono::steady_clock::now();
@@ -428,7 +459,7 @@ nlohmann::json Pipeline::run(const Dataset& record, const RunOptions& options) c
     // Back to the user's units: θ, its covariance, η, σ², the evidence.
     Workspace out(data, k, channel_seed(options.seed, k));
     out.set_model(model);
-    if (k == 0 && options.truth.size() > 0) out.truth = options.truth;
+    if (truth) out.truth = *truth;
     if (k == 0 && !options.truths.empty()) {
       out.truths = options.truths;
       if (const Eigen::MatrixXd* g = out.truth_at(data.samples())) out.truth = *g;
@@ -492,6 +523,64 @@ nlohmann::json Pipeline::run(const Dataset& record, const RunOptions& options) c
     result["outputs"] = std::move(outputs);
     result["timing"] = {{"total", seconds_since(start)}};
   }
+  return result;
+}
+
+// Every output at once (Model::shares_outputs, thesis eq. 6.25–6.29): one workspace over
+// the statistics of all outputs, so ml tunes the joint evidence from one c×c factor per
+// evaluation and eb gives θ̂_1..θ̂_m from it; then each output is published like a channel.
+// The record is not scale-normalised (one scale per output would give each output another
+// prior, which is no longer one shared prior).
+nlohmann::json Pipeline::run_shared(const Dataset& data, const Dataset& full, Eigen::Index from,
+                                    const std::optional<Dataset>& separate, const RunOptions& options,
+                                    nlohmann::json result, std::chrono::steady_clock::time_point start) const {
+  const std::shared_ptr<const Model>& model = elements_.front().model;
+  Workspace ws(data, Model::all_outputs, options.seed);
+  for (const auto& e : elements_) {
+    const auto stage_start = std::chrono::steady_clock::now();
+    if (e.model)
+      ws.set_model(e.model);
+    else
+      e.stage->run(ws);
+    ws.add_time("stage." + e.config->name(), seconds_since(stage_start));
+  }
+  const Eigen::Index m = data.outputs(), c = model->dim(data);
+  if (ws.theta && ws.theta->size() != c * m)
+    throw std::logic_error(fmt::format("bayesid::Pipeline: a stage left θ of size {} for {} outputs of dimension {} "
+                                       "(a model that shares its outputs stacks θ_1..θ_m)",
+                                       ws.theta->size(), m, c));
+  nlohmann::json outputs = nlohmann::json::array();
+  for (Eigen::Index k = 0; k < m; ++k) {
+    Workspace out(data, k, options.seed);
+    out.set_model(model);
+    out.eta = ws.eta;
+    out.sigma2 = ws.sigma2;
+    if (const auto truth = truth_of(options.truth, data, k)) out.truth = *truth;
+    nlohmann::json channel = ws.result;  // the joint fields (evidence)
+    std::optional<Eigen::VectorXd> theta_std;
+    if (ws.theta) {
+      out.theta = ws.theta->segment(k * c, c);
+      if (ws.covariance && ws.covariance->rows() == c) {
+        out.covariance = *ws.covariance;
+        theta_std = ws.covariance->diagonal().cwiseMax(0.0).cwiseSqrt();
+      }
+      publish_estimate(out, channel, theta_std);
+      if (from > 0) channel["validation"] = validate(*model, *out.theta, full, from, k);
+      else if (separate) channel["validation"] = validate(*model, *out.theta, *separate, 0, k);
+    } else {
+      publish_hyperparameters(out, channel);
+    }
+    channel["output"] = data.output_names[static_cast<std::size_t>(k)];
+    check_finite(channel, "");
+    outputs.push_back(std::move(channel));
+  }
+  ws.add_time("total", seconds_since(start));
+  result["shared_outputs"] = true;
+  if (ws.result.contains("evidence")) result["evidence"] = ws.result["evidence"];
+  result["outputs"] = std::move(outputs);
+  result["timing"] = ws.timing;
+  result["diagnostics"] = ws.diagnostics;
+  check_finite(result, "");
   return result;
 }
 

@@ -473,7 +473,8 @@ Violations check_model(const Model& model, const Dataset& data) {
   guard("simulate", [&] { vector_ok("simulate", model.simulate(theta, data, 0)); });
   guard("impulse_response", [&] {
     const Index len = model.impulse_length();
-    if (len < 1) found.add("impulse_response", "", 1, fmt::format("impulse_length() = {}", len));
+    if (len == 0) return;  // a model without an impulse response (plugin API 5: a static map)
+    if (len < 0) found.add("impulse_response", "", 1, fmt::format("impulse_length() = {}", len));
     const MatrixXd g = model.impulse_response(theta, data, std::max<Index>(len, 1));
     if (g.rows() != std::max<Index>(len, 1) || g.cols() != data.inputs())
       found.add("impulse_response", "", 1,

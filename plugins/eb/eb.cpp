@@ -80,7 +80,9 @@ class EbStage final : public bayesid::Stage {
     bayesid::Posterior post = ml.posterior(*ws.eta, *ws.sigma2, covariance_);
     const bayesid::Evidence e = ml.evaluate(*ws.eta, *ws.sigma2, false);
     ws.uncertainty.reset();
-    if (covariance_) {
+    // The confidence sets live in impulse-response space: none for a model without an
+    // impulse response or for outputs that share one workspace (θ stacks θ_1..θ_m).
+    if (covariance_ && ws.output() != bayesid::Model::all_outputs && ws.model().impulse_length() > 0) {
       try {
         ws.uncertainty = std::make_shared<EbUncertainty>(ws.model_ptr(), ws.data(), post.mean,
                                                          bayesid::mcmc::proposal_factor(post.covariance));

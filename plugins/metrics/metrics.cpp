@@ -52,9 +52,22 @@ class FitMetric final : public bayesid::Metric {
     const auto list = channels(in.result);
     double total = 0.0;
     int count = 0;
-    // The truth is of the first output (what a generator or NNN.truth.csv knows).
-    const json& g = (*list.front())["g"];
-    const Eigen::Index nu = in.truth.cols();
+    // The truth is of the first output (what a generator or NNN.truth.csv knows), or one
+    // block of nu columns per output (RunOptions::truth): then each output is scored.
+    const Eigen::Index nu = in.data.inputs() > 0 ? in.data.inputs() : in.truth.cols();
+    const bool per_output = list.size() > 1 && in.truth.cols() == nu * static_cast<Eigen::Index>(list.size());
+    for (std::size_t k = 0; k < (per_output ? list.size() : 1); ++k) {
+      const Eigen::MatrixXd truth = per_output ? Eigen::MatrixXd(in.truth.middleCols(static_cast<Eigen::Index>(k) * nu, nu))
+                                               : in.truth;
+      total += score_channel((*list[k])["g"], truth, in, count);
+    }
+    return total / count;
+  }
+
+ private:
+  static double score_channel(const json& g, const Eigen::MatrixXd& truth, const MetricInput& in, int& count) {
+    double total = 0.0;
+    const Eigen::Index nu = truth.cols();
     for (Eigen::Index i = 0; i < nu; ++i) {
       const json* column = nullptr;
       if (g.is_array() && nu == 1) column = &g;
@@ -64,14 +77,14 @@ class FitMetric final : public bayesid::Metric {
       if (!column)
         throw bayesid::DataError(fmt::format("fit: the estimate has no impulse response for input {} of {}", i + 1, nu));
       const Eigen::VectorXd estimate = to_vector(*column);
-      const Eigen::Index L = in.truth.rows();
+      const Eigen::Index L = truth.rows();
       Eigen::VectorXd ghat = Eigen::VectorXd::Zero(L);
       const Eigen::Index common = std::min(L, estimate.size());
       ghat.head(common) = estimate.head(common);
-      total += bayesid::impulse_fit(in.truth.col(i), ghat);
+      total += bayesid::impulse_fit(truth.col(i), ghat);
       ++count;
     }
-    return total / count;
+    return total;
   }
 };
 

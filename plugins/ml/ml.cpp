@@ -77,14 +77,28 @@ class MlStage final : public bayesid::Stage {
       objective.lower(h) = 0.0;
       objective.upper(h) = std::numeric_limits<double>::infinity();
     }
-    bayesid::MarginalLikelihood ml(stats, prior);
+    // Regressors that depend on η (the random features' width τ, plugin API 5): the
+    // statistics are rebuilt at each evaluation point (in place, so `ml` keeps reading
+    // them) and the gradient gains the part through Φ (MarginalLikelihood::evaluate with
+    // the directions ∂Stats/∂η_j).
+    const bayesid::Model& model = ws.model();
+    const bool moving = model.regressors_depend_on_hyperparameters();
+    bayesid::Stats live = stats;
+    std::vector<bayesid::Stats> directions;
+    bayesid::MarginalLikelihood ml(moving ? live : stats, prior);
     int evaluations = 0;
     bool fast_path = false;
     bayesid::Evidence ev;  // reused: the evaluation allocates nothing after the first call
     objective.evaluate = [&](const VectorXd& x, VectorXd* gradient) {
       ++evaluations;
       const double sigma2 = sigma2_hyper_ ? x(h) : ls.sigma2;
-      ml.evaluate(x.head(h), sigma2, gradient != nullptr, ev);
+      if (moving) {
+        live = model.statistics_at(ws.data(), ws.output(), x.head(h), gradient ? &directions : nullptr);
+        if (gradient) ml.evaluate(x.head(h), sigma2, directions, ev);
+        else ml.evaluate(x.head(h), sigma2, false, ev);
+      } else {
+        ml.evaluate(x.head(h), sigma2, gradient != nullptr, ev);
+      }
       fast_path = ev.fast_path;
       if (gradient) {
         gradient->resize(d);
@@ -186,6 +200,7 @@ class MlStage final : public bayesid::Stage {
     ws.eta = best->x.head(h);
     ws.sigma2 = sigma2_hyper_ ? best->x(h) : ls.sigma2;
     // Re-evaluate at the optimum: the reported evidence belongs to the reported η.
+    if (moving) live = model.statistics_at(ws.data(), ws.output(), *ws.eta, nullptr);
     const bayesid::Evidence at = ml.evaluate(*ws.eta, *ws.sigma2, false);
     ws.result["evidence"] = at.value;
 
@@ -203,7 +218,7 @@ class MlStage final : public bayesid::Stage {
       for (const auto& b : prior.blocks())
         if (b.group == static_cast<int>(gi))
           influence = std::max(influence, (K.diagonal().segment(b.offset, b.size).array() *
-                                           stats.R.diagonal().segment(b.offset, b.size).array())
+                                           (moving ? live : stats).R.diagonal().segment(b.offset, b.size).array())
                                                   .maxCoeff() /
                                               *ws.sigma2);
       for (Index j = g.first; j < g.first + g.count; ++j) {
@@ -293,6 +308,20 @@ class MlStage final : public bayesid::Stage {
         axis.erase(std::unique(axis.begin(), axis.end()), axis.end());
         axes[idx] = axis;
       }
+    }
+    // Hyperparameters outside K (Prior::add_hyperparameters: a mean's π, the features' τ):
+    // their grid, or points inside a finite box, or the initial value.
+    for (std::size_t idx = 0; idx < hypers.size(); ++idx) {
+      if (!axes[idx].empty()) continue;
+      const bayesid::Hyper& hy = hypers[idx];
+      std::vector<double> axis = hy.grid;
+      if (axis.empty() && !hy.magnitude && hy.log && hy.lower > 0 && std::isfinite(hy.lower) && std::isfinite(hy.upper))
+        for (double q : {0.2, 0.5, 0.8}) axis.push_back(hy.lower * std::pow(hy.upper / hy.lower, q));
+      if (axis.empty()) axis.push_back(hy.initial);
+      for (double& x : axis) x = std::clamp(x, hy.lower, hy.upper);
+      std::sort(axis.begin(), axis.end());
+      axis.erase(std::unique(axis.begin(), axis.end()), axis.end());
+      axes[idx] = axis;
     }
     return axes;
   }

@@ -1,12 +1,15 @@
 // bayesid — the numerical core (DESIGN.md §2): one linear-Gaussian model
 //
-//     Y = Φ θ + E,   E ~ N(0, σ² W⁻¹),   θ ~ N(0, K(η))
+//     y_k = Ψ_k β(η) + Φ θ_k + e_k,   e_k ~ N(0, σ² W⁻¹),   θ_k ~ N(0, K(η)),   k = 1..m
 //
-// summarised by sufficient statistics. Everything N-sized happens when the
-// statistics are built; everything after works on c×c matrices (c = dim θ).
+// summarised by sufficient statistics: m ≥ 1 outputs that share Φ, W and the prior
+// (thesis eq. 6.25–6.29, φ(x)ᵀ ⊗ I), and an optional mean Ψ_k β(η) of the data (eq. 6.21,
+// 6.30–6.31). Everything N-sized happens when the statistics are built; everything
+// after works on c×c matrices (c = dim θ_k), one factorisation for all m outputs.
 #pragma once
 
 #include <Eigen/Core>
+#include <functional>
 #include <memory>
 #include <string>
 #include <string_view>
@@ -17,24 +20,53 @@ namespace bayesid {
 class Kernel;
 struct TridiagonalInverse;
 
-/// A materialised linear regression Y = Φ θ + E (rows a model uses).
+/// A materialised linear regression Y = Ψβ + Φ θ + E (rows a model uses).
 struct Regression {
   Eigen::MatrixXd phi;  ///< N × c
   Eigen::VectorXd y;    ///< N
+  /// N × p mean regressors Ψ (thesis eq. 6.21/6.31: the mean ψ(x)ᵀπ of an RBD model),
+  /// whose coefficients β(η) the prior gives (Prior::set_mean). Empty: no mean.
+  Eigen::MatrixXd psi = {};
 };
 
 /// Sufficient statistics of Y = Φθ + E with weights W (diagonal):
 /// R = ΦᵀWΦ, r = ΦᵀWY, yy = YᵀWY, the row count N and log det W.
+///
+/// Plugin API 5: several outputs y_1..y_m that share Φ and W (r, yy are output 1's; the
+/// others in r_more, yy_more) and mean regressors Ψ_k (thesis eq. 6.21: y_k = Ψ_kβ + Φθ_k
+/// + e_k) through their cross products. A single-output Stats without a mean leaves the
+/// new members empty and is what it was in API 4.
 struct Stats {
   Eigen::MatrixXd R;
   Eigen::VectorXd r;
   double yy = 0.0;
-  double n = 0.0;        ///< number of rows (not weighted)
-  double logdet_w = 0.0; ///< log det W (0 for unit weights)
+  double n = 0.0;        ///< number of rows (not weighted), per output
+  double logdet_w = 0.0; ///< log det W (0 for unit weights), per output
+  /// Outputs 2..m sharing Φ and W: column k−2 is ΦᵀWy_k (c × (m−1); empty: one output).
+  Eigen::MatrixXd r_more;
+  Eigen::VectorXd yy_more;  ///< m−1: y_kᵀWy_k, k = 2..m
+  /// Mean regressors (p columns, Ψ_k for output k; empty: no mean): block k (0-based) of
+  /// columns k·p..k·p+p−1 of mean_cross is ΦᵀWΨ_k (c × p·m), of mean_gram Ψ_kᵀWΨ_k
+  /// (p × p·m); column k of mean_rhs is Ψ_kᵀWy_k (p × m).
+  Eigen::MatrixXd mean_cross, mean_gram, mean_rhs;
 
   Stats() = default;
   explicit Stats(Eigen::Index dim);
   [[nodiscard]] Eigen::Index dim() const noexcept { return r.size(); }
+  /// m, the number of outputs sharing Φ.
+  [[nodiscard]] Eigen::Index outputs() const noexcept { return 1 + r_more.cols(); }
+  /// p, the number of mean regressors (0: no mean).
+  [[nodiscard]] Eigen::Index mean_dim() const noexcept { return mean_rhs.rows(); }
+  /// ΦᵀWy_k and y_kᵀWy_k of output k (0-based).
+  [[nodiscard]] Eigen::Ref<const Eigen::VectorXd> r_of(Eigen::Index k) const;
+  [[nodiscard]] double yy_of(Eigen::Index k) const;
+  /// The single-output statistics of output k (with its mean block): for tests and for
+  /// per-output references.
+  [[nodiscard]] Stats output(Eigen::Index k) const;
+  /// Statistics of m outputs sharing Φ (N × c) from the rows: Y is N × m, psi either
+  /// empty or one N × p matrix per output (unit weights).
+  [[nodiscard]] static Stats shared(const Eigen::MatrixXd& phi, const Eigen::MatrixXd& Y,
+                                    const std::vector<Eigen::MatrixXd>& psi = {});
 
   /// Add a block of m rows (m × c regressors, m outputs) with weight w: O(m c²).
   void add(const Eigen::Ref<const Eigen::MatrixXd>& phi, const Eigen::Ref<const Eigen::VectorXd>& y,
@@ -42,11 +74,14 @@ struct Stats {
   /// Remove a block previously added with the same weight (sliding windows): O(m c²).
   void remove(const Eigen::Ref<const Eigen::MatrixXd>& phi, const Eigen::Ref<const Eigen::VectorXd>& y,
               double weight = 1.0);
-  /// Multiply every weight by gamma (forgetting factor): R, r, yy scale by gamma and
-  /// log det W grows by N log gamma.
+  /// (add and remove take one output without a mean; they throw std::logic_error on
+  /// statistics with several outputs or a mean.)
+  /// Multiply every weight by gamma (forgetting factor): R, r, yy (and the other outputs'
+  /// and the mean's products) scale by gamma and log det W grows by N log gamma.
   void scale(double gamma);
 
-  /// The plain product definition, for tests and for models without structure.
+  /// The plain product definition, for tests and for models without structure (with the
+  /// mean regressors when regression.psi has columns).
   [[nodiscard]] static Stats from_regression(const Regression& regression);
 };
 
@@ -118,7 +153,11 @@ struct Hyper {
 void check_hyperparameter_names(const std::vector<Hyper>& hypers, std::string_view who, bool prefixed = false);
 
 /// Block-diagonal prior covariance built from kernels: θ is cut into blocks, each
-/// block gets a kernel; blocks in the same group share hyperparameters.
+/// block gets a kernel; blocks in the same group share hyperparameters. Blocks may mix
+/// a parametric part with an input-space part (thesis eq. 6.39: [ψᵀ, φᵀ ⊗ I] with γ²I and
+/// ρ²I). Plugin API 5 adds hyperparameters outside K (`add_hyperparameters`: the RBD
+/// mean's π, the random features' width τ, which enter the regressors or the mean and
+/// have ∂K/∂η = 0) and the mean β(η) of the mean regressors (`set_mean`, eq. 6.30–6.31).
 class Prior {
  public:
   struct Block {
@@ -138,6 +177,24 @@ class Prior {
   void add_block(std::shared_ptr<const Kernel> kernel, Eigen::Index size, std::string prefix = {});
   /// Add a block that shares the hyperparameters of the group of block `block_index`.
   void add_shared_block(std::size_t block_index, Eigen::Index size);
+  /// Append hyperparameters that K does not depend on (named prefix+name; the names
+  /// follow the kernels' rule): they come after every kernel's in η, in the order
+  /// added. Returns the index of the first. They enter the mean (set_mean) or the
+  /// regressors (Model::statistics with η, MarginalLikelihood::derivative).
+  Eigen::Index add_hyperparameters(const std::vector<Hyper>& hypers, const std::string& prefix = {});
+  /// The mean coefficients β(η) ∈ R^p of the mean regressors Ψ (Stats::mean_*), and
+  /// when `jacobian` is non-null ∂β/∂η (p × hyper_count()). Must not allocate once β and
+  /// the Jacobian have their sizes (it is called in the evidence's inner loop).
+  using MeanFunction = std::function<void(const Eigen::VectorXd& eta, Eigen::VectorXd& beta, Eigen::MatrixXd* jacobian)>;
+  void set_mean(Eigen::Index p, MeanFunction mean);
+  /// β = η[first..first+p) (the RBD mean's π as a hyperparameter, SP of eq. 6.30).
+  void set_mean_from_hyperparameters(Eigen::Index first, Eigen::Index p);
+  /// A fixed β (SP2 of eq. 6.34–6.35: π̂ from least squares first).
+  void set_fixed_mean(Eigen::VectorXd beta);
+  /// p (0: the data have zero mean).
+  [[nodiscard]] Eigen::Index mean_dim() const noexcept { return mean_dim_; }
+  /// β(η) and its Jacobian (see set_mean); throws std::logic_error without a mean.
+  void mean(const Eigen::VectorXd& eta, Eigen::VectorXd& beta, Eigen::MatrixXd* jacobian) const;
 
   [[nodiscard]] Eigen::Index dim() const noexcept { return dim_; }
   [[nodiscard]] Eigen::Index hyper_count() const noexcept { return hyper_count_; }
@@ -168,6 +225,9 @@ class Prior {
 
   std::vector<Block> blocks_;
   std::vector<Group> groups_;
+  std::vector<Hyper> extra_;  // add_hyperparameters, names prefixed
+  MeanFunction mean_;
+  Eigen::Index mean_dim_ = 0;
   Eigen::Index dim_ = 0;
   Eigen::Index hyper_count_ = 0;
   Eigen::VectorXd lower_, upper_;  // the boxes of η, cached for contains()
@@ -175,10 +235,11 @@ class Prior {
 
 /// −2 log p(Y | η, σ²) and its gradient (DESIGN.md §2, thesis eq. 2.46 / 4.12–4.13).
 ///
-///   value = N log 2π + log det Σ_Y + YᵀΣ_Y⁻¹Y,   Σ_Y = ΦKΦᵀ + σ²W⁻¹,
+///   value = Σ_k [N log 2π + log det Σ_Y + ỹ_kᵀΣ_Y⁻¹ỹ_k],   Σ_Y = ΦKΦᵀ + σ²W⁻¹,   ỹ_k = y_k − Ψ_kβ(η),
 ///
-/// i.e. the full constant N log 2π is included (and log det Σ_Y contains −log det W).
-/// Computed from c×c factorisations only.
+/// summed over the m outputs of the statistics (one output: the API 4 value), i.e. the
+/// full constant N log 2π is included (and log det Σ_Y contains −log det W).
+/// Computed from c×c factorisations only: one for all m outputs.
 struct Evidence {
   double value = 0.0;
   Eigen::VectorXd d_eta;  ///< ∂value/∂η (when requested)
@@ -192,7 +253,9 @@ struct Evidence {
 };
 
 /// The posterior of θ (thesis eq. 2.52–2.53, 2.59): mean (R + σ²K⁻¹)⁻¹ r and
-/// covariance σ²(R + σ²K⁻¹)⁻¹ = (R/σ² + K⁻¹)⁻¹.
+/// covariance σ²(R + σ²K⁻¹)⁻¹ = (R/σ² + K⁻¹)⁻¹. With m outputs (and a mean: r_k − ΦᵀWΨ_kβ
+/// for r) the mean stacks θ̂_1..θ̂_m (c·m) and the covariance, the same for every output
+/// (they are independent a posteriori), is c × c.
 struct Posterior {
   Eigen::VectorXd mean;
   Eigen::MatrixXd covariance;  ///< empty unless requested
@@ -214,6 +277,13 @@ struct Posterior {
 /// (negative/tiny pivots clamped to 0), S = σ²I + L̃ᵀRL̃ = CCᵀ (thesis eq. 4.13):
 ///   value = N log 2π − log det W + (N−c) log σ² + log det S + (yy − ‖C⁻¹L̃ᵀr‖²)/σ²,
 /// gradient from Q = ΦᵀΣ⁻¹Φ and b = ΦᵀΣ⁻¹Y expressed in c-space (docs/algorithms.md).
+///
+/// Several outputs (Stats::outputs() = m): the log-determinant terms count m times and
+/// the quadratic terms sum over the outputs, from the same factor (thesis eq. 6.25–6.29).
+/// A mean (Stats::mean_dim() = Prior::mean_dim() = p): r_k and yy_k become those of
+/// ỹ_k = y_k − Ψ_kβ, and ∂value/∂η gains Jᵀ ∂value/∂β with J = ∂β/∂η and
+///   ∂value/∂β = −(2/σ²) Σ_k Ψ_kᵀW(ỹ_k − Φθ̂_k),   θ̂_k the posterior mean
+/// (docs/algorithms.md, "Several outputs and a mean").
 class MarginalLikelihood {
  public:
   MarginalLikelihood(const Stats& stats, const Prior& prior);
@@ -233,7 +303,19 @@ class MarginalLikelihood {
   ///   d value/ds = −d log det W + tr(S⁻¹L̃ᵀ dR L̃) + (dyy − 2uᵀL̃ᵀdr + uᵀL̃ᵀdR L̃u)/σ².
   /// With the statistics weighted by Γ = diag(γ^{k−t}) and direction = ∂/∂γ of them this
   /// is ∂f/∂γ of the estimated forgetting factor's evidence (thesis eq. 4.50–4.53). O(c³).
+  /// Regressors that depend on a hyperparameter (the random features' width τ, Φ(τ)):
+  /// with direction = ∂Stats/∂τ (Model::statistics with derivatives) this is the part of
+  /// ∂value/∂τ that flows through the regressors; the rest (through K, the mean) is in
+  /// evaluate()'s d_eta. With m outputs and a mean the direction carries the same
+  /// members (d r_more, d mean_cross, ...; empty ones count as 0) and the terms sum over
+  /// the outputs (m·tr(S⁻¹L̃ᵀdRL̃) for the log determinant).
   double derivative(const Stats& direction, const Eigen::VectorXd& eta, double sigma2);
+  /// evaluate() for regressors that depend on hyperparameters: `directions[j]` is
+  /// ∂Stats/∂η_j (an empty Stats, dim 0: Φ does not depend on η_j), and d_eta(j) gains
+  /// derivative(directions[j]). The statistics this object reads must already be those
+  /// at η (the caller refreshes them in place before the call).
+  void evaluate(const Eigen::Ref<const Eigen::VectorXd>& eta, double sigma2, const std::vector<Stats>& directions,
+                Evidence& out);
   /// Use only the generic path (for tests of the fast path against it).
   void force_generic(bool on) noexcept { force_generic_ = on; }
 
@@ -245,6 +327,9 @@ class MarginalLikelihood {
   bool fast(const Eigen::VectorXd& eta, double sigma2, bool gradient, Evidence& out);
   void generic(const Eigen::VectorXd& eta, double sigma2, bool gradient, Evidence& out);
   void check(const Eigen::VectorXd& eta, double sigma2) const;
+  void prepare(const Eigen::VectorXd& eta, bool gradient);
+  void mean_gradient(const Eigen::MatrixXd& theta, double sigma2, Evidence& out);
+  double direction_term(const Stats& direction, double sigma2);
 
   const Stats* stats_;
   const Prior* prior_;
@@ -252,11 +337,15 @@ class MarginalLikelihood {
   bool force_generic_ = false;
 };
 
-/// The naive definition, eq. (2.46) with an N×N Σ_Y, for tests on small N only.
-[[nodiscard]] double naive_evidence(const Regression& regression, const Eigen::MatrixXd& K, double sigma2);
+/// The naive definition, eq. (2.46) with an N×N Σ_Y, for tests on small N only (with
+/// the mean Ψβ when regression.psi has columns and beta is given).
+[[nodiscard]] double naive_evidence(const Regression& regression, const Eigen::MatrixXd& K, double sigma2,
+                                    const Eigen::VectorXd& beta = {});
 
 /// Least squares from the statistics: θ = R⁺r by a complete orthogonal decomposition
-/// of R (minimum norm when R is singular), σ² = ‖Y − Φθ‖²/(N − rank).
+/// of R (minimum norm when R is singular), σ² = ‖Y − Φθ‖²/(N − rank). Several outputs:
+/// θ stacks θ_1..θ_m and σ² pools the residuals, Σ_k‖y_k − Φθ_k‖² / (m(N − rank)). A
+/// mean in the statistics is ignored (least squares of y on Φ alone).
 struct LeastSquares {
   Eigen::VectorXd theta;
   double sigma2 = 0.0;

@@ -60,8 +60,16 @@ class Kernel {
 
 /// A model structure: how data become a linear regression Y = Φθ + E, the prior
 /// on θ, and what θ means (impulse responses, predictions, simulations).
+///
+/// Plugin API 5 (docs/architecture.md, "Several outputs, means, hyperparameters in the
+/// regressors"): a model may say that all outputs share Φ and the prior (shares_outputs:
+/// the pipeline then runs one workspace over every output, output() == all_outputs), may
+/// give the data a mean through Regression::psi and Prior::set_mean, may let η enter
+/// the regressors (statistics_at), and need not have an impulse response.
 class Model {
  public:
+  /// The `output` of a model that shares_outputs(): every output at once.
+  static constexpr Eigen::Index all_outputs = -1;
   virtual ~Model();
   /// dim θ for this record.
   [[nodiscard]] virtual Eigen::Index dim(const Dataset& data) const = 0;
@@ -70,8 +78,25 @@ class Model {
   /// The materialised regression for output column `output`.
   [[nodiscard]] virtual Regression regression(const Dataset& data, Eigen::Index output) const = 0;
   /// Sufficient statistics for output `output`. The default forms Φ and multiplies;
-  /// structured models (FIR, ARX) override it with their fast path.
+  /// structured models (FIR, ARX) override it with their fast path. For all_outputs (a
+  /// model that shares_outputs) the default stacks regression(data, k) of every output
+  /// k into one Stats with outputs() == data.outputs() (Φ of output 0; the others must
+  /// be the same) and the mean regressors of each.
   [[nodiscard]] virtual Stats statistics(const Dataset& data, Eigen::Index output) const;
+  /// Whether every output has the same Φ and prior (thesis eq. 6.25–6.29, φ(x)ᵀ ⊗ I):
+  /// θ of the workspace then stacks θ_1..θ_m (dim(data) each), predict(θ_k, data, k) and
+  /// simulate(θ_k, data, k) take output k's part. Default: false (one workspace per output).
+  [[nodiscard]] virtual bool shares_outputs(const Dataset& data) const;
+  /// Whether Φ depends on hyperparameters of the prior (the random features' width τ,
+  /// added with Prior::add_hyperparameters). Default: false.
+  [[nodiscard]] virtual bool regressors_depend_on_hyperparameters() const;
+  /// The statistics at η and, when `derivatives` is non-null, ∂Stats/∂η_j for every j
+  /// (resized to the prior's hyper_count(); a default-constructed Stats, dim 0, where Φ
+  /// does not depend on η_j): the directions MarginalLikelihood::evaluate(…, directions,
+  /// …) takes. statistics(data, output) must equal this at prior(data).initial(). The
+  /// default returns statistics(data, output) and no derivatives.
+  [[nodiscard]] virtual Stats statistics_at(const Dataset& data, Eigen::Index output, const Eigen::VectorXd& eta,
+                                            std::vector<Stats>* derivatives) const;
   /// The prior on θ.
   [[nodiscard]] virtual Prior prior(const Dataset& data) const = 0;
   /// One-step-ahead predictions of output `output` over `data` (length N).
@@ -81,10 +106,13 @@ class Model {
   [[nodiscard]] virtual Eigen::VectorXd simulate(const Eigen::VectorXd& theta, const Dataset& data,
                                                  Eigen::Index output) const = 0;
   /// Impulse response from each input to the output, lags 1..length (length × nu).
+  /// Default (a model without one, impulse_length() == 0): throws DataError.
   [[nodiscard]] virtual Eigen::MatrixXd impulse_response(const Eigen::VectorXd& theta, const Dataset& data,
-                                                         Eigen::Index length) const = 0;
-  /// The natural impulse-response length of this model (FIR: n).
-  [[nodiscard]] virtual Eigen::Index impulse_length() const = 0;
+                                                         Eigen::Index length) const;
+  /// The natural impulse-response length of this model (FIR: n); 0 (the default): the
+  /// model has no impulse response (the static maps of thesis ch. 6), so the pipeline
+  /// publishes no "g" and refuses a truth.
+  [[nodiscard]] virtual Eigen::Index impulse_length() const;
   /// Model-specific result fields (ARX: w^y, w^u, h, ...). Default: nothing.
   virtual void report(const Eigen::VectorXd& theta, const Dataset& data, nlohmann::json& out) const;
   /// Scale normalisation (docs/algorithms.md, "Scale invariance"). The pipeline runs the
@@ -302,7 +330,9 @@ class OutputErrorModel {
 
 /// What the stages of one pipeline run share: the data, the model, the lazily built
 /// regression and statistics, the current hyperparameters and estimate, and the
-/// result being assembled. One workspace per output channel.
+/// result being assembled. One workspace per output channel — or one for every output
+/// (output() == Model::all_outputs) when the model shares_outputs(): θ then stacks
+/// θ_1..θ_m and the covariance is the c × c one every θ_k has.
 class Workspace {
  public:
   Workspace(const Dataset& data, Eigen::Index output, std::uint64_t seed);
@@ -319,9 +349,13 @@ class Workspace {
   [[nodiscard]] const Model& model() const;
   [[nodiscard]] std::shared_ptr<const Model> model_ptr() const { return model_; }
 
-  /// Φ and Y, built on first use.
+  /// Φ and Y, built on first use. Throws DataError for all_outputs (the stages that
+  /// need the rows, e.g. ls, work on one output; ml, fixed and eb work on the statistics).
   [[nodiscard]] const Regression& regression();
-  /// R, r, yy, N, built on first use (timed as "statistics").
+  /// R, r, yy, N, built on first use (timed as "statistics"); for all_outputs (a model
+  /// that shares_outputs) those of every output. When the model's regressors depend on
+  /// hyperparameters (Model::regressors_depend_on_hyperparameters): the statistics at
+  /// `eta` (at the prior's initial η while eta is unset), rebuilt when eta changes.
   [[nodiscard]] const Stats& stats();
   /// The prior of the model for this data, built on first use.
   [[nodiscard]] const Prior& prior();
@@ -387,6 +421,7 @@ class Workspace {
   std::shared_ptr<const Model> model_;
   std::optional<Regression> regression_;
   std::optional<Stats> stats_;
+  std::optional<Eigen::VectorXd> stats_eta_;  // the η stats_ was built at (regressors that depend on η)
   std::optional<Prior> prior_;
 };
 

@@ -1,6 +1,7 @@
 // bayesid — pipelines: an ordered chain of models and stages built from a spec.
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <filesystem>
 #include <memory>
@@ -22,7 +23,9 @@ class Registry;
 /// Options of one run.
 struct RunOptions {
   std::uint64_t seed = 0;
-  /// True impulse response (length × nu) for fit metrics; may be empty.
+  /// True impulse response (length × nu) for fit metrics; with several outputs either
+  /// length × nu (the truth of output 1 only: the other outputs get no fit) or
+  /// length × (nu·ny), output k's in columns k·nu..k·nu+nu−1. May be empty.
   Eigen::MatrixXd truth;
   /// A time-varying truth (columns g@K of a truth file, read_timed_truth): each valid from
   /// its 1-based sample on; the final fit uses the one in force at the last sample, a
@@ -68,15 +71,20 @@ class Pipeline {
   [[nodiscard]] std::string explain() const;
   [[nodiscard]] const std::vector<Element>& elements() const noexcept { return elements_; }
 
-  /// Run the chain over `data`, once per output channel. The result records the
-  /// canonical spec, the seed and the library version; with one output the stage
-  /// fields are at the top level, with several they are in "outputs" (one object each).
+  /// Run the chain over `data`, once per output channel — or once for all of them when
+  /// the model shares_outputs() (one factorisation serves every output; "shared_outputs"
+  /// is true and "evidence" the joint one). The result records the canonical spec, the
+  /// seed and the library version; with one output the stage fields are at the top
+  /// level, with several they are in "outputs" (one object each).
   /// The stages see the record normalised to unit RMS per signal when the model allows
   /// it (Model::theta_scale); the estimate, η, σ² and the evidence are converted back,
   /// so results do not depend on the units of u and y (docs/algorithms.md).
   [[nodiscard]] nlohmann::json run(const Dataset& data, const RunOptions& options = {}) const;
 
  private:
+  nlohmann::json run_shared(const Dataset& data, const Dataset& full, Eigen::Index from,
+                            const std::optional<Dataset>& separate, const RunOptions& options, nlohmann::json result,
+                            std::chrono::steady_clock::time_point start) const;
   std::vector<Element> elements_;
 };
 
