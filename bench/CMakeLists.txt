@@ -32,3 +32,7 @@ add_dependencies(bench_uncertainty bayesid_all_plugins)
 add_executable(bench_stability bench_stability.cpp)
 target_link_libraries(bench_stability PRIVATE bayesid bayesid_warnings)
 add_dependencies(bench_stability bayesid_all_plugins)
+# Several outputs sharing Φ and K (plugin API 5): one factorisation for m outputs vs m of them.
+add_executable(bench_multi bench_multi.cpp)
+target_link_libraries(bench_multi PRIVATE bayesid bayesid_warnings)
+add_dependencies(bench_multi bayesid_all_plugins)

@@ -97,7 +97,17 @@ std::string summary(const nlohmann::json& result) {
           : fmt::format("{} samples", data["samples"].get<long>());
   std::string out = fmt::format("{}\n  data             {} ({})\n", result["spec"].get<std::string>(),
                                 escape_control(data["source"].get<std::string>()), rows);
-  if (result.contains("outputs"))
+  if (result.value("shared_outputs", false)) {
+    // One workspace for every output (Model::shares_outputs): the joint figures first.
+    out += fmt::format("  shared outputs   {} outputs, one factorisation{}\n", result["outputs"].size(),
+                       result.contains("evidence")
+                           ? fmt::format("; joint -2 log p(Y) {:.6g}", result["evidence"].get<double>())
+                           : std::string());
+    nlohmann::json joint = {{"timing", result["timing"]}, {"diagnostics", result["diagnostics"]}};
+    out += channel_summary(joint);
+    for (const auto& channel : result["outputs"])
+      out += fmt::format("  output {}:\n", channel["output"].get<std::string>()) + channel_summary(channel);
+  } else if (result.contains("outputs"))
     for (const auto& channel : result["outputs"])
       out += fmt::format("  output {}:\n", channel["output"].get<std::string>()) + channel_summary(channel);
   else

@@ -221,7 +221,12 @@ bool MarginalLikelihood::fast(const VectorXd& eta, double sigma2, bool gradient,
   const Index m = st.outputs();
   const double outputs = static_cast<double>(m);
   b.alpha = b.rt;
-  llt.solveInPlace(b.alpha);
+  // One column at a time: a vector solve allocates nothing (a matrix right-hand side would
+  // take Eigen's blocked path and its workspace); the flops are the same.
+  for (Index k = 0; k < m; ++k) {
+    auto a = b.alpha.col(k);
+    llt.solveInPlace(a);
+  }
   double quad = 0.0;
   for (Index k = 0; k < m; ++k) quad += std::max(0.0, b.yyt(k) - b.rt.col(k).dot(b.alpha.col(k)));
   out.fast_path = true;
@@ -290,7 +295,10 @@ void MarginalLikelihood::generic(const VectorXd& eta, double sigma2, bool gradie
   const double outputs = static_cast<double>(m);
   b.w.noalias() = b.Lt.transpose() * b.rt;
   b.v = b.w;
-  llt.matrixL().solveInPlace(b.v);
+  for (Index k = 0; k < m; ++k) {  // per column, allocation-free (see fast())
+    auto v = b.v.col(k);
+    llt.matrixL().solveInPlace(v);
+  }
   double quad = 0.0;
   for (Index k = 0; k < m; ++k) quad += std::max(0.0, b.yyt(k) - b.v.col(k).squaredNorm());
   out.value = outputs * (st.n * log_2pi - st.logdet_w + (st.n - static_cast<double>(c)) * std::log(sigma2) + logdet_s) +
@@ -299,7 +307,10 @@ void MarginalLikelihood::generic(const VectorXd& eta, double sigma2, bool gradie
 
   // Q = ΦᵀΣ⁻¹Φ = (R − RL̃ S⁻¹ L̃ᵀR)/σ²,  bvec = ΦᵀΣ⁻¹Y = (r − RL̃ u)/σ²,  u = S⁻¹L̃ᵀr.
   b.u = b.w;
-  llt.solveInPlace(b.u);
+  for (Index k = 0; k < m; ++k) {
+    auto u = b.u.col(k);
+    llt.solveInPlace(u);
+  }
   b.X = b.RL.transpose();
   llt.matrixL().solveInPlace(b.X);  // C⁻¹ L̃ᵀR
   b.Q = st.R;

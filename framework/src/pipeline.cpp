@@ -556,7 +556,8 @@ nlohmann::json Pipeline::run_shared(const Dataset& data, const Dataset& full, Ei
     out.eta = ws.eta;
     out.sigma2 = ws.sigma2;
     if (const auto truth = truth_of(options.truth, data, k)) out.truth = *truth;
-    nlohmann::json channel = ws.result;  // the joint fields (evidence)
+    nlohmann::json channel = ws.result;
+    channel.erase("evidence");  // the joint evidence of all outputs: at the top level
     std::optional<Eigen::VectorXd> theta_std;
     if (ws.theta) {
       out.theta = ws.theta->segment(k * c, c);
