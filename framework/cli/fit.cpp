@@ -107,7 +107,17 @@ std::string summary(const nlohmann::json& result) {
           : fmt::format("{} samples", data["samples"].get<long>());
   std::string out = fmt::format("{}\n  data             {} ({})\n", result["spec"].get<std::string>(),
                                 escape_control(data["source"].get<std::string>()), rows);
-  if (result.contains("outputs"))
+  if (result.value("shared_outputs", false)) {
+    // One workspace for every output (Model::shares_outputs): the joint figures first.
+    out += fmt::format("  shared outputs   {} outputs, one factorisation{}\n", result["outputs"].size(),
+                       result.contains("evidence")
+                           ? fmt::format("; joint -2 log p(Y) {:.6g}", result["evidence"].get<double>())
+                           : std::string());
+    nlohmann::json joint = {{"timing", result["timing"]}, {"diagnostics", result["diagnostics"]}};
+    out += channel_summary(joint);
+    for (const auto& channel : result["outputs"])
+      out += fmt::format("  output {}:\n", channel["output"].get<std::string>()) + channel_summary(channel);
+  } else if (result.contains("outputs"))
     for (const auto& channel : result["outputs"])
       out += fmt::format("  output {}:\n", channel["output"].get<std::string>()) + channel_summary(channel);
   else
@@ -154,10 +164,14 @@ int fit_main(const po::variables_map& vm) {
     // Check the truth against the data before the run, naming the truth file.
     const std::string truth_file = vm["truth"].as<std::string>();
     options.truth = read_truth(truth_file);
-    if (options.truth.cols() != data.inputs())
-      throw DataError(fmt::format("the true impulse response has {} column{} but the data have {} input{}",
-                                  options.truth.cols(), options.truth.cols() == 1 ? "" : "s", data.inputs(),
-                                  data.inputs() == 1 ? "" : "s"),
+    // One column per input (the first output's truth), or one block of them per output.
+    const Eigen::Index nu = data.inputs(), ny = data.outputs();
+    if (options.truth.cols() != nu && options.truth.cols() != nu * ny)
+      throw DataError(fmt::format("the true impulse response has {} column{} but the data have {} input{}{}",
+                                  options.truth.cols(), options.truth.cols() == 1 ? "" : "s", nu, nu == 1 ? "" : "s",
+                                  ny > 1 ? fmt::format(" (or give {} columns: {} per output, output by output)",
+                                                       nu * ny, nu)
+                                         : ""),
                       truth_file);
     for (Eigen::Index i = 0; i < options.truth.cols(); ++i)
       if (!(options.truth.col(i).norm() > 0))
