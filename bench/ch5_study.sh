@@ -3,8 +3,9 @@
 # SYSTEMS armax records (eq. 5.39: 400 training + 1000 test samples), each estimated by
 # arx(na=30, nb=30, kernel=ss) | ml | eb (σ² by low-bias least squares, ml's default) and by
 # the same followed by the four stabilisations; scored by cod (5.40, on the test part),
-# dominant_pole and ir_error (5.41, the g half). bench/ch5_tables.py then keeps the records
-# whose EB forward model is unstable and writes the tables and boxplots.
+# dominant_pole, ir_error (5.41: g and h), ir_error_g (its g half) and cod_true (the COD of the
+# true model's predictor, Fig. 5.2's reference). bench/ch5_tables.py then keeps the records
+# whose EB forward model is unstable and writes the tables (with the true model's row) and boxplots.
 #
 #   bench/ch5_study.sh [BAYESID] [SYSTEMS] [JOBS]   (default: build/bin/bayesid, 5000, 2)
 set -euo pipefail
@@ -26,7 +27,7 @@ start=$(date +%s.%N)
   --estimator "MLPF=$arx | stabilize(method=penalty)" \
   --estimator "MCMC-mean=$arx | stabilize(method=mcmc, estimate=mean)" \
   --estimator "MCMC-MAP=$arx | stabilize(method=mcmc, estimate=map)" \
-  --metric cod --metric dominant_pole --metric ir_error --metric time \
+  --metric cod --metric dominant_pole --metric ir_error --metric ir_error_g --metric cod_true --metric time \
   --out "$work/study" || [ $? -eq 8 ]   # 8: some runs failed (recorded, counted below)
 end=$(date +%s.%N)
 mkdir -p "$out"

@@ -11,18 +11,24 @@
 // y_e = C/A e (sample variances over the record), so the SNR is 1. Rows 1..N are the
 // training part and N+1..N+test the test part (use `bayesid study --split N/(N+test)`,
 // e.g. 0.28572 for 400 + 1000). The signals are simulated from a state reached after a
-// burn-in of 1000 samples, so the test part continues the training part. The truth is g
+// burn-in of `burn_in` samples (default 1000), so the test part continues the training part. The truth is g
 // of G = k z⁻¹B/A (lags 1..truth_length).
 //
 // Metrics: `cod` (5.40) — 100 (1 − sqrt(Σ (y − ŷ(t|t−1))² / Σ y²)) over the test rows,
 // with the one-step predictor ŷ = W^y y + W^u u of the estimate (its 'stabilize' block
 // when there is one, else its w^y, w^u); `dominant_pole` — ρ̄ of the estimate's forward
-// model (the 'stabilize' block's, else the result's); `ir_error` — the g half of (5.41),
-// sqrt(Σ (g − ĝ)² / Σ g²) over the truth's length (the h half needs the true h, which a
-// generated record does not carry to metrics: the SDK's GeneratedData has only g).
+// model (the 'stabilize' block's, else the result's); `ir_error` — (5.41), the mean of
+// sqrt(Σ (g − ĝ)² / Σ g²) over the truth's length and the same for h against the true h =
+// C/A; `ir_error_g` the g half alone (any record with a truth); `cod_true` the COD of the
+// true model's predictor (Fig. 5.2's reference). The SDK's GeneratedData carries only g: the
+// metrics find the system of an armax record from its source ("SPEC record I of N") by
+// simulating record I of SPEC again (simulation_of), no SDK change.
 #include <fmt/format.h>
 
 #include <bayesid/plugin.hpp>
+#include <bayesid/registry.hpp>
+#include <cstdio>
+#include <optional>
 #include <cmath>
 #include <complex>
 #include <random>
@@ -57,10 +63,18 @@ VectorXd quadratic(std::complex<double> r1, std::complex<double> r2) {
   return p;
 }
 
+/// One record with the system of eq. (5.39) behind it: A, B, C in powers of z⁻¹, k, and
+/// the true noise impulse response h = C/A (lags 1..truth_length; h(0) = 1).
+struct Simulation {
+  bayesid::GeneratedData record;
+  VectorXd A, B, C, h;
+  double k = 0.0;
+};
+
 struct Options {
   std::size_t systems = 0;
   std::uint64_t seed = 0;
-  Index train = 400, test = 1000, truth_length = 1000;
+  Index train = 400, test = 1000, truth_length = 1000, burn_in = 1000;
 };
 
 class ArmaxGenerator final : public bayesid::DatasetGenerator {
@@ -68,7 +82,10 @@ class ArmaxGenerator final : public bayesid::DatasetGenerator {
   ArmaxGenerator(Options o, std::string spec) : o_(o), spec_(std::move(spec)) {}
   std::size_t count() const override { return o_.systems; }
 
-  bayesid::GeneratedData generate(std::size_t index) const override {
+  bayesid::GeneratedData generate(std::size_t index) const override { return simulate(index).record; }
+
+  /// Record `index` and the system that generated it.
+  Simulation simulate(std::size_t index) const {
     if (index >= o_.systems)
       throw std::out_of_range(fmt::format("armax record {} requested, there are {}", index, o_.systems));
     std::seed_seq seq{static_cast<std::uint32_t>(o_.seed), static_cast<std::uint32_t>(o_.seed >> 32),
@@ -77,36 +94,37 @@ class ArmaxGenerator final : public bayesid::DatasetGenerator {
     std::uniform_real_distribution<double> unif(0.0, 1.0);
     std::normal_distribution<double> normal;
     const double pi = std::acos(-1.0);
-    const VectorXd A = quadratic(std::polar(0.996, pi / 3), std::polar(0.996, -pi / 3));
-    VectorXd B;
+    Simulation sim;
+    sim.A = quadratic(std::polar(0.996, pi / 3), std::polar(0.996, -pi / 3));
     if (unif(rng) < 0.5) {
       const auto r = std::polar(0.9 * unif(rng), pi * unif(rng));
-      B = quadratic(r, std::conj(r));
+      sim.B = quadratic(r, std::conj(r));
     } else {
       const double s1 = unif(rng) < 0.5 ? -1.0 : 1.0, s2 = unif(rng) < 0.5 ? -1.0 : 1.0;
-      B = quadratic(s1 * 0.9 * unif(rng), s2 * 0.9 * unif(rng));
+      sim.B = quadratic(s1 * 0.9 * unif(rng), s2 * 0.9 * unif(rng));
     }
     const auto rc = std::polar(0.65 + 0.08 * unif(rng), pi * unif(rng));
-    const VectorXd C = quadratic(rc, std::conj(rc));
-    const Index burn = 1000, N = o_.train + o_.test, total = burn + N;
+    sim.C = quadratic(rc, std::conj(rc));
+    const Index burn = o_.burn_in, N = o_.train + o_.test, total = burn + N;
     VectorXd u(total), e(total);
     for (Index t = 0; t < total; ++t) u(t) = normal(rng);
     for (Index t = 0; t < total; ++t) e(t) = normal(rng);
     VectorXd zB = VectorXd::Zero(4);  // z⁻¹B(z)
-    zB.tail(3) = B;
-    const VectorXd yu = filter(zB, A, u).tail(N), ye = filter(C, A, e).tail(N);
-    const double k = std::sqrt(sample_variance(ye) / sample_variance(yu));
-    bayesid::GeneratedData out;
+    zB.tail(3) = sim.B;
+    const VectorXd yu = filter(zB, sim.A, u).tail(N), ye = filter(sim.C, sim.A, e).tail(N);
+    sim.k = std::sqrt(sample_variance(ye) / sample_variance(yu));
+    bayesid::GeneratedData& out = sim.record;
     out.data.source = fmt::format("{} record {} of {}", spec_, index + 1, o_.systems);
     out.data.input_names = {"u"};
     out.data.output_names = {"y"};
     out.data.u = u.tail(N);
-    out.data.y = k * yu + ye;
+    out.data.y = sim.k * yu + ye;
     VectorXd impulse = VectorXd::Zero(o_.truth_length + 1);
     impulse(0) = 1.0;
-    const VectorXd g = k * filter(zB, A, impulse);
+    const VectorXd g = sim.k * filter(zB, sim.A, impulse);
     out.truth = g.segment(1, o_.truth_length);
-    return out;
+    sim.h = filter(sim.C, sim.A, impulse).segment(1, o_.truth_length);
+    return sim;
   }
 
  private:
@@ -115,6 +133,39 @@ class ArmaxGenerator final : public bayesid::DatasetGenerator {
 };
 
 // ------------------------------------------------------------------ metrics
+
+/// The system behind a record of this generator, from the record's `source` ("SPEC record
+/// I of N", written by simulate): SPEC is bound again (the canonical spec, so every
+/// parameter that shaped the record) and record I − 1 simulated again — the SDK's
+/// GeneratedData carries only the true g, so this is how the metrics reach the true h and
+/// the true predictor. Empty for a record of another source. One cached record per thread
+/// (the metrics of one run ask for the same record).
+std::optional<Simulation> simulation_of(const bayesid::Dataset& data) {
+  thread_local std::string cached_source;
+  thread_local std::optional<Simulation> cached;
+  if (data.source == cached_source && cached) return cached;
+  const std::size_t at = data.source.rfind(" record ");
+  if (!data.source.starts_with("armax(") || at == std::string::npos) return std::nullopt;
+  std::size_t index = 0, count = 0;
+  if (std::sscanf(data.source.c_str() + at, " record %zu of %zu", &index, &count) != 2 || index == 0)
+    return std::nullopt;
+  try {
+    auto& registry = bayesid::Registry::instance();
+    const auto generator = registry.create<bayesid::DatasetGenerator>(
+        *registry.bind_text(data.source.substr(0, at), bayesid::Kind::dataset));
+    const auto* armax = dynamic_cast<const ArmaxGenerator*>(generator.get());
+    if (!armax || index > armax->count()) return std::nullopt;
+    Simulation sim = armax->simulate(index - 1);
+    // The same record, or a record that only shares the name (data edited after generation).
+    if (sim.record.data.y.rows() != data.y.rows() || sim.record.data.y != data.y) return std::nullopt;
+    cached_source = data.source;
+    cached = std::move(sim);
+    return cached;
+  } catch (const bayesid::Error&) {
+    return std::nullopt;
+  }
+}
+
 
 VectorXd to_vector(const json& j) {
   const auto v = j.get<std::vector<double>>();
@@ -156,20 +207,68 @@ class DominantPoleMetric final : public bayesid::Metric {
   }
 };
 
+/// sqrt(Σ (x − x̂)² / Σ x²) over x's length, x̂ extended by zeros.
+double relative_error(const VectorXd& truth, const VectorXd& est, const std::string& what, const std::string& source) {
+  const Index L = truth.size();
+  VectorXd xhat = VectorXd::Zero(L);
+  xhat.head(std::min(L, est.size())) = est.head(std::min(L, est.size()));
+  const double norm = truth.squaredNorm();
+  if (!(norm > 0)) throw bayesid::DataError(fmt::format("ir_error: the true {} is zero", what), source);
+  return std::sqrt((truth - xhat).squaredNorm() / norm);
+}
+
+bool has_g(const json& e) { return e.contains("g") && e["g"].is_array(); }
+
+/// The g half of (5.41): any record with a true g.
+class IrErrorGMetric final : public bayesid::Metric {
+ public:
+  bool supports(const bayesid::MetricInput& in) const override {
+    return in.truth.size() > 0 && in.truth.cols() == 1 && has_g(estimate_of(in.result));
+  }
+  double score(const bayesid::MetricInput& in) const override {
+    return relative_error(in.truth.col(0), to_vector(estimate_of(in.result)["g"]), "impulse response g", in.data.source);
+  }
+};
+
+/// (5.41): ½ the relative error of g + ½ that of h, on an armax record (the true h).
 class IrErrorMetric final : public bayesid::Metric {
  public:
   bool supports(const bayesid::MetricInput& in) const override {
-    return in.truth.size() > 0 && in.truth.cols() == 1 && estimate_of(in.result).contains("g") &&
-           estimate_of(in.result)["g"].is_array();
+    const json& e = estimate_of(in.result);
+    return in.truth.size() > 0 && in.truth.cols() == 1 && has_g(e) && e.contains("h") && e["h"].is_array() &&
+           simulation_of(in.data).has_value();
   }
   double score(const bayesid::MetricInput& in) const override {
-    const VectorXd est = to_vector(estimate_of(in.result)["g"]);
-    const Index L = in.truth.rows();
-    VectorXd ghat = VectorXd::Zero(L);
-    ghat.head(std::min(L, est.size())) = est.head(std::min(L, est.size()));
-    const double norm = in.truth.col(0).squaredNorm();
-    if (!(norm > 0)) throw bayesid::DataError("ir_error: the true impulse response is zero", in.data.source);
-    return std::sqrt((in.truth.col(0) - ghat).squaredNorm() / norm);
+    const json& e = estimate_of(in.result);
+    const std::optional<Simulation> sim = simulation_of(in.data);
+    if (!sim) throw bayesid::DataError("ir_error: the record is not an armax record (no true h)", in.data.source);
+    return 0.5 * relative_error(in.truth.col(0), to_vector(e["g"]), "impulse response g", in.data.source) +
+           0.5 * relative_error(sim->h, to_vector(e["h"]), "noise impulse response h", in.data.source);
+  }
+};
+
+/// (5.40) of the generating system's own one-step predictor ŷ = y − e, e = (A y − k z⁻¹B u)/C
+/// (filtered from rest at the record's first row: the transient decays as the roots of C,
+/// |z| ≤ 0.73, long before the test part), the reference of Fig. 5.2.
+class CodTrueMetric final : public bayesid::Metric {
+ public:
+  bool supports(const bayesid::MetricInput& in) const override {
+    return in.validate_from > 0 && in.data.inputs() == 1 && simulation_of(in.data).has_value();
+  }
+  double score(const bayesid::MetricInput& in) const override {
+    const std::optional<Simulation> sim = simulation_of(in.data);
+    if (!sim) throw bayesid::DataError("cod_true: the record is not an armax record", in.data.source);
+    const VectorXd y = in.data.y.col(0), u = in.data.u.col(0);
+    VectorXd zB = VectorXd::Zero(4);
+    zB.tail(3) = sim->k * sim->B;
+    const VectorXd e = filter(sim->A, sim->C, y) - filter(zB, sim->C, u);
+    double num = 0, den = 0;
+    for (Index t = in.validate_from; t < y.size(); ++t) {
+      num += e(t) * e(t);
+      den += y(t) * y(t);
+    }
+    if (!(den > 0)) throw bayesid::DataError("cod_true: the test output is zero", in.data.source);
+    return 100.0 * (1.0 - std::sqrt(num / den));
   }
 };
 
@@ -196,6 +295,11 @@ void register_components(bayesid::Registry& registry) {
   schema.add(param::integer("test", "test samples after the training part").def(1000).in(Range::closed(1, 1e7)));
   schema.add(param::integer("truth_length", "length of the true impulse response g").def(1000).in(
       Range::closed(1, 1e6)));
+  schema.add(param::integer("burn_in",
+                            "samples simulated (from rest) and dropped before the record; 0: the record starts "
+                            "from rest, with the transient of the 0.996 pair in its training part")
+                 .def(1000)
+                 .in(Range::closed(0, 1e7)));
   schema.add(param::integer("seed", "seed; record i depends on (seed, i) only").def(1).in(Range::closed(0, 9.007e15)));
   registry.add<DatasetGenerator>(schema, [](const Config& c) -> std::unique_ptr<DatasetGenerator> {
     Options o;
@@ -204,6 +308,7 @@ void register_components(bayesid::Registry& registry) {
     o.train = c.integer("N");
     o.test = c.integer("test");
     o.truth_length = c.integer("truth_length");
+    o.burn_in = c.integer("burn_in");
     return std::make_unique<ArmaxGenerator>(o, c.canonical());
   });
   add_metric<CodMetric>(registry, "cod", "one-step coefficient of determination on the test part, eq. (5.40), in %",
@@ -212,9 +317,18 @@ void register_components(bayesid::Registry& registry) {
   add_metric<DominantPoleMetric>(registry, "dominant_pole", "dominant pole modulus ρ̄ of the forward model",
                                  "max |roots of A(z)| of the estimate's forward model (the 'stabilize' block's when "
                                  "present; for the MCMC mean the largest over its draws).");
-  add_metric<IrErrorMetric>(registry, "ir_error", "relative impulse-response error of g, the g half of eq. (5.41)",
-                            "sqrt(Σ (g − ĝ)² / Σ g²) over the truth's length (ĝ extended by zeros; the 'stabilize' "
-                            "block's g when present). Needs a truth; single input.");
+  add_metric<IrErrorMetric>(registry, "ir_error", "impulse-response error of the forward model, eq. (5.41)",
+                            "½ sqrt(Σ (g − ĝ)² / Σ g²) + ½ sqrt(Σ (h − ĥ)² / Σ h²) over the truth's length (lags "
+                            "1..truth_length; ĝ, ĥ extended by zeros; the 'stabilize' block's g, h when present). "
+                            "Needs an armax record (the true h is found from the record's source); single input.");
+  add_metric<IrErrorGMetric>(registry, "ir_error_g", "relative impulse-response error of g, the g half of eq. (5.41)",
+                             "sqrt(Σ (g − ĝ)² / Σ g²) over the truth's length (ĝ extended by zeros; the 'stabilize' "
+                             "block's g when present). Any record with a truth; single input.");
+  add_metric<CodTrueMetric>(registry, "cod_true",
+                            "the COD (5.40) of the true ARMAX model's one-step predictor on the test part",
+                            "100 (1 − sqrt(Σ e² / Σ y²)) over the held-out rows, e = (A y − k z⁻¹B u)/C the "
+                            "innovation of the system (5.39) that generated the armax record (the reference of Fig. "
+                            "5.2; independent of the estimate). Needs an armax record and --split.");
 }
 
 }  // namespace

@@ -25,6 +25,8 @@
 #include <fmt/format.h>
 
 #include <Eigen/Dense>
+#include <Eigen/Eigenvalues>
+#include <complex>
 #include <bayesid/error.hpp>
 #include <chrono>
 #include <cmath>
@@ -247,6 +249,89 @@ LmiResult lmi_projection(const VectorXd& wt, double radius, double p_min, double
     Eigen::SelfAdjointEigenSolver<MatrixXd> es(out.P, Eigen::EigenvaluesOnly);
     return es.eigenvalues().maxCoeff() / es.eigenvalues().minCoeff();
   }();
+  out.diagnostics["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return out;
+}
+
+namespace {
+
+/// w of Π (z − λ) over `roots` (a set closed under conjugation): the coefficients c of
+/// z^k + c₁z^(k−1) + … are real up to rounding, and w(j) = −c_j.
+VectorXd poly_of(const std::vector<std::complex<double>>& roots) {
+  std::vector<std::complex<double>> c(1, 1.0);
+  for (const auto& z : roots) {
+    c.push_back(0.0);
+    for (std::size_t k = c.size() - 1; k >= 1; --k) c[k] -= z * c[k - 1];
+  }
+  VectorXd w(static_cast<Index>(roots.size()));
+  for (Index j = 0; j < w.size(); ++j) w(j) = -c[static_cast<std::size_t>(j + 1)].real();
+  return w;
+}
+
+}  // namespace
+
+RootSplit split_roots(const VectorXd& wy, double threshold) {
+  const Index na = wy.size();
+  RootSplit out;
+  if (na == 0) return out;
+  Eigen::VectorXcd roots;
+  if (na == 1) {
+    roots = Eigen::VectorXcd::Constant(1, wy(0));
+  } else {
+    MatrixXd companion = MatrixXd::Zero(na, na);
+    companion.row(0) = wy.transpose();
+    companion.bottomLeftCorner(na - 1, na - 1).setIdentity();
+    roots = Eigen::EigenSolver<MatrixXd>(companion, false).eigenvalues();
+  }
+  // The modulus that decides, equal for the two roots of a conjugate pair (rounding may
+  // make them differ): each complex root with Im > 0 is paired with the nearest unused
+  // root of Im < 0.
+  std::vector<double> modulus(static_cast<std::size_t>(na));
+  std::vector<bool> paired(static_cast<std::size_t>(na), false);
+  for (Index i = 0; i < na; ++i) modulus[static_cast<std::size_t>(i)] = std::abs(roots(i));
+  for (Index i = 0; i < na; ++i) {
+    if (roots(i).imag() <= 0.0 || paired[static_cast<std::size_t>(i)]) continue;
+    Index best = -1;
+    for (Index j = 0; j < na; ++j)
+      if (j != i && !paired[static_cast<std::size_t>(j)] && roots(j).imag() < 0.0 &&
+          (best < 0 || std::abs(roots(j) - std::conj(roots(i))) < std::abs(roots(best) - std::conj(roots(i)))))
+        best = j;
+    if (best < 0) continue;
+    paired[static_cast<std::size_t>(i)] = paired[static_cast<std::size_t>(best)] = true;
+    const double m = std::max(modulus[static_cast<std::size_t>(i)], modulus[static_cast<std::size_t>(best)]);
+    modulus[static_cast<std::size_t>(i)] = modulus[static_cast<std::size_t>(best)] = m;
+  }
+  std::vector<std::complex<double>> u, s;
+  for (Index i = 0; i < na; ++i) (modulus[static_cast<std::size_t>(i)] >= threshold ? u : s).push_back(roots(i));
+  out.unstable = poly_of(u);
+  out.stable = poly_of(s);
+  return out;
+}
+
+VectorXd multiply(const VectorXd& w1, const VectorXd& w2) {
+  // Coefficients a = [1, −w]: (a₁ * a₂)(j), then back to w.
+  const Index n1 = w1.size(), n2 = w2.size();
+  VectorXd a1(n1 + 1), a2(n2 + 1), a = VectorXd::Zero(n1 + n2 + 1);
+  a1 << 1.0, -w1;
+  a2 << 1.0, -w2;
+  for (Index i = 0; i <= n1; ++i)
+    for (Index j = 0; j <= n2; ++j) a(i + j) += a1(i) * a2(j);
+  return -a.tail(n1 + n2);
+}
+
+LmiResult lmi_projection_factor(const VectorXd& wt, double radius, double threshold, double p_min, double gap_tolerance,
+                                int max_iterations) {
+  const auto start = std::chrono::steady_clock::now();
+  if (!(threshold < radius)) throw std::logic_error("lmi_projection_factor: the threshold must lie below the radius");
+  const RootSplit split = split_roots(wt, threshold);
+  if (split.unstable.size() == 0)
+    throw std::logic_error("lmi_projection_factor: no root of modulus >= threshold (the forward model is stable)");
+  LmiResult out = lmi_projection(split.unstable, radius, p_min, gap_tolerance, max_iterations);
+  out.wy = multiply(out.wy, split.stable);
+  out.diagnostics["scope"] = "factor";
+  out.diagnostics["factor_degree"] = split.unstable.size();
+  out.diagnostics["threshold"] = threshold;
+  out.diagnostics["factor_residual"] = (multiply(split.unstable, split.stable) - wt).norm();
   out.diagnostics["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;
 }

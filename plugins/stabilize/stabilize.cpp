@@ -6,7 +6,9 @@
 // does, this stage changes nothing and says so; otherwise one of three remedies:
 //
 // - method=lmi (§5.3): project ŵ^y onto the LMI region (problem 5.13, w^y = P⁻¹ψ, 5.14),
-//   by DSDP (lmi.cpp); ŵ^u is kept ("LMI" model).
+//   by DSDP (lmi.cpp); ŵ^u is kept ("LMI" model). scope=full is (5.13) on all na
+//   coefficients; scope=factor (the default, for speed) on the factor of A(z) holding the
+//   roots of modulus ≥ threshold, the other roots kept (lmi_projection_factor).
 // - method=penalty (§5.4, Algorithm 11): re-tune η by minimising −ln p_η(Y) + J(ρ̄_η)
 //   (5.17–5.18) with the configured optimiser (Ipopt by default), where ρ̄_η is the
 //   dominant root of the posterior mean ŵ^y_η (5.16). The gradient is exact:
@@ -235,8 +237,18 @@ class StabilizeStage final : public bayesid::Stage {
   // ------------------------------------------------------------ §5.3
   Outcome lmi(Workspace& ws) const {
     const VectorXd wt = ws.theta->head(na_);
-    const bayesid_stabilize::LmiResult r = bayesid_stabilize::lmi_projection(
-        wt, config_.real("radius"), config_.real("p_min"), config_.real("gap_tolerance"), static_cast<int>(config_.integer("max_iterations")));
+    const double radius = config_.real("radius"), threshold = config_.real("threshold");
+    if (config_.string("scope") == "factor" && !(threshold < radius))
+      config_.fail_at(config_.where, fmt::format("stabilize(method=lmi, scope=factor): threshold {} must lie below radius {} "
+                                                 "(the roots kept, |z| < threshold, must stay inside the region)",
+                                                 threshold, radius));
+    const int max_iterations = static_cast<int>(config_.integer("max_iterations"));
+    const bayesid_stabilize::LmiResult r =
+        config_.string("scope") == "factor"
+            ? bayesid_stabilize::lmi_projection_factor(wt, radius, threshold, config_.real("p_min"),
+                                                       config_.real("gap_tolerance"), max_iterations)
+            : bayesid_stabilize::lmi_projection(wt, radius, config_.real("p_min"), config_.real("gap_tolerance"),
+                                                max_iterations);
     Outcome out;
     out.theta = *ws.theta;
     out.theta.head(na_) = r.wy;
@@ -591,6 +603,17 @@ void register_components(bayesid::Registry& registry) {
                  .in(Range{0.0, 0.5, false, true}));
   schema.add(param::real("radius", "method=lmi: the LMI region is the disc |z| ≤ radius (1: the closed unit disc)")
                  .def(0.999)
+                 .in(Range{0.0, 1.0, true, false}));
+  schema.add(param::enumeration("scope", {"factor", "full"},
+                                "method=lmi: 'full' is problem (5.13) on all na coefficients of A(z) (na(na+1)/2 + na SDP "
+                                "variables: about 1 s for na = 30); 'factor' applies (5.13) to the factor of A(z) with the "
+                                "roots of modulus >= threshold only and keeps the other roots (a documented deviation; "
+                                "milliseconds)")
+                 .def_spec("factor"));
+  schema.add(param::real("threshold",
+                         "method=lmi, scope=factor: the roots of modulus >= threshold are projected, the others kept "
+                         "(below radius)")
+                 .def(0.9)
                  .in(Range{0.0, 1.0, true, false}));
   schema.add(param::real("p_min",
                          "method=lmi: P ⪰ p_min·I in (5.13) (Tr P = n, so 1 is the mean eigenvalue); 0: the thesis' "

@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include <Eigen/Dense>
+#include <Eigen/Eigenvalues>
 #include <bayesid/error.hpp>
 #include <bayesid/interfaces.hpp>
 #include <bayesid/pipeline.hpp>
@@ -286,14 +287,102 @@ TEST_CASE("metrics cod, dominant_pole, ir_error against their definitions") {
   CHECK(metric("cod")->score(in) == doctest::Approx(100 * (1 - std::sqrt(num / den))));
   CHECK(metric("dominant_pole")->score(in) == doctest::Approx(0.44721359549995793));
   const VectorXd g = rec.truth.col(0);
-  CHECK(metric("ir_error")->score(in) == doctest::Approx(g.tail(990).norm() / g.norm()));
+  CHECK(metric("ir_error_g")->score(in) == doctest::Approx(g.tail(990).norm() / g.norm()));
+  // (5.41) needs ĥ as well: without one it does not apply; with ĥ = 0 its h half is ½.
+  CHECK_FALSE(metric("ir_error")->supports(in));
+  json with_h = result;
+  with_h["h"] = std::vector<double>(1000, 0.0);
+  const bayesid::MetricInput in_h{with_h, rec.data, rec.truth, 400};
+  REQUIRE(metric("ir_error")->supports(in_h));
+  CHECK(metric("ir_error")->score(in_h) == doctest::Approx(0.5 * g.tail(990).norm() / g.norm() + 0.5));
   // The stabilize block takes precedence.
   json s = result;
-  s["stabilize"] = {{"wy", {0.0}}, {"wu", {0.0}}, {"dominant_pole", 0.5}, {"g", std::vector<double>{}}};
+  s["stabilize"] = {{"wy", {0.0}}, {"wu", {0.0}}, {"dominant_pole", 0.5}, {"g", std::vector<double>{}},
+                    {"h", std::vector<double>{}}};
   const bayesid::MetricInput in2{s, rec.data, rec.truth, 400};
   CHECK(metric("cod")->score(in2) == doctest::Approx(0.0));
   CHECK(metric("dominant_pole")->score(in2) == 0.5);
+  CHECK(metric("ir_error_g")->score(in2) == doctest::Approx(1.0));
   CHECK(metric("ir_error")->score(in2) == doctest::Approx(1.0));
+  // A record that is not an armax one (its source renamed): no true h, no true predictor.
+  Dataset other = rec.data;
+  other.source = "somewhere.csv";
+  const bayesid::MetricInput in3{with_h, other, rec.truth, 400};
+  CHECK_FALSE(metric("ir_error")->supports(in3));
+  CHECK_FALSE(metric("cod_true")->supports(in3));
+  CHECK(metric("ir_error_g")->supports(in3));
+}
+
+TEST_CASE("cod_true: the true ARMAX predictor's residual is the generator's white unit-variance e") {
+  auto& reg = Registry::instance();
+  const auto metric = reg.create<bayesid::Metric>(*reg.bind_text("cod_true", Kind::metric));
+  for (const std::size_t i : {0u, 3u, 11u}) {
+    const auto rec = armax_record(i, 4);
+    const json none = json::object();
+    const bayesid::MetricInput in{none, rec.data, rec.truth, 400};
+    REQUIRE(metric->supports(in));
+    // e(t) ~ N(0, 1) white: Σ_test e² ≈ 1000 (± 5 standard deviations of a χ²₁₀₀₀ / 1000 ≈ 0.22).
+    const VectorXd y = rec.data.y.col(0).tail(1000);
+    const double cod = metric->score(in);
+    const double ss = std::pow(1.0 - cod / 100.0, 2) * y.squaredNorm();  // Σ e² over the test part
+    CAPTURE(i);
+    CHECK(ss / 1000.0 == doctest::Approx(1.0).epsilon(0.23));
+    // The true predictor beats a zero predictor by far (the output is mostly predictable: ρ̄ = 0.996).
+    CHECK(cod > 50.0);
+    // No test part: not applicable.
+    CHECK_FALSE(metric->supports(bayesid::MetricInput{none, rec.data, rec.truth, 0}));
+  }
+}
+
+TEST_CASE("stabilize(method=lmi): scope=factor keeps the roots below the threshold, scope=full is (5.13) on all of A") {
+  const Unstable& u = unstable_case();
+  const Dataset train = u.record.data.slice(0, 400);
+  const std::string base = "arx(na=30, nb=30, kernel=ss) | ml | eb | ";
+  const auto roots_of = [](const VectorXd& w) {
+    MatrixXd c = MatrixXd::Zero(w.size(), w.size());
+    c.row(0) = w.transpose();
+    c.bottomLeftCorner(w.size() - 1, w.size() - 1).setIdentity();
+    Eigen::VectorXcd r = Eigen::EigenSolver<MatrixXd>(c, false).eigenvalues();
+    std::vector<std::complex<double>> v(r.data(), r.data() + r.size());
+    return v;
+  };
+  const VectorXd w0 = to_vector(u.eb["wy"]);
+  const json f = bayesid::Pipeline::build(base + "stabilize(method=lmi, scope=factor, threshold=0.9)", Registry::instance())
+                     .run(train, {});
+  const json& fd = f["diagnostics"]["stabilize"];
+  CHECK(fd["scope"] == "factor");
+  const auto k = fd["factor_degree"].get<Index>();
+  CHECK(k >= 1);
+  CHECK(k < 30);
+  CHECK(fd["factor_residual"].get<double>() < 1e-8 * (1 + w0.norm()));
+  const VectorXd w1 = to_vector(f["stabilize"]["wy"]);
+  CHECK(f["stabilize"]["dominant_pole"].get<double>() <= 0.999 + 1e-7);
+  // Every root of the original below 0.9 is a root of the result; k roots were ≥ 0.9.
+  const auto r0 = roots_of(w0), r1 = roots_of(w1);
+  Index kept = 0, above = 0;
+  for (const auto& z : r0) {
+    if (std::abs(z) >= 0.9) {
+      ++above;
+      continue;
+    }
+    double nearest = 1e9;
+    for (const auto& x : r1) nearest = std::min(nearest, std::abs(x - z));
+    CHECK(nearest < 1e-6);
+    ++kept;
+  }
+  CHECK(above == k);
+  CHECK(kept == 30 - k);
+  // scope=full: the thesis' (5.13) on all 30 coefficients (495 variables), also stable, and
+  // the region |z| ≤ radius holds for every root.
+  const json full = bayesid::Pipeline::build(base + "stabilize(method=lmi, scope=full)", Registry::instance()).run(train, {});
+  CHECK_FALSE(full["diagnostics"]["stabilize"].contains("scope"));
+  CHECK(full["diagnostics"]["stabilize"]["variables"].get<int>() == 30 + 30 * 31 / 2);
+  CHECK(fd["variables"].get<Index>() == k + k * (k + 1) / 2);
+  for (const auto& z : roots_of(to_vector(full["stabilize"]["wy"]))) CHECK(std::abs(z) <= 0.999 + 1e-7);
+  // A threshold at or above the radius is a spec error.
+  CHECK_THROWS_AS((void)bayesid::Pipeline::build(base + "stabilize(method=lmi, threshold=0.9995)", Registry::instance())
+                      .run(train, {}),
+                  bayesid::SpecError);
 }
 
 TEST_CASE("stabilize: a solver that stops short is a numerical error naming it and never a result still unstable") {
