@@ -284,6 +284,14 @@ class StabilizeStage final : public bayesid::Stage {
     }
     double alpha = 1.0, delta = 1.0;  // step 5
     long evaluations = 0;
+    // A round (5.18) only has to reach Ω_S: the first evaluated η with a stable posterior
+    // mean and an objective no worse than at the round's start ends it (thrown through the
+    // optimiser, caught below) — then steps 12–13.
+    struct StableFound {
+      VectorXd eta;
+    };
+    bool stop_when_stable = false;
+    double round_start = 0.0;  // f at the round's start: a stable point must not be worse
     // −ln p_η(Y) + J(ρ̄_η) (5.18); +∞ where ρ̄_η ≥ δ (the optimiser steps back).
     objective.evaluate = [&](const VectorXd& eta, VectorXd* grad) -> double {
       ++evaluations;
@@ -292,6 +300,7 @@ class StabilizeStage final : public bayesid::Stage {
       const bayesid_arx::DominantRoot root = bayesid_arx::dominant_root(m.mean.head(na_), grad != nullptr);
       if (!(root.radius < delta)) return std::numeric_limits<double>::infinity();
       const double J = std::pow(alpha * (delta - root.radius), -alpha) - std::pow(alpha * delta, -alpha);
+      if (stop_when_stable && stable(root.radius) && 0.5 * ev.value + J <= round_start) throw StableFound{eta};
       if (grad) {
         const double dJ = alpha * std::pow(alpha, -alpha) * std::pow(delta - root.radius, -alpha - 1.0);
         *grad = 0.5 * ev.d_eta + dJ * (m.d.topRows(na_).transpose() * root.gradient);
@@ -313,8 +322,21 @@ class StabilizeStage final : public bayesid::Stage {
       // Step 7: the barrier just beyond the current ρ̄, so that the start is admissible.
       delta = rho * (1.0 + eps);
       const double f0 = objective.evaluate(eta, nullptr);
-      const bayesid::OptimizeResult r = optimizer_->minimize(objective, eta);
-      const bool progress = r.x.allFinite() && std::isfinite(r.value) && r.value < f0 - 1e-12 * std::abs(f0);
+      round_start = f0;
+      bayesid::OptimizeResult r;
+      bool reached = false;
+      stop_when_stable = true;
+      try {
+        r = optimizer_->minimize(objective, eta);
+      } catch (const StableFound& found) {
+        reached = true;
+        r.x = found.eta;
+        r.value = -std::numeric_limits<double>::infinity();
+        r.message = "stopped at the first stable point (Ω_S reached)";
+      }
+      stop_when_stable = false;
+      const bool progress =
+          reached || (r.x.allFinite() && std::isfinite(r.value) && r.value < f0 - 1e-12 * std::abs(f0));
       if (progress) {
         eta = r.x;
         rho = rho_of(eta);
@@ -324,7 +346,8 @@ class StabilizeStage final : public bayesid::Stage {
         delta = std::max(1.0, delta - d_delta);
         ++stalls;
       }
-      history.push_back({{"alpha", alpha}, {"delta", delta}, {"value", r.value}, {"rho", rho}, {"progress", progress},
+      history.push_back({{"alpha", alpha}, {"delta", delta}, {"value", reached ? nlohmann::json(nullptr) : nlohmann::json(r.value)},
+                         {"rho", rho}, {"progress", progress}, {"reached_stable", reached},
                          {"iterations", r.iterations}, {"message", r.message}});
       if (!stable(rho) && (stalls >= 2 || round + 1 >= rounds)) {
         // Remark 5.4.2: Ω_S is not empty because a scale hyperparameter of the w^y block
