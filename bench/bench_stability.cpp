@@ -3,7 +3,7 @@
 // then stabilize(method=…) on each, timed by the stage itself (result.stabilize.seconds:
 // the stage alone, not the fit before it). Prints JSON with the median, min and max per
 // method and the targets of the issue (LMI ≤ 50 ms, penalty ≤ 100 ms, MCMC ≤ 2 s).
-//   bench_stability [--cases K]   (default 5; about 1 in 200 records is unstable, so it scans ~1000)
+//   bench_stability [--cases K]   (default 5; about 1 in 100 records is unstable: 455 scanned for 5)
 #include <algorithm>
 #include <bayesid/interfaces.hpp>
 #include <bayesid/pipeline.hpp>

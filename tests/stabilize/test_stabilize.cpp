@@ -332,6 +332,20 @@ TEST_CASE("cod_true: the true ARMAX predictor's residual is the generator's whit
     // No test part: not applicable.
     CHECK_FALSE(metric->supports(bayesid::MetricInput{none, rec.data, rec.truth, 0}));
   }
+  // burn_in=0: the same system (B, C are drawn before the signals), simulated from rest: the
+  // truth is the same g up to k (a sample-variance ratio of other signals), and the true
+  // predictor's residual is still the white e.
+  auto& r = Registry::instance();
+  const auto rest = r.create<bayesid::DatasetGenerator>(*r.bind_text("armax(systems=4, seed=4, burn_in=0)", Kind::dataset))
+                        ->generate(3);
+  const auto warm = armax_record(3, 4);
+  const VectorXd ratio = rest.truth.col(0).cwiseQuotient(warm.truth.col(0)).head(50);
+  CHECK((ratio.array() - ratio(0)).abs().maxCoeff() < 1e-9 * std::abs(ratio(0)));
+  CHECK(rest.data.y(0, 0) != warm.data.y(0, 0));
+  const json none = json::object();
+  const bayesid::MetricInput in{none, rest.data, rest.truth, 400};
+  const double ss = std::pow(1.0 - metric->score(in) / 100.0, 2) * rest.data.y.col(0).tail(1000).squaredNorm();
+  CHECK(ss / 1000.0 == doctest::Approx(1.0).epsilon(0.23));
 }
 
 TEST_CASE("stabilize(method=lmi): scope=factor keeps the roots below the threshold, scope=full is (5.13) on all of A") {
