@@ -6,7 +6,9 @@
 // does, this stage changes nothing and says so; otherwise one of three remedies:
 //
 // - method=lmi (§5.3): project ŵ^y onto the LMI region (problem 5.13, w^y = P⁻¹ψ, 5.14),
-//   by DSDP (lmi.cpp); ŵ^u is kept ("LMI" model).
+//   by DSDP (lmi.cpp); ŵ^u is kept ("LMI" model). scope=full is (5.13) on all na
+//   coefficients; scope=factor (the default, for speed) on the factor of A(z) holding the
+//   roots of modulus ≥ threshold, the other roots kept (lmi_projection_factor).
 // - method=penalty (§5.4, Algorithm 11): re-tune η by minimising −ln p_η(Y) + J(ρ̄_η)
 //   (5.17–5.18) with the configured optimiser (Ipopt by default), where ρ̄_η is the
 //   dominant root of the posterior mean ŵ^y_η (5.16). The gradient is exact:
@@ -235,8 +237,18 @@ class StabilizeStage final : public bayesid::Stage {
   // ------------------------------------------------------------ §5.3
   Outcome lmi(Workspace& ws) const {
     const VectorXd wt = ws.theta->head(na_);
-    const bayesid_stabilize::LmiResult r = bayesid_stabilize::lmi_projection(
-        wt, config_.real("radius"), config_.real("p_min"), config_.real("gap_tolerance"), static_cast<int>(config_.integer("max_iterations")));
+    const double radius = config_.real("radius"), threshold = config_.real("threshold");
+    if (config_.string("scope") == "factor" && !(threshold < radius))
+      config_.fail_at(config_.where, fmt::format("stabilize(method=lmi, scope=factor): threshold {} must lie below radius {} "
+                                                 "(the roots kept, |z| < threshold, must stay inside the region)",
+                                                 threshold, radius));
+    const int max_iterations = static_cast<int>(config_.integer("max_iterations"));
+    const bayesid_stabilize::LmiResult r =
+        config_.string("scope") == "factor"
+            ? bayesid_stabilize::lmi_projection_factor(wt, radius, threshold, config_.real("p_min"),
+                                                       config_.real("gap_tolerance"), max_iterations)
+            : bayesid_stabilize::lmi_projection(wt, radius, config_.real("p_min"), config_.real("gap_tolerance"),
+                                                max_iterations);
     Outcome out;
     out.theta = *ws.theta;
     out.theta.head(na_) = r.wy;
@@ -272,6 +284,14 @@ class StabilizeStage final : public bayesid::Stage {
     }
     double alpha = 1.0, delta = 1.0;  // step 5
     long evaluations = 0;
+    // A round (5.18) only has to reach Ω_S: the first evaluated η with a stable posterior
+    // mean and an objective no worse than at the round's start ends it (thrown through the
+    // optimiser, caught below) — then steps 12–13.
+    struct StableFound {
+      VectorXd eta;
+    };
+    bool stop_when_stable = false;
+    double round_start = 0.0;  // f at the round's start: a stable point must not be worse
     // −ln p_η(Y) + J(ρ̄_η) (5.18); +∞ where ρ̄_η ≥ δ (the optimiser steps back).
     objective.evaluate = [&](const VectorXd& eta, VectorXd* grad) -> double {
       ++evaluations;
@@ -280,6 +300,7 @@ class StabilizeStage final : public bayesid::Stage {
       const bayesid_arx::DominantRoot root = bayesid_arx::dominant_root(m.mean.head(na_), grad != nullptr);
       if (!(root.radius < delta)) return std::numeric_limits<double>::infinity();
       const double J = std::pow(alpha * (delta - root.radius), -alpha) - std::pow(alpha * delta, -alpha);
+      if (stop_when_stable && stable(root.radius) && 0.5 * ev.value + J <= round_start) throw StableFound{eta};
       if (grad) {
         const double dJ = alpha * std::pow(alpha, -alpha) * std::pow(delta - root.radius, -alpha - 1.0);
         *grad = 0.5 * ev.d_eta + dJ * (m.d.topRows(na_).transpose() * root.gradient);
@@ -301,8 +322,21 @@ class StabilizeStage final : public bayesid::Stage {
       // Step 7: the barrier just beyond the current ρ̄, so that the start is admissible.
       delta = rho * (1.0 + eps);
       const double f0 = objective.evaluate(eta, nullptr);
-      const bayesid::OptimizeResult r = optimizer_->minimize(objective, eta);
-      const bool progress = r.x.allFinite() && std::isfinite(r.value) && r.value < f0 - 1e-12 * std::abs(f0);
+      round_start = f0;
+      bayesid::OptimizeResult r;
+      bool reached = false;
+      stop_when_stable = true;
+      try {
+        r = optimizer_->minimize(objective, eta);
+      } catch (const StableFound& found) {
+        reached = true;
+        r.x = found.eta;
+        r.value = -std::numeric_limits<double>::infinity();
+        r.message = "stopped at the first stable point (Ω_S reached)";
+      }
+      stop_when_stable = false;
+      const bool progress =
+          reached || (r.x.allFinite() && std::isfinite(r.value) && r.value < f0 - 1e-12 * std::abs(f0));
       if (progress) {
         eta = r.x;
         rho = rho_of(eta);
@@ -312,7 +346,8 @@ class StabilizeStage final : public bayesid::Stage {
         delta = std::max(1.0, delta - d_delta);
         ++stalls;
       }
-      history.push_back({{"alpha", alpha}, {"delta", delta}, {"value", r.value}, {"rho", rho}, {"progress", progress},
+      history.push_back({{"alpha", alpha}, {"delta", delta}, {"value", reached ? nlohmann::json(nullptr) : nlohmann::json(r.value)},
+                         {"rho", rho}, {"progress", progress}, {"reached_stable", reached},
                          {"iterations", r.iterations}, {"message", r.message}});
       if (!stable(rho) && (stalls >= 2 || round + 1 >= rounds)) {
         // Remark 5.4.2: Ω_S is not empty because a scale hyperparameter of the w^y block
@@ -591,6 +626,17 @@ void register_components(bayesid::Registry& registry) {
                  .in(Range{0.0, 0.5, false, true}));
   schema.add(param::real("radius", "method=lmi: the LMI region is the disc |z| ≤ radius (1: the closed unit disc)")
                  .def(0.999)
+                 .in(Range{0.0, 1.0, true, false}));
+  schema.add(param::enumeration("scope", {"factor", "full"},
+                                "method=lmi: 'full' is problem (5.13) on all na coefficients of A(z) (na(na+1)/2 + na SDP "
+                                "variables: about 1 s for na = 30); 'factor' applies (5.13) to the factor of A(z) with the "
+                                "roots of modulus >= threshold only and keeps the other roots (a documented deviation; "
+                                "milliseconds)")
+                 .def_spec("factor"));
+  schema.add(param::real("threshold",
+                         "method=lmi, scope=factor: the roots of modulus >= threshold are projected, the others kept "
+                         "(below radius)")
+                 .def(0.9)
                  .in(Range{0.0, 1.0, true, false}));
   schema.add(param::real("p_min",
                          "method=lmi: P ⪰ p_min·I in (5.13) (Tr P = n, so 1 is the mean eigenvalue); 0: the thesis' "
