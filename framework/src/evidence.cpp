@@ -185,6 +185,7 @@ void MarginalLikelihood::evaluate(const Eigen::Ref<const VectorXd>& eta_in, doub
   if (eta_in.size() != b.eta.size())
     throw NumericalError(fmt::format("{} hyperparameters given, the prior has {}", eta_in.size(), prior_->hyper_count()),
                          "evidence");
+  last_fast_ = false;
   b.eta = eta_in;
   const VectorXd& eta = b.eta;
   check(eta, sigma2);
@@ -202,7 +203,10 @@ void MarginalLikelihood::evaluate(const Eigen::Ref<const VectorXd>& eta_in, doub
   if (force_generic_ || !fast(eta, sigma2, gradient, out)) generic(eta, sigma2, gradient, out);
   if (!std::isfinite(out.value) || (gradient && (!out.d_eta.allFinite() || !std::isfinite(out.d_sigma2))))
     throw NumericalError(fmt::format("the marginal likelihood is not finite at this η (σ² = {})", sigma2), "evidence");
+  last_fast_ = out.fast_path;
 }
+
+const MatrixXd* MarginalLikelihood::fast_path_mean() const noexcept { return last_fast_ ? &buffers_->alpha : nullptr; }
 
 bool MarginalLikelihood::fast(const VectorXd& eta, double sigma2, bool gradient, Evidence& out) {
   Buffers& b = *buffers_;

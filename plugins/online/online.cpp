@@ -94,104 +94,6 @@ constexpr double kGammaStep = 0.01;                  // at most this change of �
 
 double clamp(double x, double lo, double hi) { return std::min(std::max(x, lo), hi); }
 
-// X = L⁻¹ for lower-triangular L by recursive blocking (BLAS-3 products, n³/3 flops):
-// inv([A 0; B C]) = [A⁻¹ 0; −C⁻¹BA⁻¹ C⁻¹]; `work` (n/2+1 square) holds BA⁻¹. The same
-// routine as framework/src/evidence.cpp's (not exported).
-void lower_inverse(const Eigen::Ref<const MatrixXd>& L, Eigen::Ref<MatrixXd> X, Eigen::Ref<MatrixXd> work) {
-  const Index n = L.rows();
-  if (n <= 48) {
-    X.setIdentity();
-    L.triangularView<Eigen::Lower>().solveInPlace(X);
-    X.triangularView<Eigen::StrictlyUpper>().setZero();
-    return;
-  }
-  const Index n1 = n / 2, n2 = n - n1;
-  lower_inverse(L.topLeftCorner(n1, n1), X.topLeftCorner(n1, n1), work);
-  lower_inverse(L.bottomRightCorner(n2, n2), X.bottomRightCorner(n2, n2), work);
-  auto tmp = work.topLeftCorner(n2, n1);
-  tmp.noalias() = L.bottomLeftCorner(n2, n1) * X.topLeftCorner(n1, n1).triangularView<Eigen::Lower>();
-  tmp = -tmp;
-  X.bottomLeftCorner(n2, n1).noalias() = X.bottomRightCorner(n2, n2).triangularView<Eigen::Lower>() * tmp;
-  X.topRightCorner(n1, n2).setZero();
-}
-
-// The fast path of MarginalLikelihood (core.hpp; K⁻¹ = T tridiagonal in closed form):
-// M = σ²T + R = LLᵀ,
-//   f = N log 2π − log det W + (N−c) log σ² + log det K + log det M + (yy − rᵀα)/σ²,  α = M⁻¹r,
-//   ∂f/∂η_j = ∂ log det K + σ² tr(M⁻¹∂T) + αᵀ∂T α  (the band of M⁻¹ from L⁻¹),
-// the same operations as the framework's, with what the online step needs kept: α is
-// the posterior mean (R + σ²K⁻¹)⁻¹r at (η, σ²) (eq. 2.59, Algorithm 2 step 7), so the
-// step's accepted trial evaluation gives θ without another factorisation. Every buffer
-// is sized at construction: no allocation per evaluation. evaluate() returns false
-// where the framework would leave its fast path (no tridiagonal K⁻¹ at η, M not
-// positive definite) or would throw (η outside its box, σ² ≤ 0, a non-finite result):
-// the caller then goes through MarginalLikelihood, which handles (or reports) them.
-class FastEvidence {
- public:
-  FastEvidence(const bayesid::Prior& prior, Index c)
-      : prior_(prior), M_(c, c), Linv_(c, c), work_(c / 2 + 1, c / 2 + 1), alpha_(c), zdiag_(c),
-        zsub_(std::max<Index>(c - 1, 0)) {}
-
-  bool evaluate(const Stats& st, const VectorXd& eta, double sigma2, bool gradient, Evidence& out) {
-    constexpr double log_2pi = 1.8378770664093454835606594728112;
-    if (!eta.allFinite() || !prior_.contains(eta) || !(sigma2 > 0) || !std::isfinite(sigma2) || !(st.n > 0))
-      return false;
-    if (!prior_.tridiagonal_inverse(eta, tri_)) return false;
-    const Index c = st.dim();
-    M_ = st.R;
-    M_.diagonal() += sigma2 * tri_.diag;
-    if (c > 1) M_.diagonal(-1) += sigma2 * tri_.sub;
-    Eigen::LLT<Eigen::Ref<MatrixXd>, Eigen::Lower> llt(M_);
-    if (llt.info() != Eigen::Success) return false;
-    double logdet_m = 0;
-    for (Index i = 0; i < c; ++i) logdet_m += std::log(M_(i, i));
-    logdet_m *= 2;
-    alpha_ = st.r;
-    llt.solveInPlace(alpha_);
-    const double quad = std::max(0.0, st.yy - st.r.dot(alpha_));
-    out.fast_path = true;
-    out.clamped = false;
-    out.value = st.n * log_2pi - st.logdet_w + (st.n - static_cast<double>(c)) * std::log(sigma2) + tri_.logdet +
-                logdet_m + quad / sigma2;
-    if (!std::isfinite(out.value) || !alpha_.allFinite()) return false;
-    if (!gradient) return true;
-    lower_inverse(M_, Linv_, work_);
-    for (Index i = 0; i < c; ++i) zdiag_(i) = Linv_.col(i).tail(c - i).squaredNorm();
-    for (Index i = 0; i + 1 < c; ++i) zsub_(i) = Linv_.col(i + 1).tail(c - i - 1).dot(Linv_.col(i).tail(c - i - 1));
-    const Index h = prior_.hyper_count();
-    out.d_eta.resize(h);
-    out.d_logdet.resize(h);
-    for (Index j = 0; j < h; ++j) {
-      const auto& dd = tri_.ddiag[static_cast<std::size_t>(j)];
-      const auto& ds = tri_.dsub[static_cast<std::size_t>(j)];
-      out.d_logdet(j) = tri_.dlogdet(j) + sigma2 * band_dot(dd, ds);
-      out.d_eta(j) = out.d_logdet(j) + tridiagonal_form(alpha_, dd, ds);
-    }
-    out.d_sigma2 = (st.n - static_cast<double>(c)) / sigma2 + band_dot(tri_.diag, tri_.sub) +
-                   tridiagonal_form(alpha_, tri_.diag, tri_.sub) / sigma2 - quad / (sigma2 * sigma2);
-    return out.d_eta.allFinite() && std::isfinite(out.d_sigma2);
-  }
-
-  /// α = M⁻¹r of the last successful evaluation: the posterior mean there.
-  [[nodiscard]] const VectorXd& mean() const noexcept { return alpha_; }
-
- private:
-  // tr(Z D) for the band (zdiag_, zsub_) of Z = M⁻¹ and the symmetric tridiagonal D = (d, s).
-  double band_dot(const VectorXd& d, const VectorXd& s) const { return zdiag_.dot(d) + 2.0 * zsub_.dot(s); }
-  // xᵀ D x for the symmetric tridiagonal D = (d, s).
-  static double tridiagonal_form(const VectorXd& x, const VectorXd& d, const VectorXd& s) {
-    const Index n = x.size();
-    double q = x.cwiseAbs2().dot(d);
-    if (n > 1) q += 2.0 * s.dot(x.head(n - 1).cwiseProduct(x.tail(n - 1)));
-    return q;
-  }
-
-  const bayesid::Prior& prior_;
-  bayesid::TridiagonalInverse tri_;
-  MatrixXd M_, Linv_, work_;
-  VectorXd alpha_, zdiag_, zsub_;
-};
-
 class OnlineStream final : public bayesid::StageStream {
  public:
   OnlineStream(const Options& o, bayesid::Workspace& ws) : o_(o), model_(ws.model()) {
@@ -212,7 +114,6 @@ class OnlineStream final : public bayesid::StageStream {
     trial_ = Stats(c_);
     ml_ = std::make_unique<bayesid::MarginalLikelihood>(S_, prior_);
     ml_trial_ = std::make_unique<bayesid::MarginalLikelihood>(trial_, prior_);
-    fast_ = std::make_unique<FastEvidence>(prior_, c_);
     e_ = prior_.initial();
     for (auto& slot : slots_) slot.eta = e_, slot.mean.resize(c_);
     for (Index j = 0; j < h_; ++j)
@@ -391,20 +292,20 @@ class OnlineStream final : public bayesid::StageStream {
     for (Index i = 0; i < static_cast<Index>(free_.size()); ++i) e(free_[static_cast<std::size_t>(i)]) = z(i);
   }
 
-  // −2 log p at (e, σ²) on `stats` (S_ or trial_): the kept fast path when it applies
-  // (its α, the posterior mean, remembered in slot 0 after a gradient evaluation and in
-  // slot 1 otherwise), else MarginalLikelihood. Throws NumericalError as the latter does.
+  // −2 log p at (e, σ²) on `stats` (S_ or trial_) through the core's MarginalLikelihood;
+  // when it took the fast path its α (MarginalLikelihood::fast_path_mean, the posterior
+  // mean there) is remembered, in slot 0 after a gradient evaluation and in slot 1
+  // otherwise. Throws NumericalError as MarginalLikelihood does.
   void evaluate(bayesid::MarginalLikelihood& ml, const Stats& stats, const VectorXd& e, bool gradient) {
-    if (o_.reuse && fast_->evaluate(stats, e, sigma2_, gradient, ev_)) {
-      Slot& slot = slots_[gradient ? 0 : 1];
-      slot.eta = e;
-      slot.sigma2 = sigma2_;
-      slot.stats = &stats;
-      slot.mean = fast_->mean();
-      slot.valid = true;
-      return;
-    }
     ml.evaluate(e, sigma2_, gradient, ev_);
+    const MatrixXd* alpha = o_.reuse ? ml.fast_path_mean() : nullptr;
+    if (!alpha) return;
+    Slot& slot = slots_[gradient ? 0 : 1];
+    slot.eta = e;
+    slot.sigma2 = sigma2_;
+    slot.stats = &stats;
+    slot.mean = alpha->col(0);
+    slot.valid = true;
   }
 
   // θ = (R + σ²K⁻¹)⁻¹r at (η, σ²) on S_ (Algorithm 2 step 7): the α of an evaluation of
@@ -894,7 +795,6 @@ class OnlineStream final : public bayesid::StageStream {
   Stats S_, dS_, trial_;
   double age_sum_ = 0;  // Σ (k − t) over the rows (estimate: log det Γ = age_sum_ log γ)
   std::unique_ptr<bayesid::MarginalLikelihood> ml_, ml_trial_;
-  std::unique_ptr<FastEvidence> fast_;
   // The points of the last fast evaluations with and without a gradient, and their α.
   struct Slot {
     VectorXd eta, mean;

@@ -316,6 +316,11 @@ class MarginalLikelihood {
   /// at η (the caller refreshes them in place before the call).
   void evaluate(const Eigen::Ref<const Eigen::VectorXd>& eta, double sigma2, const std::vector<Stats>& directions,
                 Evidence& out);
+  /// After an evaluate() that took the fast path (Evidence::fast_path): α = M⁻¹(r − ΦᵀWΨβ),
+  /// one column per output, the posterior mean of θ at that (η, σ²) (eq. 2.59), which a
+  /// caller may keep instead of a posterior() factorisation (the online stage's step does).
+  /// nullptr when the last evaluate() took the generic path or threw.
+  [[nodiscard]] const Eigen::MatrixXd* fast_path_mean() const noexcept;
   /// Use only the generic path (for tests of the fast path against it).
   void force_generic(bool on) noexcept { force_generic_ = on; }
 
@@ -335,6 +340,7 @@ class MarginalLikelihood {
   const Prior* prior_;
   std::unique_ptr<Buffers> buffers_;
   bool force_generic_ = false;
+  bool last_fast_ = false;  // the last evaluate() took the fast path: buffers_->alpha is its α
 };
 
 /// The naive definition, eq. (2.46) with an N×N Σ_Y, for tests on small N only (with
