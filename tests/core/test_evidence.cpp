@@ -108,6 +108,36 @@ TEST_CASE("the AR(1) test kernel takes the fast path and both paths agree on val
   CHECK(std::abs(fast.d_sigma2 - generic.d_sigma2) <= 1e-8 * std::max(1.0, std::abs(generic.d_sigma2)));
 }
 
+TEST_CASE("fast_path_mean is the posterior mean after a fast evaluation and absent after a generic one") {
+  Problem p = fir_problem(80, 12, test::ar1_kernel(), 4);
+  MarginalLikelihood ml(p.stats, p.prior);
+  const VectorXd eta = Eigen::Vector2d(1.3, 0.8);
+  CHECK(ml.fast_path_mean() == nullptr);  // nothing evaluated yet
+  for (bool gradient : {false, true}) {
+    CAPTURE(gradient);
+    const Evidence e = ml.evaluate(eta, 0.4, gradient);
+    REQUIRE(e.fast_path);
+    const Eigen::MatrixXd* alpha = ml.fast_path_mean();
+    REQUIRE(alpha != nullptr);
+    REQUIRE(alpha->cols() == 1);
+    // (R + σ²K⁻¹)⁻¹r from the naive formula, and the core's own posterior.
+    MatrixXd K;
+    p.prior.matrix(eta, K);
+    const VectorXd naive = (p.stats.R + 0.4 * K.inverse()).ldlt().solve(p.stats.r);
+    CHECK((alpha->col(0) - naive).norm() <= 1e-9 * naive.norm());
+    CHECK((alpha->col(0) - ml.posterior(eta, 0.4, false).mean).norm() <= 1e-12 * naive.norm());
+  }
+  ml.force_generic(true);
+  CHECK_FALSE(ml.evaluate(eta, 0.4).fast_path);
+  CHECK(ml.fast_path_mean() == nullptr);
+  // A failed evaluation leaves none either.
+  ml.force_generic(false);
+  (void)ml.evaluate(eta, 0.4);
+  REQUIRE(ml.fast_path_mean() != nullptr);
+  CHECK_THROWS_AS((void)ml.evaluate(eta, -1.0), bayesid::NumericalError);
+  CHECK(ml.fast_path_mean() == nullptr);
+}
+
 TEST_CASE("evidence gradient matches central finite differences (η and σ²), both paths, several blocks") {
   for (int blocks : {1, 2}) {
     for (bool shared : {false, true}) {

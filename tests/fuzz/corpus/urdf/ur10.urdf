@@ -4,8 +4,11 @@
      arranged as ur_description's ur_macro.xacro does; masses, centres of mass, their frames and
      inertia tensors ("extracted from URSim") from UniversalRobots/Universal_Robots_ROS2_Description,
      config/ur10/physical_parameters.yaml (commit 3426d67483649aae5515acadce69bfe471f2c935).
-     The base inertia is unknown there (base_link_inertia has its 4 kg only: it does not move).
-     Sources: docs/robots.md. -->
+     The base inertia is that file's 4 kg cylinder (r 0.075, l 0.038 m; the base does not move);
+     effort and velocity limits from config/ur10/joint_limits.yaml. Checked number by number
+     against ur_macro.xacro (commit e08e81aba13a27ab55d5bd20954583c291260822), the default
+     kinematics (calib_17227329492635474227) and physical_parameters.yaml: the origins agree to
+     the calibration file's rounding (2.4e-11 m, 2.1e-10 rad). Sources: docs/robots.md. -->
 <robot name="ur10">
   <link name="base_link"/>
   <link name="base_link_inertia">
@@ -67,41 +70,41 @@
     <axis xyz="0 0 1"/>
     <parent link="base_link_inertia"/>
     <child link="shoulder_link"/>
-    <limit effort="330" lower="-6.283185307179586" upper="6.283185307179586" velocity="2.09"/>
+    <limit effort="330" lower="-6.283185307179586" upper="6.283185307179586" velocity="2.0944"/>
   </joint>
   <joint name="shoulder_lift_joint" type="revolute">
     <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
     <axis xyz="0 0 1"/>
     <parent link="shoulder_link"/>
     <child link="upper_arm_link"/>
-    <limit effort="330" lower="-6.283185307179586" upper="6.283185307179586" velocity="2.09"/>
+    <limit effort="330" lower="-6.283185307179586" upper="6.283185307179586" velocity="2.0944"/>
   </joint>
   <joint name="elbow_joint" type="revolute">
     <origin xyz="-0.612 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <parent link="upper_arm_link"/>
     <child link="forearm_link"/>
-    <limit effort="330" lower="-3.141592653589793" upper="3.141592653589793" velocity="2.09"/>
+    <limit effort="150" lower="-3.141592653589793" upper="3.141592653589793" velocity="3.1416"/>
   </joint>
   <joint name="wrist_1_joint" type="revolute">
     <origin xyz="-0.5723 0 0.163941" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <parent link="forearm_link"/>
     <child link="wrist_1_link"/>
-    <limit effort="330" lower="-6.283185307179586" upper="6.283185307179586" velocity="2.09"/>
+    <limit effort="56" lower="-6.283185307179586" upper="6.283185307179586" velocity="3.1416"/>
   </joint>
   <joint name="wrist_2_joint" type="revolute">
     <origin xyz="0 -0.1157 0" rpy="1.5707963267948966 0 0"/>
     <axis xyz="0 0 1"/>
     <parent link="wrist_1_link"/>
     <child link="wrist_2_link"/>
-    <limit effort="330" lower="-6.283185307179586" upper="6.283185307179586" velocity="2.09"/>
+    <limit effort="56" lower="-6.283185307179586" upper="6.283185307179586" velocity="3.1416"/>
   </joint>
   <joint name="wrist_3_joint" type="revolute">
     <origin xyz="0 0.0922 0" rpy="1.5707963267948966 3.141592653589793 3.141592653589793"/>
     <axis xyz="0 0 1"/>
     <parent link="wrist_2_link"/>
     <child link="wrist_3_link"/>
-    <limit effort="330" lower="-6.283185307179586" upper="6.283185307179586" velocity="2.09"/>
+    <limit effort="56" lower="-6.283185307179586" upper="6.283185307179586" velocity="3.1416"/>
   </joint>
 </robot>
