@@ -5,7 +5,7 @@
 #
 #   tests/fuzz/campaign.sh FUZZ_BUILD RUNS MAX_SECONDS OUT.json [HARNESS...]
 #
-# Runs at the lowest CPU priority (nice 19). A finding stops that harness (libFuzzer
+# Runs at the lowest CPU priority (nice 19; BAYESID_FUZZ_NICE sets another). A finding stops that harness (libFuzzer
 # writes crash-*/timeout-*/oom-* under FUZZ_BUILD/findings/) and is listed in the file;
 # each one is to become a regression seed in tests/fuzz/corpus/NAME and a test.
 set -uo pipefail
@@ -15,6 +15,8 @@ harnesses=("$@")
 if [ ${#harnesses[@]} -eq 0 ]; then
   for h in "$build"/fuzz_*; do [ -x "$h" ] && harnesses+=("$(basename "$h" | sed 's/^fuzz_//')"); done
 fi
+sanitizers=$(sed -n 's/^BAYESID_FUZZ_SANITIZERS:[A-Z]*=//p' "$build/CMakeCache.txt" 2>/dev/null)
+nice_level="${BAYESID_FUZZ_NICE:-19}"
 mkdir -p "$build/findings"
 entries=()
 for name in "${harnesses[@]}"; do
@@ -24,7 +26,7 @@ for name in "${harnesses[@]}"; do
   echo "==> fuzzing $name: $runs runs (at most ${max}s)" >&2
   start=$(date +%s)
   LSAN_OPTIONS="suppressions=$root/tests/sanitizers/lsan.supp:print_suppressions=0" \
-    nice -n 19 "$exe" -runs="$runs" -max_total_time="$max" -timeout=120 -rss_limit_mb=2048 -print_final_stats=1 \
+    nice -n "$nice_level" "$exe" -runs="$runs" -max_total_time="$max" -timeout=120 -rss_limit_mb=2048 -print_final_stats=1 \
     -artifact_prefix="$build/findings/$name-" "$work" "$seeds" >"$log" 2>&1
   rc=$?
   seconds=$(( $(date +%s) - start ))
@@ -41,7 +43,7 @@ for name in "${harnesses[@]}"; do
 done
 {
   echo "{"
-  echo "  \"campaign\": \"libFuzzer+ASan+UBSan, -runs=$runs, -max_total_time=$max, nice 19\","
+  echo "  \"campaign\": \"libFuzzer + ${sanitizers:-address,undefined}, -runs=$runs, -max_total_time=$max, nice $nice_level\","
   echo "  \"date\": \"$(date -u +%Y-%m-%dT%H:%MZ)\","
   echo "  \"machine\": \"$(nproc) cores, $(sed -n 's/^model name\t*: //p' /proc/cpuinfo | head -n1), shared with other builds\","
   echo "  \"harnesses\": {"
