@@ -164,7 +164,7 @@ TEST_CASE("m outputs sharing Φ: one factorisation gives the sum of the single-o
   }
 }
 
-TEST_CASE("m outputs: the posterior stacks the per-output posteriors; least squares pools σ²") {
+TEST_CASE("m outputs: the posterior stacks the per-output posteriors, least squares pools σ²") {
   const Index N = 40, c = 5, m = 3;
   const Shared sp = shared_problem(N, c, m, 0, 12);
   const Stats stats = Stats::shared(sp.phi, sp.Y);
@@ -434,7 +434,7 @@ TEST_CASE("regressors that depend on a hyperparameter (τ of random features): t
   }
 }
 
-TEST_CASE("Prior::add_hyperparameters: names, order, boxes; blocks first") {
+TEST_CASE("Prior::add_hyperparameters: names, order, boxes, blocks first") {
   Prior prior;
   prior.add_block(test::ar1_kernel(), 4);
   prior.add_hyperparameters({hyper("tau", 0.5, 2.0, 1.0)}, "features.");

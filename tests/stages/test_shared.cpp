@@ -83,7 +83,7 @@ TEST_CASE("linear | ml | eb on three outputs: one workspace, the joint evidence 
   }
 }
 
-TEST_CASE("shared outputs: stages that need one output's rows say so; a static map refuses a truth") {
+TEST_CASE("shared outputs: stages that need the rows of one output say so, a static map refuses a truth") {
   const Dataset data = static_record(100, 22);
   try {
     (void)run("linear | ls", data);
