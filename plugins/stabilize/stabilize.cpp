@@ -335,12 +335,18 @@ class StabilizeStage final : public bayesid::Stage {
         r.message = "stopped at the first stable point (Ω_S reached)";
       }
       stop_when_stable = false;
-      const bool progress =
+      const bool better =
           reached || (r.x.allFinite() && std::isfinite(r.value) && r.value < f0 - 1e-12 * std::abs(f0));
-      if (progress) {
+      const double rho_start = rho;
+      if (better) {
         eta = r.x;
         rho = rho_of(eta);
-      } else {
+      }
+      // Progress is progress toward Ω_S: a better f whose ρ̄ moved by less than 1 % of its
+      // distance to the circle counts as a stall too (rounds of ~1e-6 in ρ̄ otherwise run
+      // to max_rounds before the stable start of Remark 5.4.2).
+      const bool progress = reached || (better && rho < rho_start - 0.01 * (rho_start - 1.0));
+      if (!progress) {
         // Step 9–11: no progress — a softer barrier (smaller α); δ follows ρ̄ at the next round.
         alpha = std::max(eps, alpha - d_alpha);
         delta = std::max(1.0, delta - d_delta);
