@@ -256,6 +256,18 @@ void check_estimation_rows(const Model& model, const Dataset& data, Eigen::Index
                       data.source);
 }
 
+// The chain over one workspace: the model sets itself, each stage runs, each timed.
+void run_chain(const std::vector<Pipeline::Element>& elements, Workspace& ws) {
+  for (const auto& e : elements) {
+    const auto stage_start = std::chrono::steady_clock::now();
+    if (e.model)
+      ws.set_model(e.model);
+    else
+      e.stage->run(ws);
+    ws.add_time("stage." + e.config->name(), seconds_since(stage_start));
+  }
+}
+
 }  // namespace
 
 Dataset Pipeline::shape(const std::vector<std::string>& inputs, const std::vector<std::string>& outputs) {
@@ -448,14 +460,7 @@ nlohmann::json Pipeline::run(const Dataset& record, const RunOptions& options) c
       if (k == 0)
         for (const auto& t : options.truths) ws.truths.push_back({t.from, to_stage_units(t.g)});
     }
-    for (const auto& e : elements_) {
-      const auto stage_start = std::chrono::steady_clock::now();
-      if (e.model)
-        ws.set_model(e.model);
-      else
-        e.stage->run(ws);
-      ws.add_time("stage." + e.config->name(), seconds_since(stage_start));
-    }
+    run_chain(elements_, ws);
     // Back to the user's units: θ, its covariance, η, σ², the evidence.
     Workspace out(data, k, channel_seed(options.seed, k));
     out.set_model(model);
@@ -536,14 +541,7 @@ nlohmann::json Pipeline::run_shared(const Dataset& data, const Dataset& full, Ei
                                     nlohmann::json result, std::chrono::steady_clock::time_point start) const {
   const std::shared_ptr<const Model>& model = elements_.front().model;
   Workspace ws(data, Model::all_outputs, options.seed);
-  for (const auto& e : elements_) {
-    const auto stage_start = std::chrono::steady_clock::now();
-    if (e.model)
-      ws.set_model(e.model);
-    else
-      e.stage->run(ws);
-    ws.add_time("stage." + e.config->name(), seconds_since(stage_start));
-  }
+  run_chain(elements_, ws);
   const Eigen::Index m = data.outputs(), c = model->dim(data);
   if (ws.theta && ws.theta->size() != c * m)
     throw std::logic_error(fmt::format("bayesid::Pipeline: a stage left θ of size {} for {} outputs of dimension {} "

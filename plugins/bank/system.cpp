@@ -458,13 +458,11 @@ Eigen::VectorXd draw_input(const Options& o, Random& rng) {
   return o.rgs ? band_limit(w, o.band) : w;
 }
 
-Record draw_record(const Options& o, std::uint64_t index) {
-  Record r;
-  Random system_rng(o.seed, index, Stream::system);
-  r.system = draw_system(o, system_rng);
-  Random input_rng(o.seed, index, Stream::input);
-  r.u = draw_input(o, input_rng);
-  r.y0 = r.system.simulate(r.u);
+namespace {
+
+// y = y0 + e, e white Gaussian of variance var(y0)/snr (the record's own noise stream).
+template <class R>
+void add_noise(const Options& o, std::uint64_t index, R& r) {
   const double var_y0 = sample_variance(r.y0);
   if (!(var_y0 > 0.0) || !std::isfinite(var_y0))
     throw NumericalError(fmt::format("record {}: the noiseless output has variance {}", index, var_y0), "bank");
@@ -473,6 +471,18 @@ Record draw_record(const Options& o, std::uint64_t index) {
   r.e.resize(o.samples);
   for (Index t = 0; t < o.samples; ++t) r.e(t) = sigma * noise_rng.normal();
   r.y = r.y0 + r.e;
+}
+
+}  // namespace
+
+Record draw_record(const Options& o, std::uint64_t index) {
+  Record r;
+  Random system_rng(o.seed, index, Stream::system);
+  r.system = draw_system(o, system_rng);
+  Random input_rng(o.seed, index, Stream::input);
+  r.u = draw_input(o, input_rng);
+  r.y0 = r.system.simulate(r.u);
+  add_noise(o, index, r);
   r.g = r.system.impulse_response(o.truth_length);
   return r;
 }
@@ -505,14 +515,7 @@ SwitchRecord draw_switch_record(const Options& o, Index switch_at, std::uint64_t
   const Eigen::VectorXd a = r.first.simulate(r.u), b = r.second.simulate(r.u);
   r.y0 = b;
   r.y0.head(switch_at) = a.head(switch_at);
-  const double var_y0 = sample_variance(r.y0);
-  if (!(var_y0 > 0.0) || !std::isfinite(var_y0))
-    throw NumericalError(fmt::format("record {}: the noiseless output has variance {}", index, var_y0), "bank");
-  const double sigma = std::sqrt(var_y0 / o.snr);
-  Random noise_rng(o.seed, index, Stream::noise);
-  r.e.resize(o.samples);
-  for (Index t = 0; t < o.samples; ++t) r.e(t) = sigma * noise_rng.normal();
-  r.y = r.y0 + r.e;
+  add_noise(o, index, r);
   r.g1 = r.first.impulse_response(o.truth_length);
   r.g2 = r.second.impulse_response(o.truth_length);
   return r;

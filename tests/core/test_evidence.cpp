@@ -2,6 +2,7 @@
 // against central finite differences, the fast (tridiagonal K⁻¹) path against the
 // generic one, and the posterior against eq. (2.52)–(2.53).
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <Eigen/QR>
 #include <bayesid/core.hpp>
 #include <bayesid/error.hpp>
