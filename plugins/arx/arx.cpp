@@ -3,6 +3,8 @@
 // with the forward model G = W^u / (1 − W^y), H = 1 / (1 − W^y) (eq. 5.6).
 // Sign convention: φ(t) = [y(t−1..t−na), u(t−1..t−nb)] (the "+" of eq. 2.11 and 5.6;
 // eq. 2.13 writes −y, which only flips the sign of w^y).
+#include <algorithm>
+
 #include <fmt/format.h>
 
 #include <bayesid/plugin.hpp>
@@ -96,6 +98,19 @@ class ArxModel final : public bayesid::Model {
   }
 
   Index impulse_length() const override { return horizon_; }
+
+  // Streaming: a row needs the max(na, nb) samples before it; chunks by the shift
+  // structure of [y(t−1..t−na), u(t−1..t−nb)] (lagged_statistics_append), O(m·c + c²)
+  // for m rows instead of materialising them.
+  Index history(const Dataset&) const override { return std::max(na_, nb_); }
+
+  void append_statistics(const Dataset& buffer, Index origin, Index output, Index first, Index end, double gamma,
+                         double weight, bayesid::Stats& stats) const override {
+    first = std::max(first, this->first());  // ic=drop: no rows before sample max(na, nb)
+    if (end <= first) return;
+    bayesid::lagged_statistics_append(signals(buffer, output), buffer.y.col(output), first - origin, end - origin,
+                                      stats, gamma, weight);
+  }
 
   void report(const VectorXd& theta, const Dataset& data, nlohmann::json& out) const override {
     const auto vec = [](const VectorXd& v) { return std::vector<double>(v.data(), v.data() + v.size()); };

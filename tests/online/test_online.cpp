@@ -113,6 +113,34 @@ TEST_CASE("FIR append_statistics from a buffer that starts mid-stream equals the
   check_close(u, t, 1e-9);
 }
 
+TEST_CASE("ARX append_statistics (shift structure) equals the full record's and the materialising default") {
+  const bayesid::Dataset d = fir_record(damped(12), 400, 0.1, 21);
+  struct Case {
+    const char* spec;
+    Index history;
+  };
+  for (const Case& k : {Case{"arx(na=3, nb=5)", 5}, Case{"arx(na=6, nb=2, ic=drop)", 6}, Case{"arx(na=0, nb=4)", 4}}) {
+    CAPTURE(k.spec);
+    const auto arx = make<bayesid::Model>(k.spec, bayesid::Kind::model);
+    const Index c = arx->dim(d);
+    CHECK(arx->history(d) == k.history);
+    const bayesid::Stats full = arx->statistics(d, 0);
+    // The first 250 samples, then a buffer that holds only samples 240..399.
+    for (const double gamma : {1.0, 0.98}) {
+      CAPTURE(gamma);
+      bayesid::Stats s(c), t(c);
+      arx->append_statistics(d.slice(0, 250), 0, 0, 0, 250, 1.0, 1.0, s);
+      arx->bayesid::Model::append_statistics(d.slice(0, 250), 0, 0, 0, 250, 1.0, 1.0, t);
+      s.scale(std::pow(gamma, 150.0));
+      t.scale(std::pow(gamma, 150.0));
+      arx->append_statistics(d.slice(240, 160), 240, 0, 250, 400, gamma, 1.0, s);
+      arx->bayesid::Model::append_statistics(d.slice(240, 160), 240, 0, 250, 400, gamma, 1.0, t);
+      check_close(s, t, 1e-9);
+      if (gamma == 1.0) check_close(s, full, 1e-9);
+    }
+  }
+}
+
 TEST_CASE("evidence under forgetting: (4.52) and (4.45) against the naive N×N formulas, ∂/∂γ by differences") {
   const Index n = 8, N = 60;
   const bayesid::Dataset d = fir_record(damped(n), N, 0.3, 11);
