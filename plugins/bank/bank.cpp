@@ -15,6 +15,20 @@ namespace {
 
 using bayesid::bank::Options;
 
+// One record of either bank: columns u, y at Ts = 1, and its truth g.
+bayesid::GeneratedData siso_record(std::string source, const Eigen::VectorXd& u, const Eigen::VectorXd& y,
+                                   const Eigen::VectorXd& g) {
+  bayesid::GeneratedData out;
+  out.data.source = std::move(source);
+  out.data.input_names = {"u"};
+  out.data.output_names = {"y"};
+  out.data.u = u;
+  out.data.y = y;
+  out.data.ts = 1.0;
+  out.truth = g;
+  return out;
+}
+
 class BankGenerator final : public bayesid::DatasetGenerator {
  public:
   BankGenerator(Options options, std::size_t systems, std::string spec)
@@ -26,15 +40,7 @@ class BankGenerator final : public bayesid::DatasetGenerator {
     if (index >= systems_)
       throw std::out_of_range(fmt::format("bank record {} requested, the bank has {}", index, systems_));
     const auto record = bayesid::bank::draw_record(options_, index);
-    bayesid::GeneratedData out;
-    out.data.source = fmt::format("{} record {} of {}", spec_, index + 1, systems_);
-    out.data.input_names = {"u"};
-    out.data.output_names = {"y"};
-    out.data.u = record.u;
-    out.data.y = record.y;
-    out.data.ts = 1.0;
-    out.truth = record.g;
-    return out;
+    return siso_record(fmt::format("{} record {} of {}", spec_, index + 1, systems_), record.u, record.y, record.g);
   }
 
  private:
@@ -60,15 +66,8 @@ class SwitchGenerator final : public bayesid::DatasetGenerator {
     if (index >= systems_)
       throw std::out_of_range(fmt::format("tvbank record {} requested, the bank has {}", index, systems_));
     const auto record = bayesid::bank::draw_switch_record(options_, switch_, index);
-    bayesid::GeneratedData out;
-    out.data.source = fmt::format("{} record {} of {}", spec_, index + 1, systems_);
-    out.data.input_names = {"u"};
-    out.data.output_names = {"y"};
-    out.data.u = record.u;
-    out.data.y = record.y;
-    out.data.ts = 1.0;
-    out.truth = first_ ? record.g1 : record.g2;
-    return out;
+    return siso_record(fmt::format("{} record {} of {}", spec_, index + 1, systems_), record.u, record.y,
+                       first_ ? record.g1 : record.g2);
   }
 
  private:
