@@ -82,6 +82,10 @@ int main() {
                              "fir(n=100, kernel=tc) | online(every=10, init=300, forget=estimate, gamma=0.995)", d3000, 5));
   runs.push_back(time_stream(registry,
                              "fir(n=100, kernel=tc) | online(every=10, init=300, forget=window, window=800)", d3000, 9));
+  // ARX (na = nb = 40, TC) streams through the shift structure (the override of
+  // append_statistics), like FIR.
+  runs.push_back(time_stream(registry, "arx(na=40, nb=40, kernel=tc) | online(every=10, init=300, update=sgp)",
+                             d5000, 9));
   // Recursive PEM over orders 1–20 (PPEM BIC of Table 4.3; target ≤ 1 s for N = 3000).
   runs.push_back(time_stream(registry, "oe(orders=[1, 20]) | rpem(forget=0.998, select=bic)", d3000, 5));
   out["runs"] = runs;
@@ -98,6 +102,26 @@ int main() {
       t.push_back(seconds_since(start));
     }
     out["append_chunk_T10_n80_us"] = 1e6 * median(t);
+  }
+  // The same for ARX (na = nb = 40, c = 80): its shift-structure override against the
+  // materialising default (rows of regression() over the buffer) it replaces.
+  {
+    auto arx = registry.create<Model>(*registry.bind_text("arx(na=40, nb=40)", Kind::model));
+    const Eigen::Index h = arx->history(d5000);
+    for (const bool fast : {true, false}) {
+      Stats s(80);
+      std::vector<double> t;
+      for (int rep = 0; rep < 2000; ++rep) {
+        const Eigen::Index k = 300 + 10 * (rep % 400);
+        const Dataset buffer = d5000.slice(k - h, h + 10);  // what a stream keeps: history + chunk
+        const auto start = std::chrono::steady_clock::now();
+        s.scale(0.98);
+        if (fast) arx->append_statistics(buffer, k - h, 0, k, k + 10, 0.998, 1.0, s);
+        else arx->Model::append_statistics(buffer, k - h, 0, k, k + 10, 0.998, 1.0, s);
+        t.push_back(seconds_since(start));
+      }
+      out[fast ? "arx_append_chunk_T10_c80_us" : "arx_append_chunk_T10_c80_default_us"] = 1e6 * median(t);
+    }
   }
   std::cout << out.dump(2) << "\n";
   return 0;
