@@ -107,13 +107,15 @@ int main() {
   // materialising default (rows of regression() over the buffer) it replaces.
   {
     auto arx = registry.create<Model>(*registry.bind_text("arx(na=40, nb=40)", Kind::model));
-    const Eigen::Index h = arx->history(d5000);
+    // A buffer of 100 samples before the chunk: the default's regression() over the buffer
+    // needs min_samples (81) rows, more than the history (40) the override reads.
+    const Eigen::Index h = 100;
     for (const bool fast : {true, false}) {
       Stats s(80);
       std::vector<double> t;
       for (int rep = 0; rep < 2000; ++rep) {
         const Eigen::Index k = 300 + 10 * (rep % 400);
-        const Dataset buffer = d5000.slice(k - h, h + 10);  // what a stream keeps: history + chunk
+        const Dataset buffer = d5000.slice(k - h, h + 10);
         const auto start = std::chrono::steady_clock::now();
         s.scale(0.98);
         if (fast) arx->append_statistics(buffer, k - h, 0, k, k + 10, 0.998, 1.0, s);

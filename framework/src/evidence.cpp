@@ -107,6 +107,11 @@ struct MarginalLikelihood::Buffers {
   std::vector<MatrixXd> dK;
   std::optional<Eigen::LDLT<MatrixXd>> ldlt;
   std::optional<Eigen::LLT<MatrixXd>> llt;
+  // direction_term's factors: the fast path's (M⁻¹ = Z = L⁻ᵀL⁻¹ and α) when `fast_factors`,
+  // else the generic path's (L̃, the Cholesky of S, u). `sigma2`: the last evaluate()'s σ².
+  bool fast_factors = false;
+  MatrixXd Z;
+  double sigma2 = 0.0;
 };
 
 MarginalLikelihood::MarginalLikelihood(const Stats& stats, const Prior& prior)
@@ -204,6 +209,7 @@ void MarginalLikelihood::evaluate(const Eigen::Ref<const VectorXd>& eta_in, doub
   if (!std::isfinite(out.value) || (gradient && (!out.d_eta.allFinite() || !std::isfinite(out.d_sigma2))))
     throw NumericalError(fmt::format("the marginal likelihood is not finite at this η (σ² = {})", sigma2), "evidence");
   last_fast_ = out.fast_path;
+  b.sigma2 = sigma2;
 }
 
 const MatrixXd* MarginalLikelihood::fast_path_mean() const noexcept { return last_fast_ ? &buffers_->alpha : nullptr; }
@@ -390,11 +396,22 @@ Posterior MarginalLikelihood::posterior(const VectorXd& eta, double sigma2, bool
 double MarginalLikelihood::derivative(const Stats& direction, const VectorXd& eta, double sigma2) {
   check(eta, sigma2);
   Buffers& b = *buffers_;
-  prepare(eta, false);
+  prepare(eta, true);
   Evidence scratch;
-  generic(eta, sigma2, false, scratch);  // leaves L̃ (b.Lt), the Cholesky of S (b.llt), w = L̃ᵀr̃ (b.w)
-  b.u = b.w;
-  b.llt->solveInPlace(b.u);
+  // The fast path's factors when K⁻¹ is tridiagonal (O(c³/3) for the Cholesky of M, L⁻¹
+  // and Z), else the generic path's. fast() rewrites α: fast_path_mean() stays valid only
+  // when this is the last evaluate()'s point (then α is the same).
+  const bool same_point = eta == b.eta && sigma2 == b.sigma2;
+  if (!force_generic_ && fast(eta, sigma2, true, scratch)) {
+    last_fast_ = last_fast_ && same_point;
+    b.fast_factors = true;
+    b.Z.noalias() = b.Linv.transpose() * b.Linv;
+  } else {
+    generic(eta, sigma2, false, scratch);  // leaves L̃ (b.Lt), the Cholesky of S (b.llt), w = L̃ᵀr̃ (b.w)
+    b.fast_factors = false;
+    b.u = b.w;
+    b.llt->solveInPlace(b.u);
+  }
   return direction_term(direction, sigma2);
 }
 
@@ -402,6 +419,9 @@ double MarginalLikelihood::derivative(const Stats& direction, const VectorXd& et
 // u_k = S⁻¹L̃ᵀr̃_k (b.u), β in b.beta:
 //   −m d log det W + m tr(S⁻¹L̃ᵀdRL̃) + Σ_k (dỹỹ_k − 2u_kᵀL̃ᵀdr̃_k + u_kᵀL̃ᵀdRL̃u_k)/σ²,
 //   dr̃_k = dr_k − dP_kβ,  dỹỹ_k = dyy_k − 2dq_kᵀβ + βᵀdG_kβ (empty members: 0).
+// With the fast path's factors (b.fast_factors): K invertible gives L̃S⁻¹L̃ᵀ = (σ²K⁻¹ + R)⁻¹
+// = M⁻¹ = Z and L̃u_k = α_k, so the same expression is
+//   −m d log det W + m Σ_ij Z_ij dR_ij + Σ_k (dỹỹ_k − 2α_kᵀdr̃_k + α_kᵀdRα_k)/σ²: O(c²) a direction.
 double MarginalLikelihood::direction_term(const Stats& direction, double sigma2) {
   Buffers& b = *buffers_;
   const Stats& st = *stats_;
@@ -411,10 +431,15 @@ double MarginalLikelihood::direction_term(const Stats& direction, double sigma2)
   if ((direction.r_more.size() > 0 && direction.r_more.cols() != m - 1) ||
       (direction.mean_cross.size() > 0 && (p == 0 || direction.mean_cross.cols() != p * m)))
     throw std::invalid_argument("bayesid::MarginalLikelihood::derivative: a direction of another shape");
-  const Eigen::LLT<MatrixXd>& llt = *b.llt;
-  const MatrixXd A = b.Lt.transpose() * direction.R * b.Lt;  // L̃ᵀ dR L̃
   const double outputs = static_cast<double>(m);
-  double d = outputs * (-direction.logdet_w + llt.solve(A).trace());
+  MatrixXd A;
+  double d = 0.0;
+  if (b.fast_factors) {
+    d = outputs * (-direction.logdet_w + b.Z.cwiseProduct(direction.R).sum());
+  } else {
+    A.noalias() = b.Lt.transpose() * direction.R * b.Lt;  // L̃ᵀ dR L̃
+    d = outputs * (-direction.logdet_w + b.llt->solve(A).trace());
+  }
   VectorXd dr(c);
   for (Index k = 0; k < m; ++k) {
     double dyy = 0.0;
@@ -431,8 +456,13 @@ double MarginalLikelihood::direction_term(const Stats& direction, double sigma2)
       if (direction.mean_rhs.size() > 0) dyy -= 2.0 * direction.mean_rhs.col(k).dot(b.beta);
       if (direction.mean_gram.size() > 0) dyy += b.beta.dot(direction.mean_gram.middleCols(k * p, p) * b.beta);
     }
-    const auto u = b.u.col(k);
-    d += (dyy - 2.0 * u.dot(b.Lt.transpose() * dr) + u.dot(A * u)) / sigma2;
+    if (b.fast_factors) {
+      const auto a = b.alpha.col(k);
+      d += (dyy - 2.0 * a.dot(dr) + a.dot(direction.R * a)) / sigma2;
+    } else {
+      const auto u = b.u.col(k);
+      d += (dyy - 2.0 * u.dot(b.Lt.transpose() * dr) + u.dot(A * u)) / sigma2;
+    }
   }
   if (!std::isfinite(d)) throw NumericalError("the derivative of the marginal likelihood is not finite", "evidence");
   return d;
@@ -449,10 +479,17 @@ void MarginalLikelihood::evaluate(const Eigen::Ref<const VectorXd>& eta, double 
                                             "hyperparameters",
                                             directions.size(), prior_->hyper_count()));
   Buffers& b = *buffers_;
-  Evidence scratch;
-  generic(b.eta, sigma2, false, scratch);  // the factors direction_term reads (b.rt, b.beta are current)
-  b.u = b.w;
-  b.llt->solveInPlace(b.u);
+  // The factors direction_term reads (b.rt, b.beta are current): the fast path's, just
+  // computed with the gradient (L⁻¹, α), or the generic path's.
+  b.fast_factors = out.fast_path;
+  if (b.fast_factors) {
+    b.Z.noalias() = b.Linv.transpose() * b.Linv;
+  } else {
+    Evidence scratch;
+    generic(b.eta, sigma2, false, scratch);
+    b.u = b.w;
+    b.llt->solveInPlace(b.u);
+  }
   for (std::size_t j = 0; j < directions.size(); ++j)
     if (directions[j].dim() > 0) {
       const double t = direction_term(directions[j], sigma2);

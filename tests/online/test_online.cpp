@@ -191,6 +191,24 @@ TEST_CASE("evidence under forgetting: (4.52) and (4.45) against the naive N×N f
     const double h = 1e-6;
     const double fd = (naive_452(gamma + h) - naive_452(gamma - h)) / (2 * h);
     CHECK(ml.derivative(ds, eta, sigma2) == doctest::Approx(fd).epsilon(1e-6));
+    // TC's K⁻¹ is tridiagonal: derivative() runs on the fast path's factors; the generic
+    // path's give the same number. fast_path_mean() survives a derivative() at the last
+    // evaluation's point, and not one elsewhere.
+    {
+      const bayesid::Evidence here = ml.evaluate(eta, sigma2, true);
+      REQUIRE(here.fast_path);
+      const MatrixXd alpha = *ml.fast_path_mean();
+      const double fast_d = ml.derivative(ds, eta, sigma2);
+      REQUIRE(ml.fast_path_mean() != nullptr);
+      CHECK((*ml.fast_path_mean() - alpha).norm() <= 1e-14 * alpha.norm());
+      ml.force_generic(true);
+      const double generic_d = ml.derivative(ds, eta, sigma2);
+      ml.force_generic(false);
+      CHECK(std::abs(fast_d - generic_d) <= 1e-9 * std::abs(generic_d));
+      (void)ml.evaluate(eta, sigma2, true);
+      (void)ml.derivative(ds, VectorXd(eta * 1.1), sigma2);
+      CHECK(ml.fast_path_mean() == nullptr);
+    }
     // The log-determinant part of the η-gradient (SGP's V) against differences of log det Σ.
     const auto logdet = [&](const VectorXd& e) {
       MatrixXd Ke;
