@@ -6,6 +6,8 @@
 // recursive PEM, orders 1–20, N = 3000 ≤ 1 s. SGP and TC FF also with reuse=false (the
 // reference path: every evaluation and θ afresh), the before/after in one run.
 #include <algorithm>
+#include <bayesid/core.hpp>
+#include <cmath>
 #include <bayesid/pipeline.hpp>
 #include <bayesid/registry.hpp>
 #include <iostream>
@@ -56,7 +58,9 @@ nlohmann::json time_stream(Registry& registry, const std::string& spec, const Da
 
 }  // namespace
 
-int main() {
+int main(int argc, char** argv) {
+  // --micro: only the per-call figures (statistics append, derivative), not the streams.
+  const bool micro = argc > 1 && std::string(argv[1]) == "--micro";
   Registry& registry = Registry::instance();
   const Dataset d5000 =
       record(registry, "bank(systems=1, N=5000, method=dt, order=10, min_order=5, snr=5, truth_length=80, seed=7)");
@@ -64,6 +68,7 @@ int main() {
   nlohmann::json out;
   out["benchmark"] = "online";
   nlohmann::json runs = nlohmann::json::array();
+  if (!micro) {
   // The reference path (every evaluation and θ through MarginalLikelihood afresh, as
   // before the kept factorisations): the same updates, for the before/after in one run.
   runs.push_back(time_stream(registry, "fir(n=80, kernel=tc) | online(every=10, init=300, update=sgp, reuse=false)",
@@ -88,6 +93,7 @@ int main() {
                              d5000, 9));
   // Recursive PEM over orders 1–20 (PPEM BIC of Table 4.3; target ≤ 1 s for N = 3000).
   runs.push_back(time_stream(registry, "oe(orders=[1, 20]) | rpem(forget=0.998, select=bic)", d3000, 5));
+  }
   out["runs"] = runs;
   // The statistics update alone: one chunk of T = 10 rows into n = 80 statistics.
   {
@@ -124,6 +130,35 @@ int main() {
       }
       out[fast ? "arx_append_chunk_T10_c80_us" : "arx_append_chunk_T10_c80_default_us"] = 1e6 * median(t);
     }
+  }
+  // MarginalLikelihood::derivative (the estimated forgetting factor's ∂f/∂γ, one call per
+  // update) for n = 100, TC: on the fast path's factors (K⁻¹ tridiagonal) against the
+  // generic path's (force_generic: its cost before the fast-path form), interleaved.
+  {
+    auto fir = registry.create<Model>(*registry.bind_text("fir(n=100)", Kind::model));
+    auto tc = registry.create<Kernel>(*registry.bind_text("tc", Kind::kernel));
+    Prior prior;
+    prior.add_block(tc, 100);
+    Stats s(100), direction(100);
+    fir->append_statistics(d3000, 0, 0, 0, 3000, 0.995, 1.0, s);
+    fir->append_statistics(d3000, 0, 0, 0, 1500, 1.0, 1.0, direction);
+    Eigen::VectorXd eta(prior.hyper_count());
+    for (Eigen::Index j = 0; j < eta.size(); ++j) eta(j) = prior.hyperparameters()[static_cast<std::size_t>(j)].initial;
+    MarginalLikelihood ml(s, prior);
+    std::vector<double> fast, generic;
+    double value_fast = 0, value_generic = 0;
+    for (int rep = 0; rep < 400; ++rep) {
+      for (const bool g : {false, true}) {
+        ml.force_generic(g);
+        const auto start = std::chrono::steady_clock::now();
+        const double v = ml.derivative(direction, eta, 0.1);
+        (g ? generic : fast).push_back(seconds_since(start));
+        (g ? value_generic : value_fast) = v;
+      }
+    }
+    out["derivative_n100_fast_us"] = 1e6 * median(fast);
+    out["derivative_n100_generic_us"] = 1e6 * median(generic);
+    out["derivative_n100_relative_difference"] = std::abs(value_fast - value_generic) / std::abs(value_generic);
   }
   std::cout << out.dump(2) << "\n";
   return 0;

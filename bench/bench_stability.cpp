@@ -3,7 +3,9 @@
 // then stabilize(method=…) on each, timed by the stage itself (result.stabilize.seconds:
 // the stage alone, not the fit before it). Prints JSON with the median, min and max per
 // method and the targets of the issue (LMI ≤ 50 ms, penalty ≤ 100 ms, MCMC ≤ 2 s).
-//   bench_stability [--cases K]   (default 5; about 1 in 100 records is unstable: 455 scanned for 5)
+//   bench_stability [--cases K] [--method STAGE]...
+//   (default 5 cases; about 1 in 100 records is unstable: 455 scanned for 5. --method, repeatable,
+//   replaces the four default stages, e.g. --method 'stabilize(method=penalty, optimizer=ceres)')
 #include <algorithm>
 #include <bayesid/interfaces.hpp>
 #include <bayesid/pipeline.hpp>
@@ -26,15 +28,23 @@ double median(std::vector<double> v) {
 
 int main(int argc, char** argv) {
   long cases = 5;
-  for (int i = 1; i + 1 < argc; ++i)
-    if (std::string(argv[i]) == "--cases") cases = std::stol(argv[i + 1]);
+  std::vector<std::string> methods;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    const std::string flag = argv[i];
+    if (flag == "--cases") cases = std::stol(argv[i + 1]);
+    else if (flag == "--method") methods.emplace_back(argv[i + 1]);
+    else {
+      std::cerr << "bench_stability: unknown option " << flag << "\n";
+      return 2;
+    }
+  }
   Registry& registry = Registry::instance();
   auto gen = registry.create<DatasetGenerator>(*registry.bind_text("armax(systems=100000, seed=1)", Kind::dataset));
   const std::string model = "arx(na=30, nb=30, kernel=ss) | ml | eb";
   const Pipeline eb = Pipeline::build(model, registry);
-  const std::vector<std::string> methods = {"stabilize(method=lmi)", "stabilize(method=penalty)",
-                                            "stabilize(method=mcmc, estimate=mean)",
-                                            "stabilize(method=mcmc, estimate=map)"};
+  if (methods.empty())
+    methods = {"stabilize(method=lmi)", "stabilize(method=penalty)", "stabilize(method=mcmc, estimate=mean)",
+               "stabilize(method=mcmc, estimate=map)"};
   std::vector<Pipeline> pipelines;
   for (const auto& m : methods) pipelines.push_back(Pipeline::build(model + " | " + m, registry));
   std::map<std::string, std::vector<double>> seconds;
@@ -58,7 +68,10 @@ int main(int argc, char** argv) {
                         {"records_scanned", scanned},
                         {"unstable", found},
                         {"fit_median_s", median(fit_seconds)}};
-  const std::map<std::string, double> target = {{methods[0], 0.05}, {methods[1], 0.1}, {methods[2], 2.0}, {methods[3], 2.0}};
+  // The issue's targets by method: LMI 50 ms, penalty 100 ms, MCMC 2 s.
+  const auto target_of = [](const std::string& m) {
+    return m.find("penalty") != std::string::npos ? 0.1 : m.find("mcmc") != std::string::npos ? 2.0 : 0.05;
+  };
   nlohmann::json rows = nlohmann::json::array();
   for (const auto& m : methods) {
     const auto& v = seconds[m];
@@ -66,8 +79,8 @@ int main(int argc, char** argv) {
                     {"median_s", median(v)},
                     {"min_s", v.empty() ? 0.0 : *std::min_element(v.begin(), v.end())},
                     {"max_s", v.empty() ? 0.0 : *std::max_element(v.begin(), v.end())},
-                    {"target_s", target.at(m)},
-                    {"within_target", median(v) <= target.at(m)}});
+                    {"target_s", target_of(m)},
+                    {"within_target", median(v) <= target_of(m)}});
   }
   out["methods"] = rows;
   std::cout << out.dump(2) << "\n";
