@@ -405,7 +405,7 @@ double MarginalLikelihood::derivative(const Stats& direction, const VectorXd& et
   if (!force_generic_ && fast(eta, sigma2, true, scratch)) {
     last_fast_ = last_fast_ && same_point;
     b.fast_factors = true;
-    b.Z.noalias() = b.Linv.transpose() * b.Linv;
+    b.Z.noalias() = b.Linv.transpose().triangularView<Eigen::Upper>() * b.Linv;  // M⁻¹ = L⁻ᵀL⁻¹
   } else {
     generic(eta, sigma2, false, scratch);  // leaves L̃ (b.Lt), the Cholesky of S (b.llt), w = L̃ᵀr̃ (b.w)
     b.fast_factors = false;
@@ -483,7 +483,7 @@ void MarginalLikelihood::evaluate(const Eigen::Ref<const VectorXd>& eta, double 
   // computed with the gradient (L⁻¹, α), or the generic path's.
   b.fast_factors = out.fast_path;
   if (b.fast_factors) {
-    b.Z.noalias() = b.Linv.transpose() * b.Linv;
+    b.Z.noalias() = b.Linv.transpose().triangularView<Eigen::Upper>() * b.Linv;  // M⁻¹ = L⁻ᵀL⁻¹
   } else {
     Evidence scratch;
     generic(b.eta, sigma2, false, scratch);
