@@ -652,7 +652,7 @@ void register_components(bayesid::Registry& registry) {
   schema.add(param::real("gap_tolerance", "method=lmi: DSDP's relative duality-gap tolerance").def(1e-7).in(
       Range{0.0, 1.0, true, true}));
   schema.add(param::integer("max_iterations", "method=lmi: DSDP's iteration limit").def(200).in(Range::closed(1, 100000)));
-  schema.add(param::component("optimizer", Kind::optimizer, "method=penalty: the optimiser of each round of (5.18) (a round needs a better point, not full convergence)").def_spec("ipopt(max_iterations=30, tol=1e-6)"));
+  schema.add(param::component("optimizer", Kind::optimizer, "method=penalty: the optimiser of each round of (5.18) (a round needs a better point, not full convergence)").def_spec("ceres(max_iterations=30)"));
   schema.add(param::real("epsilon", "method=penalty: ε of Algorithm 11 (δ = ρ̄(1 + ε); the final α)").def(0.01).in(
       Range{0.0, 1.0, true, true}));
   schema.add(param::real("delta_alpha", "method=penalty: Δα when a round makes no progress").def(0.1).in(
