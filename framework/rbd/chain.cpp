@@ -12,11 +12,14 @@
 #include <algorithm>
 #include <bayesid/error.hpp>
 #include <bayesid/io.hpp>
+#include <cctype>
 #include <cmath>
 #include <cstdlib>
 #include <mutex>
 #include <random>
 #include <set>
+#include <string_view>
+#include <utility>
 
 namespace bayesid::rbd {
 
@@ -95,6 +98,96 @@ class CaptureErrors final : public console_bridge::OutputHandler {
   std::string first;
 };
 
+// urdfdom logs a value it cannot parse through console_bridge's printf-style log with the
+// value inside the format string (CONSOLE_BRIDGE_logError(e.what()) in its pose, geometry
+// and inertial parsers), so a '%' there is read as a conversion: "%2$877ed" in an xyz
+// aborted the process (glibc: "invalid %N$ use"; found by fuzz_urdf), and "%n" would write
+// memory. No number contains '%': a '%' inside a tag — or a character reference to it,
+// &#37; / &#x25; — is refused before urdfdom sees the text, except in a mesh's `filename`
+// (never parsed as a number; "%20" is common there). Comments and CDATA are skipped.
+void refuse_format_text(const std::string& text, const std::string& source) {
+  const std::size_t n = text.size();
+  std::size_t line = 1;
+  const auto fail = [&](const std::string& where) {
+    throw DataError(fmt::format("line {}: '%' {} (urdfdom would read it as a printf format; no URDF number "
+                                "contains '%')",
+                                line, where),
+                    source);
+  };
+  // Skips to the end of `close` from i, counting lines; returns the index after it.
+  const auto skip = [&](std::size_t i, std::string_view close) {
+    const std::size_t e = text.find(close, i);
+    const std::size_t end = e == std::string::npos ? n : e + close.size();
+    line += static_cast<std::size_t>(std::count(text.begin() + static_cast<std::ptrdiff_t>(i),
+                                                text.begin() + static_cast<std::ptrdiff_t>(end), '\n'));
+    return end;
+  };
+  // The value of a numeric character reference starting at i ("&#37;", "&#x25;"), or -1.
+  const auto reference = [&](std::size_t i) -> long {
+    if (i + 2 >= n || text[i] != '&' || text[i + 1] != '#') return -1;
+    std::size_t k = i + 2;
+    const bool hex = k < n && (text[k] == 'x' || text[k] == 'X');
+    if (hex) ++k;
+    long v = 0;
+    std::size_t digits = 0;
+    for (; k < n && digits < 12; ++k, ++digits) {
+      const char c = text[k];
+      int d = -1;
+      if (c >= '0' && c <= '9') d = c - '0';
+      else if (hex && c >= 'a' && c <= 'f') d = c - 'a' + 10;
+      else if (hex && c >= 'A' && c <= 'F') d = c - 'A' + 10;
+      if (d < 0) break;
+      v = v * (hex ? 16 : 10) + d;
+    }
+    return digits > 0 ? v : -1;
+  };
+  std::size_t i = 0;
+  while (i < n) {
+    const char ch = text[i];
+    if (ch == '\n') ++line;
+    if (ch != '<') {
+      ++i;
+      continue;
+    }
+    if (text.compare(i, 4, "<!--") == 0) {
+      i = skip(i + 4, "-->");
+      continue;
+    }
+    if (text.compare(i, 9, "<![CDATA[") == 0) {
+      i = skip(i + 9, "]]>");
+      continue;
+    }
+    // A tag: attribute names and values up to the closing '>' outside quotes.
+    std::string token, last, attribute;  // the name being read, the last one read, the value's
+    std::size_t j = i + 1;
+    for (; j < n && text[j] != '>'; ++j) {
+      const char c = text[j];
+      if (c == '\n') ++line;
+      if (c == '%') fail("inside a tag");
+      if (c == '"' || c == '\'') {
+        std::size_t k = j + 1;
+        for (; k < n && text[k] != c; ++k) {
+          if (text[k] == '\n') ++line;
+          if (attribute == "filename") continue;
+          if (text[k] == '%' || reference(k) == 37) fail(fmt::format("in the value of attribute '{}'", attribute));
+        }
+        j = k;
+        token.clear();
+        last.clear();
+        attribute.clear();
+        continue;
+      }
+      if (std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == ':' || c == '-' || c == '.') {
+        token.push_back(c);
+        continue;
+      }
+      if (!token.empty()) last = std::exchange(token, {});
+      if (c == '=') attribute = last;
+    }
+    i = j + 1;
+  }
+}
+
 std::string strip(std::string s) {
   while (!s.empty() && (s.back() == '\n' || s.back() == ' ' || s.back() == '.')) s.pop_back();
   return s;
@@ -159,6 +252,7 @@ Chain Chain::from_file(const std::filesystem::path& file, const ChainOptions& op
 }
 
 Chain Chain::from_urdf(const std::string& text, const std::string& source, const ChainOptions& options) {
+  refuse_format_text(text, source);
   urdf::ModelInterfaceSharedPtr model;
   {
     static std::mutex console_mutex;  // console_bridge's handler is process-wide

@@ -93,6 +93,17 @@ const std::string kCycle = [] {
                      j, parent, child);
   return s + "</robot>";
 }();
+// A '%' where urdfdom echoes an unparsable value through console_bridge's printf-style log:
+// "%2$877ed" aborted the process in glibc (found by fuzz_urdf); "%n" would write memory.
+const std::string kFormatOrigin = one_joint("<origin xyz='-%2$877ed 0 0'/><axis xyz='0 0 1'/>", "");
+const std::string kFormatMass = one_joint(
+    "<axis xyz='0 0 1'/>", "<inertial><mass value='%n%n%n'/><inertia ixx='1' ixy='0' ixz='0' iyy='1' iyz='0' izz='1'/></inertial>");
+const std::string kFormatReference = one_joint("<origin rpy='&#x25;s 0 0'/><axis xyz='0 0 1'/>", "");
+// '%' is fine in a mesh's filename (never parsed as a number; "%20" is common there).
+const std::string kMeshPercent = one_joint(
+    "<axis xyz='0 0 1'/>",
+    "<visual><geometry><mesh filename = 'package://r/meshes/upper%20arm.stl'/></geometry></visual>"
+    "<inertial><mass value='2'/><inertia ixx='1' ixy='0' ixz='0' iyy='1' iyz='0' izz='1'/></inertial>");
 const std::string kNanOrigin = one_joint("<origin xyz='nan 0 0'/><axis xyz='0 0 1'/>", "");
 const std::string kInfAxis = one_joint("<axis xyz='inf 0 1'/>", "");
 const std::string kNanMass = one_joint(
@@ -130,6 +141,17 @@ TEST_CASE("robot describe prints the bundled URDF, and --json the chain summary"
   CHECK(j["base_parameters"].get<int>() > 0);
   CHECK(j["base_parameters"].get<int>() < 110);
   CHECK(j["sensor"]["base_parameters"] == 17);
+}
+
+TEST_CASE("robot describe: a '%' in a mesh filename is read (only numbers are refused a '%')") {
+  const fs::path dir = temp_dir("robot_mesh_percent");
+  write_file(dir / "r.urdf", kMeshPercent);
+  const CliResult r = run_cli({"robot", "describe", "--json", "--urdf", (dir / "r.urdf").string()});
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  const auto j = nlohmann::json::parse(r.out);
+  CHECK(j["joints"] == nlohmann::json({"j"}));
+  CHECK(j["links"].back()["mass"].get<double>() == doctest::Approx(2.0));
 }
 
 TEST_CASE("robot torques: τ rows through ψᵀπ, a header, gravity and the sensor wrench") {
@@ -200,6 +222,13 @@ TEST_CASE("robot: bad input is one line and a distinct exit code, and nothing is
        "Malformed axis element for joint [j]"},
       {"URDF with a malformed mass (urdfdom dropped the inertial: read as massless before)", {"robot", "describe", "--json", "--urdf", "@r.urdf"}, {{"r.urdf", kNanMass}}, 3,
        "not a URDF robot description"},
+      {"URDF with a printf conversion in a number (aborted the process before)",
+       {"robot", "describe", "--json", "--urdf", "@r.urdf"}, {{"r.urdf", kFormatOrigin}}, 3,
+       "line 1: '%' in the value of attribute 'xyz'"},
+      {"URDF with %n in a mass", {"robot", "describe", "--json", "--urdf", "@r.urdf"}, {{"r.urdf", kFormatMass}}, 3,
+       "'%' in the value of attribute 'value'"},
+      {"URDF with a character reference to '%'", {"robot", "describe", "--json", "--urdf", "@r.urdf"},
+       {{"r.urdf", kFormatReference}}, 3, "'%' in the value of attribute 'rpy'"},
       {"URDF whose links form a cycle (hung before)", {"robot", "describe", "--json", "--urdf", "@r.urdf"},
        {{"r.urdf", kCycle}}, 3, "the URDF's links form a cycle through link"},
       {"URDF cycle reached from a given tip (hung before)",
