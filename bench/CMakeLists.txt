@@ -36,3 +36,7 @@ add_dependencies(bench_stability bayesid_all_plugins)
 add_executable(bench_multi bench_multi.cpp)
 target_link_libraries(bench_multi PRIVATE bayesid bayesid_warnings)
 add_dependencies(bench_multi bayesid_all_plugins)
+# Chapter 6 (issue 12): one square-root RLS update (c = 400, 6 outputs), NP-ML on 1000 arm samples.
+add_executable(bench_robot bench_robot.cpp)
+target_link_libraries(bench_robot PRIVATE bayesid bayesid_warnings)
+add_dependencies(bench_robot bayesid_all_plugins)

@@ -1,0 +1,114 @@
+// Chapter 6 speed (issue 12): one square-root RLS update of d = 200 random features shared
+// by 6 outputs (c = 400: one factor for all outputs; target ≤ 100 µs), and NP-ML — the
+// evidence of `rff(d=200)` tuned by `ml` on 1000 samples of the iCub-like `arm` (target
+// ≤ 1 s) — with its parts: the statistics at τ with ∂Stats/∂τ, and one evidence+gradient
+// evaluation. Prints JSON (medians).
+#include <bayesid/core.hpp>
+#include <bayesid/interfaces.hpp>
+#include <bayesid/pipeline.hpp>
+#include <bayesid/registry.hpp>
+#include <algorithm>
+#include <chrono>
+#include <functional>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <vector>
+
+#include "../plugins/rls/sqrt_rls.hpp"
+
+using namespace bayesid;
+using Clock = std::chrono::steady_clock;
+using Eigen::Index;
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+namespace {
+
+double median_seconds(const std::function<void()>& f, double budget = 0.5, int min_reps = 5, int max_reps = 100000) {
+  std::vector<double> t;
+  const auto begin = Clock::now();
+  while (static_cast<int>(t.size()) < max_reps &&
+         (static_cast<int>(t.size()) < min_reps || seconds_since(begin) < budget)) {
+    const auto s = Clock::now();
+    f();
+    t.push_back(seconds_since(s));
+  }
+  std::nth_element(t.begin(), t.begin() + static_cast<std::ptrdiff_t>(t.size() / 2), t.end());
+  return t[t.size() / 2];
+}
+
+volatile double sink = 0;
+
+}  // namespace
+
+int main() {
+  Registry& registry = Registry::instance();
+  nlohmann::json out = {{"benchmark", "robot"}};
+
+  // 1. One RLS update, c = 400, m = 6 (features of unit scale, as d^{-1/2}[cos, sin] are).
+  {
+    const Index c = 400, m = 6;
+    std::mt19937_64 rng(3);
+    std::normal_distribution<double> normal;
+    const Index pool = 512;
+    MatrixXd phis(c, pool), ys(m, pool);
+    for (Index j = 0; j < pool; ++j) {
+      for (Index i = 0; i < c; ++i) phis(i, j) = normal(rng) / std::sqrt(200.0);
+      for (Index i = 0; i < m; ++i) ys(i, j) = normal(rng);
+    }
+    bayesid::rls::SqrtRls rls(MatrixXd::Identity(c, c) * 10.0, m, 1.0);
+    VectorXd e(m);
+    Index k = 0;
+    const double t = median_seconds(
+        [&] {
+          rls.update(phis.col(k % pool), ys.col(k % pool), e);
+          ++k;
+          sink = sink + e(0);
+        },
+        1.0);
+    out["rls_update"] = {{"c", c}, {"outputs", m}, {"median_s", t}, {"updates", k}, {"target_s", 100e-6}};
+    std::cerr << "rls update c=400 m=6: " << t * 1e6 << " µs (" << k << " updates)\n";
+  }
+
+  // 2. NP-ML on 1000 samples of arm (q, q̇, q̈ of 4 joints; the 6 F/T outputs).
+  {
+    auto gen = registry.create<DatasetGenerator>(*registry.bind_text("arm(samples=1000, seed=1)", Kind::dataset));
+    Dataset data = gen->generate(0).data;
+    data.u = MatrixXd(data.u.leftCols(12));
+    data.input_names.resize(12);
+    auto model = registry.create<Model>(*registry.bind_text("rff(d=200, seed=1, tau=1)", Kind::model));
+    const Prior prior = model->prior(data);
+    VectorXd eta = prior.initial();
+    eta(0) = 1.0;
+    eta(1) = 3.0;
+    std::vector<Stats> directions;
+    Stats live = model->statistics_at(data, Model::all_outputs, eta, &directions);
+    const double t_stats = median_seconds([&] { live = model->statistics_at(data, Model::all_outputs, eta, &directions); });
+    const double t_stats_value = median_seconds([&] { live = model->statistics_at(data, Model::all_outputs, eta, nullptr); });
+    live = model->statistics_at(data, Model::all_outputs, eta, &directions);
+    MarginalLikelihood ml(live, prior);
+    Evidence ev;
+    const double sigma2 = least_squares(live).sigma2;
+    const double t_eval = median_seconds([&] { ml.evaluate(eta, sigma2, directions, ev); sink = sink + ev.value; });
+    const double t_value = median_seconds([&] { ml.evaluate(eta, sigma2, false, ev); sink = sink + ev.value; });
+    const Pipeline pipeline = Pipeline::build("rff(d=200, seed=1, tau=1) | ml | eb", registry, data.slice(0, 0));
+    nlohmann::json last;
+    const double t_ml = median_seconds([&] { last = pipeline.run(data); }, 3.0, 3, 5);
+    out["np_ml"] = {{"N", data.samples()},
+                    {"d", 200},
+                    {"c", 400},
+                    {"outputs", data.outputs()},
+                    {"statistics_with_derivative_median_s", t_stats},
+                    {"statistics_median_s", t_stats_value},
+                    {"evidence_gradient_median_s", t_eval},
+                    {"evidence_value_median_s", t_value},
+                    {"fit_median_s", t_ml},
+                    {"ml_evaluations", last["diagnostics"]["ml"]["evaluations"]},
+                    {"target_s", 1.0}};
+    std::cerr << "NP-ML N=1000 d=200: statistics+∂ " << t_stats * 1e3 << " ms, statistics " << t_stats_value * 1e3
+              << " ms, evidence+gradient " << t_eval * 1e3 << " ms, value " << t_value * 1e3 << " ms, whole fit "
+              << t_ml << " s (" << last["diagnostics"]["ml"]["evaluations"] << " evaluations)\n";
+  }
+  std::cout << out.dump(2) << "\n";
+}

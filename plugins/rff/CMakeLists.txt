@@ -1,0 +1,1 @@
+bayesid_add_plugin(model_rff SOURCES rff.cpp)

@@ -1,0 +1,235 @@
+// Square-root recursive least squares (thesis §6.3.3, eq. 6.52–6.55), the online learner of
+// the inverse-dynamics models: at the hyperparameters set before it (ml or fixed), θ̂_t is the
+// posterior mean of θ given samples 1..t, updated one sample at a time in O(c²),
+//     θ̂_t = θ̂_{t−1} + L_t (y_t − φ_tᵀθ̂_{t−1}),                            (6.52)
+//     L_t = P_{t−1}φ_t / (γ + φ_tᵀP_{t−1}φ_t),                             (6.53)
+//     P_t = (P_{t−1} − P_{t−1}φ_tφ_tᵀP_{t−1} / (γ + φ_tᵀP_{t−1}φ_t)) / γ,    (6.54)
+// from θ̂_0 = 0 and P_0 = K(η)/σ² (6.55 with the prior, not I: then θ̂_N is exactly the
+// batch posterior mean (R + σ²K⁻¹)⁻¹r of `eb` and σ²P_N its covariance when γ = 1). With a
+// forgetting factor γ < 1 every past sample's weight, and the prior's, decays by γ per
+// sample: P_N⁻¹ = γ^N P_0⁻¹ + Σ_t γ^{N−t} φ_tφ_tᵀ.
+//
+// The square-root (array) form (Björck 1996, §3.3 on updating; Kailath, Sayed & Hassibi
+// 2000, §12): the state is the lower-triangular factor P = LLᵀ, never P. With v = Lᵀφ the
+// (c+1)×(c+1) pre-array
+//     [ √γ  vᵀ ]            [ √β   0  ]
+//     [ 0   L  ]  · Q  =    [ k̄    L̃  ],   β = γ + vᵀv,  k̄ = Pφ/√β,  L̃L̃ᵀ = P − Pφφᵀ P/β,
+// is brought to lower-triangular form by c Givens rotations of column 0 against columns
+// c, c−1, …, 1 (in that order column 0 only ever holds rows j..c when it meets column j, so L
+// stays triangular with positive diagonal: no fill, no square roots of differences). Then
+// L_t = k̄/√β, L ← L̃/√γ. Cost per sample: v = Lᵀφ (c²), the rotations (3c²), the m
+// predictions and updates (2cm): O(c²), and ONE factor serves every output of a model that
+// shares its regressors (φᵀ ⊗ I, eq. 6.28): θ̂ is c × m, the gain is common. P is never
+// downdated by subtraction, so it stays positive definite in floating point (the reason
+// the thesis uses this form). Eigen's LLT::rankUpdate(x, −1/β) would be the same update as
+// a Cholesky downdate, which can lose definiteness; the array form is written out here.
+//
+// The prediction errors e_t = y_t − φ_tᵀθ̂_{t−1} (one step ahead, before the update) are
+// reported per sample; the horizon index ε_t of (6.61) is future work.
+//
+// Regressor rows at η. A model whose regressors depend on hyperparameters (the random
+// features' τ) gives its rows at η only through Model::statistics_at (plugin API 5 has no
+// regression_at): since r = ΦᵀY is linear in Y, the statistics of a block of b rows with
+// Y = I_b (every output column the indicator of one row) have [r, r_more] = Φᵀ — the b rows
+// at η, for O(b·c²) per block (the same order as the update itself). Other models give them
+// through stream_rows().
+#include <fmt/format.h>
+
+#include <bayesid/plugin.hpp>
+#include <cmath>
+
+#include "sqrt_rls.hpp"
+
+namespace {
+
+using bayesid::Dataset;
+using bayesid::rls::SqrtRls;
+using bayesid::Model;
+using bayesid::Workspace;
+using Eigen::Index;
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+struct Options {
+  double forget = 1.0;
+  bool errors = true;
+  Index block = 64;
+};
+
+class RlsStream final : public bayesid::StageStream {
+ public:
+  RlsStream(const Options& o, Workspace& ws) : o_(o) {
+    if (!ws.eta || !ws.sigma2)
+      throw std::logic_error("rls: no hyperparameters in the workspace (the pipeline builder checks this)");
+    const Model& model = ws.model();
+    const Dataset& data = ws.data();
+    shared_ = ws.output() == Model::all_outputs;
+    moving_ = model.regressors_depend_on_hyperparameters();
+    if (moving_ && !shared_)
+      throw bayesid::PluginError(
+          "rls: the model's regressors depend on hyperparameters but it does not share its outputs; rls takes such "
+          "rows from Model::statistics_at of all outputs at once");
+    outputs_ = shared_ ? data.outputs() : 1;
+    history_ = model.history(data);
+    eta_ = *ws.eta;
+    sigma2_ = *ws.sigma2;
+    const bayesid::Prior& prior = ws.prior();
+    MatrixXd K;
+    prior.matrix(eta_, K);
+    Eigen::LLT<MatrixXd> llt(K / sigma2_);
+    if (llt.info() != Eigen::Success)
+      throw bayesid::NumericalError("the prior covariance K(η) is not positive definite at these hyperparameters: "
+                                    "square-root RLS starts from its Cholesky factor",
+                                    "rls");
+    rls_.emplace(MatrixXd(llt.matrixL()), outputs_, o_.forget);
+    sse_ = VectorXd::Zero(outputs_);
+    buffer_ = data.slice(0, 0);
+  }
+
+  std::vector<nlohmann::json> push(Workspace& ws, const Dataset& rows) override {
+    const auto start = std::chrono::steady_clock::now();
+    const Index b = rows.samples();
+    if (b == 0) return {};
+    // work = buffer (the last `history` samples) followed by the new rows.
+    const Index hb = buffer_.samples();
+    Dataset work = buffer_;
+    work.u.conservativeResize(hb + b, rows.inputs());
+    work.y.conservativeResize(hb + b, rows.outputs());
+    work.u.bottomRows(b) = rows.u;
+    work.y.bottomRows(b) = rows.y;
+    const Index out_col = shared_ || rows.outputs() == 1 ? 0 : ws.output();
+    VectorXd e(outputs_);
+    for (Index s = 0; s < b; s += o_.block) {
+      const Index n = std::min(o_.block, b - s);
+      MatrixXd phit, Yt;  // c × n' and m × n': the samples that have a regressor, one column each
+      rows_at(ws, work, origin_, hb + s, hb + s + n, out_col, phit, Yt);
+      for (Index i = 0; i < phit.cols(); ++i) {
+        rls_->update(phit.col(i), Yt.col(i), e);
+        sse_ += e.cwiseAbs2();
+        if (o_.errors) errors_.push_back(std::vector<double>(e.data(), e.data() + e.size()));
+        ++samples_;
+      }
+    }
+    // Keep the last `history` samples (all of them for a model that needs the whole record).
+    const Index keep = history_ < 0 ? hb + b : std::min(history_, hb + b);
+    origin_ += hb + b - keep;
+    buffer_ = work.slice(hb + b - keep, keep);
+    seconds_ += bayesid::seconds_since(start);
+    return {nlohmann::json{{"samples", samples_}, {"rows", b}}};
+  }
+
+  std::vector<nlohmann::json> finish(Workspace& ws) override {
+    if (samples_ == 0) throw bayesid::DataError("rls: the stream ended before its first sample", ws.data().source);
+    const MatrixXd& L = rls_->factor();
+    ws.theta = rls_->theta().reshaped();  // θ_1..θ_m stacked
+    MatrixXd P = L.triangularView<Eigen::Lower>() * L.transpose();
+    ws.covariance = sigma2_ * P;
+    ws.uncertainty.reset();
+    const double unit = ws.scaling.output;  // errors in the user's units
+    const VectorXd rms = (sse_ / static_cast<double>(samples_)).cwiseSqrt() * unit;
+    ws.result["rls"] = {{"samples", samples_},
+                        {"forget", o_.forget},
+                        {"rms_error", std::vector<double>(rms.data(), rms.data() + rms.size())}};
+    if (o_.errors) {
+      if (unit != 1.0)
+        for (auto& row : errors_)
+          for (double& x : row) x *= unit;
+      ws.result["rls"]["errors"] = errors_;
+    }
+    ws.diagnostics["rls"] = {{"factor", "lower-triangular P = LLᵀ, Givens array form"},
+                             {"dim", L.rows()},
+                             {"outputs", outputs_},
+                             {"regressors_at_eta", moving_}};
+    ws.add_time("rls", seconds_);
+    return {};
+  }
+
+ private:
+  // The regressors and outputs of samples [first, end) of `work` (buffer row j is sample
+  // origin + j of the stream), one column per sample: Φᵀ (c × n) and Yᵀ (m × n).
+  void rows_at(Workspace& ws, const Dataset& work, Index origin, Index first, Index end, Index out_col, MatrixXd& phit,
+               MatrixXd& Yt) const {
+    const Model& model = ws.model();
+    const Index n = end - first;
+    if (moving_) {
+      // Φ at η from the statistics of the rows with Y = [0; I_n] (see the top of the file).
+      const Index from = history_ < 0 ? 0 : std::max<Index>(0, first - history_);
+      Dataset d = work.slice(from, end - from);
+      d.y = MatrixXd::Zero(end - from, n);
+      d.y.bottomRows(n).setIdentity();
+      d.output_names.clear();
+      for (Index k = 0; k < n; ++k) d.output_names.push_back(fmt::format("e{}", k + 1));
+      const bayesid::Stats s = model.statistics_at(d, Model::all_outputs, eta_, nullptr);
+      phit.resize(s.dim(), n);
+      phit.col(0) = s.r;
+      if (n > 1) phit.rightCols(n - 1) = s.r_more;
+      Yt = work.y.middleRows(first, n).transpose();
+      return;
+    }
+    const bayesid::Regression reg = bayesid::stream_rows(model, work, origin, shared_ ? 0 : out_col, origin + first,
+                                                         origin + end);
+    phit = reg.phi.transpose();
+    // Samples without a regressor (ic=drop's first n) are the earliest ones.
+    if (shared_) Yt = work.y.middleRows(end - reg.phi.rows(), reg.phi.rows()).transpose();
+    else Yt = reg.y.transpose();
+  }
+
+  Options o_;
+  bool shared_ = false, moving_ = false;
+  Index outputs_ = 1, history_ = 0, origin_ = 0, samples_ = 0;
+  VectorXd eta_;
+  double sigma2_ = 1.0;
+  std::optional<SqrtRls> rls_;
+  Dataset buffer_;
+  VectorXd sse_ = VectorXd::Zero(0);
+  std::vector<std::vector<double>> errors_;
+  double seconds_ = 0.0;
+};
+
+class RlsStage final : public bayesid::Stage {
+ public:
+  explicit RlsStage(Options o) : o_(o) {}
+
+  void run(Workspace& ws) const override {
+    auto s = stream(ws);
+    const Dataset& data = ws.data();
+    s->push(ws, ws.output() == Model::all_outputs || data.outputs() == 1 ? data : data.output(ws.output()));
+    s->finish(ws);
+  }
+
+  std::unique_ptr<bayesid::StageStream> stream(Workspace& ws) const override {
+    return std::make_unique<RlsStream>(o_, ws);
+  }
+
+ private:
+  Options o_;
+};
+
+void register_components(bayesid::Registry& registry) {
+  using namespace bayesid;
+  Schema schema(Kind::stage, "rls",
+                "square-root recursive least squares at the tuned hyperparameters (thesis eq. 6.52–6.55, Cholesky "
+                "form): θ̂_t sample by sample, O(c²) each");
+  schema.describe(
+      "Starts from the prior (θ̂_0 = 0, P_0 = K(η)/σ²) at the hyperparameters set before it (ml or fixed) and "
+      "updates θ̂_t and the lower-triangular factor of P_t = LLᵀ with every sample (Givens rotations of the "
+      "array form; one factor for every output of a shared model such as rff). With forget=1 the final θ̂ and "
+      "σ²P equal eb's posterior mean and covariance. Reports 'rls': samples, rms_error per output and, with "
+      "errors=true, the one-step-ahead prediction errors y_t − φ_tᵀθ̂_{t−1} of every sample (one row per "
+      "sample, one column per output). NP-ML online: 'rff(d=200) | ml | rls'.");
+  schema.add(param::real("forget", "forgetting factor γ ∈ (0, 1] (1: no forgetting)").def(1.0).in(
+      Range{0.0, 1.0, true, false}));
+  schema.add(param::boolean("errors", "report the per-sample prediction errors (memory O(N·m))").def(true));
+  schema.need("model").need("hyperparameters").provide("estimate");
+  registry.add<Stage>(schema, [](const Config& c) -> std::unique_ptr<Stage> {
+    Options o;
+    o.forget = c.real("forget");
+    if (!std::isfinite(o.forget)) c.fail("forget", "forget must be a finite number in (0, 1]");
+    o.errors = c.boolean("errors");
+    return std::make_unique<RlsStage>(o);
+  });
+}
+
+}  // namespace
+
+BAYESID_PLUGIN("rls", "0.1.0", register_components)
