@@ -111,19 +111,30 @@ class RffModel final : public bayesid::Model {
     const MatrixXd a = data.u * omega.transpose();  // N × d: a_j = ω_jᵀx
     const double s = 1.0 / std::sqrt(static_cast<double>(d_));
     const Index N = data.samples(), c = dim(data);
+    // One pass over the angles, straight into Φ and ∂Φ/∂τ (no N × d temporaries: at
+    // N = 1000, d = 200 each would be a fresh 1.6 MB allocation per evaluation).
     MatrixXd phi(N, c);
-    const Eigen::ArrayXXd arg = a.array() / tau;
-    const Eigen::ArrayXXd cs = arg.cos(), sn = arg.sin();
-    phi.leftCols(d_) = (s * cs).matrix();
-    phi.middleCols(d_, d_) = (s * sn).matrix();
-    if (bias_) phi.col(2 * d_).setOnes();
-    if (dphi) {
-      dphi->resize(N, c);
-      const Eigen::ArrayXXd q = (s / (tau * tau)) * a.array();
-      dphi->leftCols(d_) = (sn * q).matrix();
-      dphi->middleCols(d_, d_) = (-cs * q).matrix();
-      if (bias_) dphi->col(2 * d_).setZero();
+    if (dphi) dphi->resize(N, c);
+    for (Index j = 0; j < d_; ++j) {
+      const double* aj = a.col(j).data();
+      double* pc = phi.col(j).data();
+      double* ps = phi.col(d_ + j).data();
+      for (Index i = 0; i < N; ++i) {
+        const double cs = std::cos(aj[i] / tau), sn = std::sin(aj[i] / tau);
+        pc[i] = s * cs;
+        ps[i] = s * sn;
+      }
+      if (dphi) {
+        double* dc = dphi->col(j).data();
+        double* ds = dphi->col(d_ + j).data();
+        for (Index i = 0; i < N; ++i) {
+          dc[i] = ps[i] * (aj[i] / (tau * tau));
+          ds[i] = -pc[i] * (aj[i] / (tau * tau));
+        }
+      }
     }
+    if (bias_) phi.col(2 * d_).setOnes();
+    if (dphi && bias_) dphi->col(2 * d_).setZero();
     return phi;
   }
   /// ω_1..ω_d ~ N(0, I_nx) (rows), a function of (seed, nx) only.

@@ -71,6 +71,7 @@ class RlsStream final : public bayesid::StageStream {
           "rows from Model::statistics_at of all outputs at once");
     outputs_ = shared_ ? data.outputs() : 1;
     history_ = model.history(data);
+    model_min_ = model.min_samples(data);
     eta_ = *ws.eta;
     sigma2_ = *ws.sigma2;
     const bayesid::Prior& prior = ws.prior();
@@ -98,11 +99,19 @@ class RlsStream final : public bayesid::StageStream {
     work.u.bottomRows(b) = rows.u;
     work.y.bottomRows(b) = rows.y;
     const Index out_col = shared_ || rows.outputs() == 1 ? 0 : ws.output();
+    const Index total = hb + b;
+    // A model whose regression() needs more rows than a short stream has so far (FIR:
+    // n + 1) waits until the buffer holds them; the pending samples are processed then.
+    if (!moving_ && total < model_min_) {
+      buffer_ = std::move(work);
+      seconds_ += bayesid::seconds_since(start);
+      return {};
+    }
     VectorXd e(outputs_);
-    for (Index s = 0; s < b; s += o_.block) {
-      const Index n = std::min(o_.block, b - s);
+    for (Index s = processed_ - origin_; s < total; s += o_.block) {
+      const Index n = std::min(o_.block, total - s);
       MatrixXd phit, Yt;  // c × n' and m × n': the samples that have a regressor, one column each
-      rows_at(ws, work, origin_, hb + s, hb + s + n, out_col, phit, Yt);
+      rows_at(ws, work, origin_, s, s + n, out_col, phit, Yt);
       for (Index i = 0; i < phit.cols(); ++i) {
         rls_->update(phit.col(i), Yt.col(i), e);
         sse_ += e.cwiseAbs2();
@@ -110,16 +119,22 @@ class RlsStream final : public bayesid::StageStream {
         ++samples_;
       }
     }
-    // Keep the last `history` samples (all of them for a model that needs the whole record).
-    const Index keep = history_ < 0 ? hb + b : std::min(history_, hb + b);
-    origin_ += hb + b - keep;
-    buffer_ = work.slice(hb + b - keep, keep);
+    processed_ = origin_ + total;
+    // Keep the last `history` samples (all of them for a model that needs the whole record),
+    // and enough for the model's regression() to accept the buffer and one new sample.
+    const Index keep = history_ < 0 ? total : std::min(std::max(history_, model_min_ - 1), total);
+    origin_ += total - keep;
+    buffer_ = work.slice(total - keep, keep);
     seconds_ += bayesid::seconds_since(start);
     return {nlohmann::json{{"samples", samples_}, {"rows", b}}};
   }
 
   std::vector<nlohmann::json> finish(Workspace& ws) override {
-    if (samples_ == 0) throw bayesid::DataError("rls: the stream ended before its first sample", ws.data().source);
+    if (samples_ == 0)
+      throw bayesid::DataError(fmt::format("rls: the stream ended after {} sample{}, before its first update (the "
+                                           "model needs {})",
+                                           buffer_.samples(), buffer_.samples() == 1 ? "" : "s", model_min_),
+                               ws.data().source);
     const MatrixXd& L = rls_->factor();
     ws.theta = rls_->theta().reshaped();  // θ_1..θ_m stacked
     MatrixXd P = L.triangularView<Eigen::Lower>() * L.transpose();
@@ -176,7 +191,7 @@ class RlsStream final : public bayesid::StageStream {
 
   Options o_;
   bool shared_ = false, moving_ = false;
-  Index outputs_ = 1, history_ = 0, origin_ = 0, samples_ = 0;
+  Index outputs_ = 1, history_ = 0, model_min_ = 0, origin_ = 0, processed_ = 0, samples_ = 0;
   VectorXd eta_;
   double sigma2_ = 1.0;
   std::optional<SqrtRls> rls_;

@@ -1,0 +1,243 @@
+// The random-feature model `rff` (thesis §6.3.1–6.3.2, eq. 6.17–6.18, 6.26–6.29): the feature
+// inner product against the Gaussian kernel it approximates, ∂Stats/∂τ and the evidence's τ
+// gradient against central finite differences, the shared fit against per-output fits, NP-ML
+// through the CLI, and the spec errors of bad parameters.
+#include <fmt/format.h>
+
+#include <bayesid/core.hpp>
+#include <bayesid/error.hpp>
+#include <bayesid/interfaces.hpp>
+#include <bayesid/pipeline.hpp>
+#include <bayesid/registry.hpp>
+#include <doctest/doctest.h>
+#include <nlohmann/json.hpp>
+#include <random>
+
+#include "support.hpp"
+
+using bayesid::Dataset;
+using bayesid::Model;
+using bayesid::Stats;
+using Eigen::Index;
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+namespace fs = std::filesystem;
+
+namespace {
+
+std::shared_ptr<Model> model(const std::string& spec) {
+  auto& registry = bayesid::Registry::instance();
+  return registry.create<Model>(*registry.bind_text(spec, bayesid::Kind::model));
+}
+
+// y_k = f_k(u) + noise: two outputs of a smooth static map of two inputs.
+Dataset static_map(Index N, std::uint64_t seed, double noise = 0.05) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal;
+  Dataset d;
+  d.source = "static-map";
+  d.input_names = {"u1", "u2"};
+  d.output_names = {"y1", "y2"};
+  d.u.resize(N, 2);
+  d.y.resize(N, 2);
+  for (Index t = 0; t < N; ++t) {
+    const double a = normal(rng), b = normal(rng);
+    d.u(t, 0) = a;
+    d.u(t, 1) = b;
+    d.y(t, 0) = std::sin(a) + 0.5 * b * b + noise * normal(rng);
+    d.y(t, 1) = std::cos(a + b) - 0.3 * a + noise * normal(rng);
+  }
+  return d;
+}
+
+double rel(double a, double b) { return std::abs(a - b) / std::max({std::abs(a), std::abs(b), 1e-300}); }
+
+VectorXd vec(const nlohmann::json& j) {
+  const auto v = j.get<std::vector<double>>();
+  return Eigen::Map<const VectorXd>(v.data(), static_cast<Index>(v.size()));
+}
+
+std::string num(double x) { return fmt::format("{:.17g}", x); }
+
+}  // namespace
+
+TEST_CASE("φ(x)ᵀφ(x') tends to exp(−‖x − x'‖²/(2τ²)) like 1/√d, and φ(x)ᵀφ(x) = 1") {
+  const Dataset data = static_map(40, 3);
+  const double tau = 0.8;
+  MatrixXd K(40, 40);
+  for (Index i = 0; i < 40; ++i)
+    for (Index j = 0; j < 40; ++j) K(i, j) = std::exp(-(data.u.row(i) - data.u.row(j)).squaredNorm() / (2 * tau * tau));
+  std::vector<double> errors;
+  for (const int d : {50, 800, 12800}) {
+    const MatrixXd phi = model(fmt::format("rff(d={}, seed=7, tau={})", d, tau))->regression(data, 0).phi;
+    REQUIRE(phi.cols() == 2 * d);
+    const MatrixXd approx = phi * phi.transpose();
+    CHECK((approx.diagonal().array() - 1.0).abs().maxCoeff() <= 1e-12);  // cos² + sin²
+    errors.push_back(std::sqrt((approx - K).squaredNorm() / (40.0 * 40.0)));
+  }
+  CAPTURE(errors[0]);
+  CAPTURE(errors[1]);
+  CAPTURE(errors[2]);
+  // 16× the features: the error should shrink about 4× (1/√d); allow 2×..10×.
+  for (std::size_t i = 0; i + 1 < errors.size(); ++i) {
+    CHECK(errors[i + 1] < errors[i] / 2.0);
+    CHECK(errors[i + 1] > errors[i] / 10.0);
+  }
+  CHECK(errors.back() < 0.03);
+  // The frequencies are a function of the seed: another seed, other features.
+  const MatrixXd a = model("rff(d=10, seed=1)")->regression(data, 0).phi, b = model("rff(d=10, seed=2)")->regression(data, 0).phi;
+  CHECK((a - model("rff(d=10, seed=1)")->regression(data, 0).phi).norm() == 0.0);
+  CHECK((a - b).norm() > 0.1);
+}
+
+TEST_CASE("∂Stats/∂τ against central finite differences, with and without bias, one and all outputs") {
+  const Dataset data = static_map(60, 4);
+  for (const bool bias : {false, true}) {
+    const auto m = model(fmt::format("rff(d=15, seed=3, tau=1.5, bias={})", bias));
+    const bayesid::Prior prior = m->prior(data);
+    REQUIRE(prior.hyper_count() == 2);
+    CHECK(prior.hyperparameters()[1].name == "tau");
+    VectorXd eta = prior.initial();
+    eta(1) = 1.3;
+    for (const Index output : {Model::all_outputs, Index{1}}) {
+      CAPTURE(bias);
+      CAPTURE(output);
+      std::vector<Stats> dirs;
+      const Stats s = m->statistics_at(data, output, eta, &dirs);
+      REQUIRE(dirs.size() == 2);
+      CHECK(dirs[0].dim() == 0);  // Φ does not depend on λ
+      const Stats& ds = dirs[1];
+      const double h = 1e-5;
+      VectorXd up = eta, down = eta;
+      up(1) += h;
+      down(1) -= h;
+      const Stats su = m->statistics_at(data, output, up, nullptr), sd = m->statistics_at(data, output, down, nullptr);
+      const MatrixXd dR = (su.R - sd.R) / (2 * h);
+      const VectorXd dr = (su.r - sd.r) / (2 * h);
+      CHECK((ds.R - dR).norm() <= 1e-7 * dR.norm());
+      CHECK((ds.r - dr).norm() <= 1e-7 * dr.norm());
+      CHECK(ds.yy == 0.0);
+      if (output == Model::all_outputs) {
+        REQUIRE(s.outputs() == 2);
+        const MatrixXd drm = (su.r_more - sd.r_more) / (2 * h);
+        CHECK((ds.r_more - drm).norm() <= 1e-7 * drm.norm());
+      } else {
+        CHECK(s.outputs() == 1);
+      }
+    }
+    // statistics() is statistics_at the prior's initial η.
+    const Stats a = m->statistics(data, Model::all_outputs), b = m->statistics_at(data, Model::all_outputs, prior.initial(), nullptr);
+    CHECK((a.R - b.R).norm() == 0.0);
+  }
+}
+
+TEST_CASE("the evidence's τ gradient through Φ(τ) against central finite differences of the value") {
+  const Dataset data = static_map(80, 5);
+  const auto m = model("rff(d=20, seed=2, tau=1)");
+  const bayesid::Prior prior = m->prior(data);
+  for (const double tau : {0.4, 1.0, 2.5}) {
+    VectorXd eta(2);
+    eta << 0.7, tau;
+    const double sigma2 = 0.02;
+    std::vector<Stats> dirs;
+    Stats live = m->statistics_at(data, Model::all_outputs, eta, &dirs);
+    bayesid::MarginalLikelihood ml(live, prior);
+    bayesid::Evidence ev;
+    ml.evaluate(eta, sigma2, dirs, ev);
+    const auto value = [&](const VectorXd& x) {
+      const Stats s = m->statistics_at(data, Model::all_outputs, x, nullptr);
+      bayesid::MarginalLikelihood f(s, prior);
+      return f.evaluate(x, sigma2, false).value;
+    };
+    CAPTURE(tau);
+    for (Index j = 0; j < 2; ++j) {
+      const double h = 1e-5 * eta(j);
+      VectorXd up = eta, down = eta;
+      up(j) += h;
+      down(j) -= h;
+      const double fd = (value(up) - value(down)) / (2 * h);
+      CAPTURE(j);
+      CHECK(rel(ev.d_eta(j), fd) <= 1e-6);
+    }
+    CHECK(rel(ev.value, value(eta)) <= 1e-12);
+  }
+}
+
+TEST_CASE("rff | fixed | eb on two outputs equals each output fitted alone at the same η, σ²") {
+  const Dataset data = static_map(150, 6);
+  const std::string fixed = "fixed(lambda=0.5, tau=1.2, sigma2=0.01)";
+  const auto pipeline = bayesid::Pipeline::build("rff(d=25, seed=4) | " + fixed + " | eb", bayesid::Registry::instance());
+  const nlohmann::json r = pipeline.run(data);
+  REQUIRE(r["shared_outputs"].get<bool>());
+  REQUIRE(r["outputs"].size() == 2);
+  double sum = 0.0;
+  for (Index k = 0; k < 2; ++k) {
+    Dataset one = data;
+    one.y = data.y.col(k);
+    one.output_names = {data.output_names[static_cast<std::size_t>(k)]};
+    const nlohmann::json rk = pipeline.run(one);
+    sum += rk["evidence"].get<double>();
+    const nlohmann::json& ck = rk.contains("outputs") ? rk["outputs"][0] : rk;
+    const VectorXd a = vec(r["outputs"][static_cast<std::size_t>(k)]["theta"]);
+    const VectorXd b = vec(ck["theta"]);
+    CAPTURE(k);
+    REQUIRE(a.size() == 50);
+    CHECK((a - b).norm() <= 1e-10 * b.norm());
+    CHECK((vec(r["outputs"][static_cast<std::size_t>(k)]["theta_std"]) - vec(ck["theta_std"])).norm() <=
+          1e-10 * vec(ck["theta_std"]).norm());
+  }
+  // The joint evidence is the sum of the single-output ones (one factorisation for both).
+  CHECK(r["evidence"].get<double>() == doctest::Approx(sum).epsilon(1e-10));
+
+}
+
+TEST_CASE("NP-ML from one spec string through the CLI: ml tunes ρ², τ on the joint evidence of every output") {
+  const fs::path dir = bayesid::test::temp_dir("rff-cli");
+  const Dataset data = static_map(300, 8);
+  std::string csv = "u1,u2,y1,y2\n";
+  for (Index t = 0; t < data.samples(); ++t)
+    csv += fmt::format("{},{},{},{}\n", num(data.u(t, 0)), num(data.u(t, 1)), num(data.y(t, 0)), num(data.y(t, 1)));
+  bayesid::test::write_file(dir / "d.csv", csv);
+  const auto res = bayesid::test::run_cli({"fit", "--spec", "rff(d=40, seed=1, tau=1) | ml | eb", "--data",
+                                           (dir / "d.csv").string(), "--input", "u1,u2", "--output", "y1,y2", "--out",
+                                           (dir / "r.json").string()});
+  CAPTURE(res.err);
+  REQUIRE(res.code == 0);
+  const nlohmann::json r = nlohmann::json::parse(bayesid::test::read_file(dir / "r.json"));
+  CHECK(r["shared_outputs"].get<bool>());
+  REQUIRE(r["outputs"].size() == 2);
+  CHECK(r["spec"].get<std::string>().find("rff(d=40, seed=1, tau=1") == 0);
+  const nlohmann::json& h = r["outputs"][0]["hyperparameters"];
+  const double tau = h["tau"].get<double>(), lambda = h["lambda"].get<double>();
+  CHECK(tau > 0.0);
+  CHECK(r["outputs"][1]["hyperparameters"]["tau"].get<double>() == tau);
+  // ml's optimum: the joint evidence is no better at nearby τ (rebuilt with the model).
+  const auto m = model("rff(d=40, seed=1, tau=1)");
+  const bayesid::Prior prior = m->prior(data);
+  const double sigma2 = r["outputs"][0]["sigma2"].get<double>();
+  const auto value = [&](double t) {
+    VectorXd eta(2);
+    eta << lambda, t;
+    const Stats s = m->statistics_at(data, Model::all_outputs, eta, nullptr);
+    bayesid::MarginalLikelihood f(s, prior);
+    return f.evaluate(eta, sigma2, false).value;
+  };
+  const double at = value(tau);
+  CHECK(at == doctest::Approx(r["evidence"].get<double>()).epsilon(1e-9));
+  for (const double f : {0.9, 1.1}) CHECK(value(tau * f) >= at - 1e-6 * std::abs(at));
+  // The smooth map is learnt: the residual variance is near the noise's 0.05².
+  CHECK(sigma2 < 4 * 0.05 * 0.05);
+}
+
+TEST_CASE("bad rff parameters are one-line spec errors (exit 2) before any data are read") {
+  for (const std::string spec : {"rff(d=0) | ml | eb", "rff(d=100000) | ml | eb", "rff(tau=0) | ml | eb",
+                                 "rff(tau=-1) | ml | eb", "rff(seed=-1) | ml | eb", "rff(d=1.5) | ml | eb"}) {
+    CAPTURE(spec);
+    const auto res = bayesid::test::run_cli({"fit", "--spec", spec, "--data", "/nonexistent/data.csv"});
+    CHECK(res.code == 2);
+    CHECK(res.err.find("spec") != std::string::npos);
+    CHECK(res.err.find("nonexistent") == std::string::npos);
+  }
+  CHECK_THROWS_AS((void)bayesid::Pipeline::build("rff(tau=1e999) | ml | eb", bayesid::Registry::instance()),
+                  bayesid::SpecError);
+}

@@ -1,0 +1,200 @@
+// Square-root RLS (thesis eq. 6.52–6.55, the Cholesky form): the factor against the naive
+// recursion (6.54), the final estimate against the batch posterior of `eb`, chunked streams
+// against one push, and the stage rules.
+#include <fmt/format.h>
+
+#include <bayesid/core.hpp>
+#include <bayesid/error.hpp>
+#include <bayesid/interfaces.hpp>
+#include <bayesid/pipeline.hpp>
+#include <bayesid/registry.hpp>
+#include <doctest/doctest.h>
+#include <nlohmann/json.hpp>
+#include <random>
+
+#include "../../plugins/rls/sqrt_rls.hpp"
+#include "support.hpp"
+
+using bayesid::Dataset;
+using bayesid::Model;
+using Eigen::Index;
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+namespace {
+
+auto& registry() { return bayesid::Registry::instance(); }
+
+Dataset static_map(Index N, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal;
+  Dataset d;
+  d.source = "static-map";
+  d.input_names = {"u1", "u2"};
+  d.output_names = {"y1", "y2", "y3"};
+  d.u.resize(N, 2);
+  d.y.resize(N, 3);
+  for (Index t = 0; t < N; ++t) {
+    const double a = normal(rng), b = normal(rng);
+    d.u(t, 0) = a;
+    d.u(t, 1) = b;
+    d.y(t, 0) = std::sin(a) + 0.5 * b * b + 0.05 * normal(rng);
+    d.y(t, 1) = std::cos(a + b) + 0.05 * normal(rng);
+    d.y(t, 2) = a * b + 0.05 * normal(rng);
+  }
+  return d;
+}
+
+// y(t) = Σ_k 0.8^k cos(0.7k) u(t − k) + 0.1 e(t), k = 1..10.
+Dataset fir_record(Index N, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal;
+  Dataset d;
+  d.source = "fir-record";
+  d.input_names = {"u"};
+  d.output_names = {"y"};
+  d.u.resize(N, 1);
+  d.y.resize(N, 1);
+  for (Index t = 0; t < N; ++t) d.u(t, 0) = normal(rng);
+  for (Index t = 0; t < N; ++t) {
+    double y = 0.1 * normal(rng);
+    for (Index k = 1; k <= 10 && k <= t; ++k) y += std::pow(0.8, k) * std::cos(0.7 * k) * d.u(t - k, 0);
+    d.y(t, 0) = y;
+  }
+  return d;
+}
+
+VectorXd vec(const nlohmann::json& j) {
+  const auto v = j.get<std::vector<double>>();
+  return Eigen::Map<const VectorXd>(v.data(), static_cast<Index>(v.size()));
+}
+
+// The stage's estimate after pushing `data` in chunks of the given sizes (the rest last).
+VectorXd streamed(const std::string& model_spec, const Dataset& data, Index output, const VectorXd& eta, double sigma2,
+                  const std::vector<Index>& chunks) {
+  const auto model = registry().create<Model>(*registry().bind_text(model_spec, bayesid::Kind::model));
+  const auto stage = registry().create<bayesid::Stage>(*registry().bind_text("rls", bayesid::Kind::stage));
+  const Dataset shape = data.slice(0, 0);  // the workspace keeps a pointer to its record
+  bayesid::Workspace ws(shape, output, 0);
+  ws.set_model(model);
+  ws.eta = eta;
+  ws.sigma2 = sigma2;
+  auto s = stage->stream(ws);
+  REQUIRE(s);
+  Index at = 0;
+  for (Index n : chunks) {
+    n = std::min(n, data.samples() - at);
+    (void)s->push(ws, data.slice(at, n));
+    at += n;
+  }
+  if (at < data.samples()) (void)s->push(ws, data.slice(at, data.samples() - at));
+  (void)s->finish(ws);
+  REQUIRE(ws.theta);
+  return *ws.theta;
+}
+
+}  // namespace
+
+TEST_CASE("the square-root update keeps L lower triangular with P = LLᵀ equal to the naive recursion (6.52–6.54)") {
+  const Index c = 12, m = 3, N = 300;
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> normal;
+  MatrixXd A(c, c);
+  for (Index i = 0; i < c; ++i)
+    for (Index j = 0; j < c; ++j) A(i, j) = normal(rng);
+  const MatrixXd P0 = A * A.transpose() / c + MatrixXd::Identity(c, c);
+  for (const double gamma : {1.0, 0.97}) {
+    CAPTURE(gamma);
+    Eigen::LLT<MatrixXd> llt(P0);
+    bayesid::rls::SqrtRls rls(MatrixXd(llt.matrixL()), m, gamma);
+    MatrixXd P = P0, theta = MatrixXd::Zero(c, m);
+    VectorXd e(m);
+    double worst_p = 0, worst_theta = 0;
+    bool triangular = true, positive = true;
+    for (Index t = 0; t < N; ++t) {
+      VectorXd phi(c), y(m);
+      for (Index i = 0; i < c; ++i) phi(i) = normal(rng);
+      for (Index i = 0; i < m; ++i) y(i) = normal(rng);
+      // The naive recursion (6.52)–(6.54) with forgetting.
+      const VectorXd Pphi = P * phi;
+      const double beta = gamma + phi.dot(Pphi);
+      const VectorXd gain = Pphi / beta;
+      const VectorXd naive_e = y - theta.transpose() * phi;
+      theta += gain * naive_e.transpose();
+      P = (P - Pphi * Pphi.transpose() / beta) / gamma;
+      rls.update(phi, y, e);
+      CHECK((e - naive_e).norm() <= 1e-9 * (1 + naive_e.norm()));
+      const MatrixXd& L = rls.factor();
+      triangular = triangular && L.triangularView<Eigen::StrictlyUpper>().toDenseMatrix().norm() == 0.0;
+      positive = positive && (L.diagonal().array() > 0).all();
+      const MatrixXd LLt = L * L.transpose();
+      worst_p = std::max(worst_p, (LLt - P).norm() / P.norm());
+      worst_theta = std::max(worst_theta, (rls.theta() - theta).norm() / theta.norm());
+    }
+    CHECK(triangular);
+    CHECK(positive);
+    CHECK(worst_p <= 1e-9);
+    CHECK(worst_theta <= 1e-9);
+  }
+}
+
+TEST_CASE("rls with forget=1 ends at eb's posterior mean and covariance (rff, shared outputs; fir, one output)") {
+  struct Case {
+    std::string model, fixed;
+    Dataset data;
+  };
+  const std::vector<Case> cases = {
+      {"rff(d=20, seed=3)", "fixed(lambda=0.5, tau=1.2, sigma2=0.01)", static_map(300, 1)},
+      {"rff(d=10, seed=3, bias=true)", "fixed(lambda=2, tau=0.7, sigma2=0.05)", static_map(120, 2)},
+      {"fir(n=10, kernel=tc)", "fixed(lambda=1, beta=0.8, sigma2=0.01)", fir_record(300, 3)}};
+  for (const auto& c : cases) {
+    CAPTURE(c.model);
+    const nlohmann::json a = bayesid::Pipeline::build(c.model + " | " + c.fixed + " | rls", registry()).run(c.data);
+    const nlohmann::json b = bayesid::Pipeline::build(c.model + " | " + c.fixed + " | eb", registry()).run(c.data);
+    const bool shared = a.contains("outputs");
+    const Index m = c.data.outputs();
+    for (Index k = 0; k < m; ++k) {
+      CAPTURE(k);
+      const nlohmann::json& ra = shared ? a["outputs"][static_cast<std::size_t>(k)] : a;
+      const nlohmann::json& rb = shared ? b["outputs"][static_cast<std::size_t>(k)] : b;
+      const VectorXd ta = vec(ra["theta"]), tb = vec(rb["theta"]);
+      CHECK((ta - tb).norm() <= 1e-9 * tb.norm());
+      const VectorXd sa = vec(ra["theta_std"]), sb = vec(rb["theta_std"]);
+      CHECK((sa - sb).norm() <= 1e-9 * sb.norm());
+      const nlohmann::json& rls = ra["rls"];
+      CHECK(rls["samples"].get<Index>() == c.data.samples());
+      const auto errors = rls["errors"].get<std::vector<std::vector<double>>>();
+      REQUIRE(static_cast<Index>(errors.size()) == c.data.samples());
+      REQUIRE(static_cast<Index>(errors[0].size()) == (shared ? m : 1));
+      // θ̂_0 = 0: the first one-step-ahead error is the first output itself.
+      CHECK(errors[0][static_cast<std::size_t>(shared ? k : 0)] == doctest::Approx(c.data.y(0, k)).epsilon(1e-12));
+    }
+  }
+}
+
+TEST_CASE("rls: a stream pushed in chunks equals one push (static map and a model with history)") {
+  const Dataset data = static_map(230, 4);
+  VectorXd eta(2);
+  eta << 0.5, 1.1;
+  const VectorXd one = streamed("rff(d=15, seed=2)", data, Model::all_outputs, eta, 0.02, {});
+  REQUIRE(one.size() == 30 * 3);
+  for (const std::vector<Index>& chunks : {std::vector<Index>{1, 1, 7, 64, 65, 3}, std::vector<Index>{100}})
+    CHECK((streamed("rff(d=15, seed=2)", data, Model::all_outputs, eta, 0.02, chunks) - one).norm() <= 1e-12 * one.norm());
+  const Dataset fir = fir_record(200, 5);
+  VectorXd eta_fir(2);
+  eta_fir << 1.0, 0.8;
+  const VectorXd f1 = streamed("fir(n=10, kernel=tc)", fir, 0, eta_fir, 0.01, {});
+  const VectorXd f2 = streamed("fir(n=10, kernel=tc)", fir, 0, eta_fir, 0.01, {1, 3, 5, 9, 64, 2});
+  CHECK((f1 - f2).norm() <= 1e-12 * f1.norm());
+}
+
+TEST_CASE("rls: the stage rules and bad parameters are spec errors") {
+  for (const std::string spec : {"rff | rls", "rff | ml | eb | rls", "rff | ml | rls(forget=0)",
+                                 "rff | ml | rls(forget=1.5)", "rff | ml | rls(forget=-0.5)"}) {
+    CAPTURE(spec);
+    CHECK_THROWS_AS((void)bayesid::Pipeline::build(spec, registry()), bayesid::SpecError);
+  }
+  CHECK_NOTHROW((void)bayesid::Pipeline::build("rff | ml | rls(forget=0.99)", registry()));
+  const auto res = bayesid::test::run_cli({"fit", "--spec", "rff | ml | rls(forget=2)", "--data", "/nonexistent.csv"});
+  CHECK(res.code == 2);
+}
