@@ -95,6 +95,9 @@ int main() {
     const Pipeline pipeline = Pipeline::build("rff(d=200, seed=1, tau=1) | ml | eb", registry, data.slice(0, 0));
     nlohmann::json last;
     const double t_ml = median_seconds([&] { last = pipeline.run(data); }, 3.0, 3, 5);
+    const Pipeline one_start = Pipeline::build("rff(d=200, seed=1, tau=1) | ml(starts=1) | eb", registry, data.slice(0, 0));
+    nlohmann::json last1;
+    const double t_ml1 = median_seconds([&] { last1 = one_start.run(data); }, 2.0, 3, 5);
     out["np_ml"] = {{"N", data.samples()},
                     {"d", 200},
                     {"c", 400},
@@ -105,10 +108,13 @@ int main() {
                     {"evidence_value_median_s", t_value},
                     {"fit_median_s", t_ml},
                     {"ml_evaluations", last["diagnostics"]["ml"]["evaluations"]},
+                    {"fit_one_start_median_s", t_ml1},
+                    {"ml_one_start_evaluations", last1["diagnostics"]["ml"]["evaluations"]},
                     {"target_s", 1.0}};
     std::cerr << "NP-ML N=1000 d=200: statistics+∂ " << t_stats * 1e3 << " ms, statistics " << t_stats_value * 1e3
               << " ms, evidence+gradient " << t_eval * 1e3 << " ms, value " << t_value * 1e3 << " ms, whole fit "
-              << t_ml << " s (" << last["diagnostics"]["ml"]["evaluations"] << " evaluations)\n";
+              << t_ml << " s (" << last["diagnostics"]["ml"]["evaluations"] << " evaluations); ml(starts=1) " << t_ml1
+              << " s (" << last1["diagnostics"]["ml"]["evaluations"] << " evaluations)\n";
   }
   std::cout << out.dump(2) << "\n";
 }

@@ -9,8 +9,8 @@
 // forgetting factor γ < 1 every past sample's weight, and the prior's, decays by γ per
 // sample: P_N⁻¹ = γ^N P_0⁻¹ + Σ_t γ^{N−t} φ_tφ_tᵀ.
 //
-// The square-root (array) form (Björck 1996, §3.3 on updating; Kailath, Sayed & Hassibi
-// 2000, §12): the state is the lower-triangular factor P = LLᵀ, never P. With v = Lᵀφ the
+// The square-root (array) form (Björck 1996, Cholesky updating; Kailath, Sayed & Hassibi
+// 2000, array algorithms): the state is the lower-triangular factor P = LLᵀ, never P. With v = Lᵀφ the
 // (c+1)×(c+1) pre-array
 //     [ √γ  vᵀ ]            [ √β   0  ]
 //     [ 0   L  ]  · Q  =    [ k̄    L̃  ],   β = γ + vᵀv,  k̄ = Pφ/√β,  L̃L̃ᵀ = P − Pφφᵀ P/β,

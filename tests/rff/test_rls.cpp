@@ -138,7 +138,7 @@ TEST_CASE("the square-root update keeps L lower triangular with P = LLᵀ equal 
   }
 }
 
-TEST_CASE("rls with forget=1 ends at eb's posterior mean and covariance (rff, shared outputs; fir, one output)") {
+TEST_CASE("rls with forget=1 ends at eb's posterior mean and covariance: rff with shared outputs and fir with one") {
   struct Case {
     std::string model, fixed;
     Dataset data;
