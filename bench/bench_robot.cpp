@@ -67,8 +67,25 @@ int main() {
           sink = sink + e(0);
         },
         1.0);
-    out["rls_update"] = {{"c", c}, {"outputs", m}, {"median_s", t}, {"updates", k}, {"target_s", 100e-6}};
-    std::cerr << "rls update c=400 m=6: " << t * 1e6 << " µs (" << k << " updates)\n";
+    // The same with the horizon index ε_t of (6.61), T = 25 (one circle of §6.5).
+    bayesid::rls::SqrtRls rls2(MatrixXd::Identity(c, c) * 10.0, m, 1.0);
+    bayesid::rls::HorizonIndex horizon(c, m, 25);
+    VectorXd eps(m);
+    Index k2 = 0;
+    const double t_h = median_seconds(
+        [&] {
+          const auto phi = phis.col(k2 % pool);
+          const auto y = ys.col(k2 % pool);
+          if (horizon.observe(phi, y, eps)) sink = sink + eps(0);
+          rls2.update(phi, y, e);
+          horizon.store(rls2.theta());
+          ++k2;
+        },
+        1.0);
+    out["rls_update"] = {{"c", c},          {"outputs", m},           {"median_s", t}, {"updates", k},
+                         {"target_s", 100e-6}, {"with_horizon_25_median_s", t_h}};
+    std::cerr << "rls update c=400 m=6: " << t * 1e6 << " µs (" << k << " updates); with ε_t, T = 25: " << t_h * 1e6
+              << " µs\n";
   }
 
   // 2. NP-ML on 1000 samples of arm (q, q̇, q̈ of 4 joints; the 6 F/T outputs).

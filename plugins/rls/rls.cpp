@@ -25,7 +25,9 @@
 // a Cholesky downdate, which can lose definiteness; the array form is written out here.
 //
 // The prediction errors e_t = y_t − φ_tᵀθ̂_{t−1} (one step ahead, before the update) are
-// reported per sample; the horizon index ε_t of (6.61) is future work.
+// reported per sample, and with horizon=T the horizon index ε_t of (6.61), the relative
+// squared error of θ̂_t's predictions ŷ_{t+s|t} = θ̂_tᵀφ_{t+s}, s = 1..T (HorizonIndex in
+// sqrt_rls.hpp: a ring of the last T estimates, O(cTm) per sample).
 //
 // Regressor rows at η. A model whose regressors depend on hyperparameters (the random
 // features' τ) gives its rows at η only through Model::statistics_at (plugin API 5 has no
@@ -53,6 +55,7 @@ using Eigen::VectorXd;
 struct Options {
   double forget = 1.0;
   bool errors = true;
+  Index horizon = 0;
   Index block = 64;
 };
 
@@ -84,6 +87,7 @@ class RlsStream final : public bayesid::StageStream {
                                     "rls");
     rls_.emplace(MatrixXd(llt.matrixL()), outputs_, o_.forget);
     sse_ = VectorXd::Zero(outputs_);
+    if (o_.horizon > 0) horizon_.emplace(rls_->factor().rows(), outputs_, o_.horizon);
     buffer_ = data.slice(0, 0);
   }
 
@@ -107,13 +111,16 @@ class RlsStream final : public bayesid::StageStream {
       seconds_ += bayesid::seconds_since(start);
       return {};
     }
-    VectorXd e(outputs_);
+    VectorXd e(outputs_), eps(outputs_);
     for (Index s = processed_ - origin_; s < total; s += o_.block) {
       const Index n = std::min(o_.block, total - s);
       MatrixXd phit, Yt;  // c × n' and m × n': the samples that have a regressor, one column each
       rows_at(ws, work, origin_, s, s + n, out_col, phit, Yt);
       for (Index i = 0; i < phit.cols(); ++i) {
+        if (horizon_ && horizon_->observe(phit.col(i), Yt.col(i), eps))
+          epsilon_.push_back(std::vector<double>(eps.data(), eps.data() + eps.size()));
         rls_->update(phit.col(i), Yt.col(i), e);
+        if (horizon_) horizon_->store(rls_->theta());
         sse_ += e.cwiseAbs2();
         if (o_.errors) errors_.push_back(std::vector<double>(e.data(), e.data() + e.size()));
         ++samples_;
@@ -150,6 +157,10 @@ class RlsStream final : public bayesid::StageStream {
         for (auto& row : errors_)
           for (double& x : row) x *= unit;
       ws.result["rls"]["errors"] = errors_;
+    }
+    if (o_.horizon > 0) {
+      ws.result["rls"]["horizon"] = o_.horizon;
+      ws.result["rls"]["epsilon"] = epsilon_;
     }
     ws.diagnostics["rls"] = {{"factor", "lower-triangular P = LLᵀ, Givens array form"},
                              {"dim", L.rows()},
@@ -198,6 +209,8 @@ class RlsStream final : public bayesid::StageStream {
   Dataset buffer_;
   VectorXd sse_ = VectorXd::Zero(0);
   std::vector<std::vector<double>> errors_;
+  std::optional<bayesid::rls::HorizonIndex> horizon_;
+  std::vector<std::vector<double>> epsilon_;  // ε_t of t = 1..samples − T
   double seconds_ = 0.0;
 };
 
@@ -231,16 +244,23 @@ void register_components(bayesid::Registry& registry) {
       "array form; one factor for every output of a shared model such as rff). With forget=1 the final θ̂ and "
       "σ²P equal eb's posterior mean and covariance. Reports 'rls': samples, rms_error per output and, with "
       "errors=true, the one-step-ahead prediction errors y_t − φ_tᵀθ̂_{t−1} of every sample (one row per "
-      "sample, one column per output). NP-ML online: 'rff(d=200) | ml | rls'.");
+      "sample, one column per output); with horizon=T also 'epsilon', the horizon index ε_t (6.61) of t = 1..N − T "
+      "(one row per t, one column per output). NP-ML online: 'rff(d=200) | ml | rls(horizon=25)'.");
   schema.add(param::real("forget", "forgetting factor γ ∈ (0, 1] (1: no forgetting)").def(1.0).in(
       Range{0.0, 1.0, true, false}));
   schema.add(param::boolean("errors", "report the per-sample prediction errors (memory O(N·m))").def(true));
+  schema.add(param::integer("horizon", "T of the horizon index ε_t (6.61): the relative squared error of θ̂_t's "
+                                       "predictions of samples t+1..t+T, per output (0: none; T = 25 is one circle "
+                                       "of §6.5)")
+                 .def(0)
+                 .in(Range::closed(0, 100000)));
   schema.need("model").need("hyperparameters").provide("estimate");
   registry.add<Stage>(schema, [](const Config& c) -> std::unique_ptr<Stage> {
     Options o;
     o.forget = c.real("forget");
     if (!std::isfinite(o.forget)) c.fail("forget", "forget must be a finite number in (0, 1]");
     o.errors = c.boolean("errors");
+    o.horizon = static_cast<Index>(c.integer("horizon"));
     return std::make_unique<RlsStage>(o);
   });
 }

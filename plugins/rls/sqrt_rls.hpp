@@ -6,6 +6,8 @@
 
 #include <Eigen/Dense>
 #include <cmath>
+#include <limits>
+#include <vector>
 
 namespace bayesid::rls {
 
@@ -56,6 +58,53 @@ class SqrtRls {
   MatrixXd theta_;
   double gamma_;
   VectorXd v_, k_;
+};
+
+/// The horizon index of (6.61) for every output i,
+///     ε_t⁽ⁱ⁾ = Σ_{s=1..T} (y⁽ⁱ⁾_{t+s} − ŷ⁽ⁱ⁾_{t+s|t})² / Σ_{s=1..T} (y⁽ⁱ⁾_{t+s})²,   ŷ_{t+s|t} = θ̂_tᵀφ_{t+s},
+/// computed online: θ̂_t is kept for the next T samples (a ring of T estimates, c × T·m), each
+/// arriving sample adds its squared errors under every kept θ̂ (one product ringᵀφ, O(c T m)),
+/// and ε_t is complete when sample t + T arrives. Memory O(c T m), independent of the stream.
+/// (A horizon without output power, Σ y² = 0, divides by the smallest positive double.)
+class HorizonIndex {
+ public:
+  HorizonIndex(Index c, Index m, Index T)
+      : m_(m), T_(T), ring_(MatrixXd::Zero(c, T * m)), num_(MatrixXd::Zero(m, T)), den_(MatrixXd::Zero(m, T)),
+        live_(static_cast<std::size_t>(T), false), pred_(T * m) {}
+
+  /// Sample t' arrives (before θ̂ is updated with it). Returns true when it completes the
+  /// horizon of t = t' − T, with ε_t (m values) in `epsilon`.
+  bool observe(const Eigen::Ref<const VectorXd>& phi, const Eigen::Ref<const VectorXd>& y, Eigen::Ref<VectorXd> epsilon) {
+    pred_.noalias() = ring_.transpose() * phi;
+    for (Index j = 0; j < T_; ++j) {
+      if (!live_[static_cast<std::size_t>(j)]) continue;
+      for (Index k = 0; k < m_; ++k) {
+        const double r = y(k) - pred_(j * m_ + k);
+        num_(k, j) += r * r;
+        den_(k, j) += y(k) * y(k);
+      }
+    }
+    const Index slot = count_ % T_;
+    if (!live_[static_cast<std::size_t>(slot)]) return false;
+    epsilon = num_.col(slot).cwiseQuotient(den_.col(slot).cwiseMax(std::numeric_limits<double>::min()));
+    return true;
+  }
+  /// θ̂_{t'} (c × m), after the update with sample t': kept for the next T samples.
+  void store(const MatrixXd& theta) {
+    const Index slot = count_ % T_;
+    ring_.middleCols(slot * m_, m_) = theta;
+    num_.col(slot).setZero();
+    den_.col(slot).setZero();
+    live_[static_cast<std::size_t>(slot)] = true;
+    ++count_;
+  }
+
+ private:
+  Index m_, T_;
+  MatrixXd ring_, num_, den_;
+  std::vector<bool> live_;
+  VectorXd pred_;
+  Index count_ = 0;
 };
 
 }  // namespace bayesid::rls

@@ -188,9 +188,49 @@ TEST_CASE("rls: a stream pushed in chunks equals one push (static map and a mode
   CHECK((f1 - f2).norm() <= 1e-12 * f1.norm());
 }
 
+TEST_CASE("rls(horizon=T): ε_t of (6.61) equals the naive sums over θ̂_t's predictions of samples t+1..t+T") {
+  const Dataset data = static_map(90, 6);
+  const Index T = 7, m = 3;
+  const nlohmann::json r = bayesid::Pipeline::build(
+                               "rff(d=10, seed=3, tau=1.2) | fixed(lambda=0.5, tau=1.2, sigma2=0.01) | rls(horizon=7)",
+                               registry())
+                               .run(data);
+  // Naive: every θ̂_t from the recursion, then the sums of (6.61) directly.
+  const auto model = registry().create<Model>(*registry().bind_text("rff(d=10, seed=3, tau=1.2)", bayesid::Kind::model));
+  const MatrixXd phi = model->regression(data, 0).phi;  // Φ at the spec's τ = the fixed τ
+  const Index c = phi.cols();
+  bayesid::rls::SqrtRls rls(MatrixXd::Identity(c, c) * std::sqrt(0.5 / 0.01), m, 1.0);
+  std::vector<MatrixXd> thetas;
+  VectorXd e(m);
+  for (Index t = 0; t < data.samples(); ++t) {
+    rls.update(phi.row(t).transpose(), data.y.row(t).transpose(), e);
+    thetas.push_back(rls.theta());
+  }
+  for (Index k = 0; k < m; ++k) {
+    CAPTURE(k);
+    const nlohmann::json& out = r["outputs"][static_cast<std::size_t>(k)]["rls"];
+    CHECK(out["horizon"].get<Index>() == T);
+    const auto eps = out["epsilon"].get<std::vector<std::vector<double>>>();
+    REQUIRE(static_cast<Index>(eps.size()) == data.samples() - T);
+    double worst = 0;
+    for (Index t = 0; t + T < data.samples(); ++t) {
+      double num = 0, den = 0;
+      for (Index s = 1; s <= T; ++s) {
+        const double y = data.y(t + s, k);
+        const double d = y - phi.row(t + s).dot(thetas[static_cast<std::size_t>(t)].col(k));
+        num += d * d;
+        den += y * y;
+      }
+      worst = std::max(worst, std::abs(eps[static_cast<std::size_t>(t)][static_cast<std::size_t>(k)] - num / den) / (num / den));
+    }
+    CHECK(worst <= 1e-9);
+  }
+}
+
 TEST_CASE("rls: the stage rules and bad parameters are spec errors") {
   for (const std::string spec : {"rff | rls", "rff | ml | eb | rls", "rff | ml | rls(forget=0)",
-                                 "rff | ml | rls(forget=1.5)", "rff | ml | rls(forget=-0.5)"}) {
+                                 "rff | ml | rls(forget=1.5)", "rff | ml | rls(forget=-0.5)",
+                                 "rff | ml | rls(horizon=-1)"}) {
     CAPTURE(spec);
     CHECK_THROWS_AS((void)bayesid::Pipeline::build(spec, registry()), bayesid::SpecError);
   }
