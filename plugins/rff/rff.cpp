@@ -45,7 +45,8 @@ class RffModel final : public bayesid::Model {
       : d_(d), seed_(seed), tau_(tau), bias_(bias), kernel_(std::move(kernel)) {}
 
   Index dim(const Dataset&) const override { return 2 * d_ + (bias_ ? 1 : 0); }
-  Index min_samples(const Dataset&) const override { return 2; }
+  // One row already has a posterior (the prior regularises); `ml` with sigma2=ls needs more.
+  Index min_samples(const Dataset&) const override { return 1; }
   Index history(const Dataset&) const override { return 0; }  // a static map: row t needs sample t only
 
   bayesid::Regression regression(const Dataset& data, Index output) const override {
@@ -151,6 +152,7 @@ class RffModel final : public bayesid::Model {
   void check(const Dataset& data) const {
     if (data.inputs() < 1)
       throw bayesid::DataError("rff needs at least one input column (the input locations x)", data.source);
+    if (data.samples() < 1) throw bayesid::DataError("rff needs at least one sample; the record has none", data.source);
   }
 
   Index d_;

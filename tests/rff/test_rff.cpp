@@ -229,6 +229,18 @@ TEST_CASE("NP-ML from one spec string through the CLI: ml tunes ρ², τ on the 
   CHECK(sigma2 < 4 * 0.05 * 0.05);
 }
 
+TEST_CASE("bayesid check: rff and rls pass the conformance checks of their kinds") {
+  for (const auto& args : {std::vector<std::string>{"check", "model", "rff(d=20)"},
+                           std::vector<std::string>{"check", "model", "rff(d=5, bias=true, tau=0.3)"},
+                           std::vector<std::string>{"check", "stage", "rls(forget=0.99, horizon=5)"}}) {
+    const auto res = bayesid::test::run_cli(args);
+    CAPTURE(args[2]);
+    CAPTURE(res.out);
+    CAPTURE(res.err);
+    CHECK(res.code == 0);
+  }
+}
+
 TEST_CASE("bad rff parameters are one-line spec errors (exit 2) before any data are read") {
   for (const std::string spec : {"rff(d=0) | ml | eb", "rff(d=100000) | ml | eb", "rff(tau=0) | ml | eb",
                                  "rff(tau=-1) | ml | eb", "rff(seed=-1) | ml | eb", "rff(d=1.5) | ml | eb"}) {
