@@ -95,6 +95,13 @@ class RlsStream final : public bayesid::StageStream {
     const auto start = std::chrono::steady_clock::now();
     const Index b = rows.samples();
     if (b == 0) return {};
+    // A NaN or Inf would spread through θ̂ and L for ever: refuse the row, naming it.
+    if (!rows.u.allFinite() || !rows.y.allFinite())
+      for (Index t = 0; t < b; ++t)
+        if (!rows.u.row(t).allFinite() || !rows.y.row(t).allFinite())
+          throw bayesid::DataError(
+              fmt::format("rls: sample {} of the stream is not finite (NaN or Inf)", origin_ + buffer_.samples() + t + 1),
+              rows.source);
     // work = buffer (the last `history` samples) followed by the new rows.
     const Index hb = buffer_.samples();
     Dataset work = buffer_;

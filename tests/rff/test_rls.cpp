@@ -180,6 +180,13 @@ TEST_CASE("rls: a stream pushed in chunks equals one push (static map and a mode
   REQUIRE(one.size() == 30 * 3);
   for (const std::vector<Index>& chunks : {std::vector<Index>{1, 1, 7, 64, 65, 3}, std::vector<Index>{100}})
     CHECK((streamed("rff(d=15, seed=2)", data, Model::all_outputs, eta, 0.02, chunks) - one).norm() <= 1e-12 * one.norm());
+  // A NaN sample is a DataError naming it, not a silent NaN estimate.
+  {
+    Dataset bad = data;
+    bad.y(41, 1) = std::nan("");
+    CHECK_THROWS_WITH_AS(streamed("rff(d=15, seed=2)", bad, Model::all_outputs, eta, 0.02, {30, 30}),
+                         doctest::Contains("sample 42 of the stream is not finite"), bayesid::DataError);
+  }
   const Dataset fir = fir_record(200, 5);
   VectorXd eta_fir(2);
   eta_fir << 1.0, 0.8;
@@ -234,7 +241,11 @@ TEST_CASE("rls: the stage rules and bad parameters are spec errors") {
     CAPTURE(spec);
     CHECK_THROWS_AS((void)bayesid::Pipeline::build(spec, registry()), bayesid::SpecError);
   }
-  CHECK_NOTHROW((void)bayesid::Pipeline::build("rff | ml | rls(forget=0.99)", registry()));
+  for (const std::string spec : {"rff | ml | rls(forget=0.99)", "rff(d=200, seed=1, tau=1) | ml | rls(horizon=25)",
+                                 "rff(d=200) | fixed(lambda=1, tau=2, sigma2=0.01) | rls(forget=0.999)"}) {
+    CAPTURE(spec);
+    CHECK_NOTHROW((void)bayesid::Pipeline::build(spec, registry()));
+  }
   const auto res = bayesid::test::run_cli({"fit", "--spec", "rff | ml | rls(forget=2)", "--data", "/nonexistent.csv"});
   CHECK(res.code == 2);
 }
