@@ -156,28 +156,48 @@ class RlsStream final : public bayesid::StageStream {
     ws.uncertainty.reset();
     const double unit = ws.scaling.output;  // errors in the user's units
     const VectorXd rms = (sse_ / static_cast<double>(samples_)).cwiseSqrt() * unit;
-    ws.result["rls"] = {{"samples", samples_},
-                        {"forget", o_.forget},
-                        {"rms_error", std::vector<double>(rms.data(), rms.data() + rms.size())}};
+    // The summary goes with the estimate (every output's channel); the per-sample series
+    // go once into diagnostics.rls, one column per output in order — a shared run copies
+    // the stages' result fields into each of its m output channels, and m copies of an
+    // N × m series would be m² columns of JSON.
+    nlohmann::json summary = {{"samples", samples_},
+                              {"forget", o_.forget},
+                              {"outputs", names(ws)},
+                              {"rms_error", std::vector<double>(rms.data(), rms.data() + rms.size())}};
+    nlohmann::json diag = {{"factor", "lower-triangular P = LLᵀ, Givens array form"},
+                           {"dim", L.rows()},
+                           {"outputs", outputs_},
+                           {"regressors_at_eta", moving_}};
     if (o_.errors) {
       if (unit != 1.0)
         for (auto& row : errors_)
           for (double& x : row) x *= unit;
-      ws.result["rls"]["errors"] = errors_;
+      diag["errors"] = errors_;
     }
     if (o_.horizon > 0) {
-      ws.result["rls"]["horizon"] = o_.horizon;
-      ws.result["rls"]["epsilon"] = epsilon_;
+      VectorXd mean = VectorXd::Zero(outputs_);
+      for (const auto& row : epsilon_) mean += Eigen::Map<const VectorXd>(row.data(), outputs_);
+      if (!epsilon_.empty()) mean /= static_cast<double>(epsilon_.size());
+      summary["horizon"] = o_.horizon;
+      summary["epsilon_count"] = epsilon_.size();
+      summary["epsilon_mean"] = std::vector<double>(mean.data(), mean.data() + mean.size());
+      diag["epsilon"] = epsilon_;
     }
-    ws.diagnostics["rls"] = {{"factor", "lower-triangular P = LLᵀ, Givens array form"},
-                             {"dim", L.rows()},
-                             {"outputs", outputs_},
-                             {"regressors_at_eta", moving_}};
+    ws.result["rls"] = std::move(summary);
+    ws.diagnostics["rls"] = std::move(diag);
     ws.add_time("rls", seconds_);
     return {};
   }
 
  private:
+  // The output names the columns of the series follow.
+  std::vector<std::string> names(const Workspace& ws) const {
+    const auto& all = ws.data().output_names;
+    if (shared_) return all;
+    const auto k = static_cast<std::size_t>(ws.output());
+    return {k < all.size() ? all[k] : std::string("y")};
+  }
+
   // The regressors and outputs of samples [first, end) of `work` (buffer row j is sample
   // origin + j of the stream), one column per sample: Φᵀ (c × n) and Yᵀ (m × n).
   void rows_at(Workspace& ws, const Dataset& work, Index origin, Index first, Index end, Index out_col, MatrixXd& phit,
@@ -249,10 +269,10 @@ void register_components(bayesid::Registry& registry) {
       "Starts from the prior (θ̂_0 = 0, P_0 = K(η)/σ²) at the hyperparameters set before it (ml or fixed) and "
       "updates θ̂_t and the lower-triangular factor of P_t = LLᵀ with every sample (Givens rotations of the "
       "array form; one factor for every output of a shared model such as rff). With forget=1 the final θ̂ and "
-      "σ²P equal eb's posterior mean and covariance. Reports 'rls': samples, rms_error per output and, with "
-      "errors=true, the one-step-ahead prediction errors y_t − φ_tᵀθ̂_{t−1} of every sample (one row per "
-      "sample, one column per output); with horizon=T also 'epsilon', the horizon index ε_t (6.61) of t = 1..N − T "
-      "(one row per t, one column per output). NP-ML online: 'rff(d=200) | ml | rls(horizon=25)'.");
+      "σ²P equal eb's posterior mean and covariance. Reports 'rls': samples, outputs, rms_error per output and, "
+      "with horizon=T, epsilon_mean per output; diagnostics.rls holds the series (one row per sample, one column "
+      "per output): with errors=true 'errors', the one-step-ahead prediction errors y_t − φ_tᵀθ̂_{t−1}, and with "
+      "horizon=T 'epsilon', the horizon index ε_t (6.61) of t = 1..N − T. NP-ML online: 'rff(d=200) | ml | rls(horizon=25)'.");
   schema.add(param::real("forget", "forgetting factor γ ∈ (0, 1] (1: no forgetting)").def(1.0).in(
       Range{0.0, 1.0, true, false}));
   schema.add(param::boolean("errors", "report the per-sample prediction errors (memory O(N·m))").def(true));

@@ -163,7 +163,9 @@ TEST_CASE("rls with forget=1 ends at eb's posterior mean and covariance: rff wit
       CHECK((sa - sb).norm() <= 1e-9 * sb.norm());
       const nlohmann::json& rls = ra["rls"];
       CHECK(rls["samples"].get<Index>() == c.data.samples());
-      const auto errors = rls["errors"].get<std::vector<std::vector<double>>>();
+      CHECK(rls["rms_error"].size() == static_cast<std::size_t>(shared ? m : 1));
+      // The series are in diagnostics.rls, once for all outputs (one column each).
+      const auto errors = a["diagnostics"]["rls"]["errors"].get<std::vector<std::vector<double>>>();
       REQUIRE(static_cast<Index>(errors.size()) == c.data.samples());
       REQUIRE(static_cast<Index>(errors[0].size()) == (shared ? m : 1));
       // θ̂_0 = 0: the first one-step-ahead error is the first output itself.
@@ -217,9 +219,10 @@ TEST_CASE("rls(horizon=T): ε_t of (6.61) equals the naive sums over θ̂_t's pr
     CAPTURE(k);
     const nlohmann::json& out = r["outputs"][static_cast<std::size_t>(k)]["rls"];
     CHECK(out["horizon"].get<Index>() == T);
-    const auto eps = out["epsilon"].get<std::vector<std::vector<double>>>();
+    CHECK(out["outputs"][static_cast<std::size_t>(k)] == data.output_names[static_cast<std::size_t>(k)]);
+    const auto eps = r["diagnostics"]["rls"]["epsilon"].get<std::vector<std::vector<double>>>();
     REQUIRE(static_cast<Index>(eps.size()) == data.samples() - T);
-    double worst = 0;
+    double worst = 0, mean = 0;
     for (Index t = 0; t + T < data.samples(); ++t) {
       double num = 0, den = 0;
       for (Index s = 1; s <= T; ++s) {
@@ -229,8 +232,10 @@ TEST_CASE("rls(horizon=T): ε_t of (6.61) equals the naive sums over θ̂_t's pr
         den += y * y;
       }
       worst = std::max(worst, std::abs(eps[static_cast<std::size_t>(t)][static_cast<std::size_t>(k)] - num / den) / (num / den));
+      mean += num / den / static_cast<double>(data.samples() - T);
     }
     CHECK(worst <= 1e-9);
+    CHECK(out["epsilon_mean"][static_cast<std::size_t>(k)].get<double>() == doctest::Approx(mean).epsilon(1e-9));
   }
 }
 
