@@ -86,15 +86,19 @@ class RlsStream final : public bayesid::StageStream {
                                     "square-root RLS starts from its Cholesky factor",
                                     "rls");
     rls_.emplace(MatrixXd(llt.matrixL()), outputs_, o_.forget);
+    columns_ = data.inputs();
     sse_ = VectorXd::Zero(outputs_);
     if (o_.horizon > 0) horizon_.emplace(rls_->factor().rows(), outputs_, o_.horizon);
-    buffer_ = data.slice(0, 0);
   }
 
   std::vector<nlohmann::json> push(Workspace& ws, const Dataset& rows) override {
     const auto start = std::chrono::steady_clock::now();
     const Index b = rows.samples();
     if (b == 0) return {};
+    if (rows.inputs() != columns_ || (shared_ && rows.outputs() != outputs_))
+      throw bayesid::DataError(fmt::format("rls: rows with {} inputs and {} outputs; the stream has {} and {}",
+                                           rows.inputs(), rows.outputs(), columns_, shared_ ? outputs_ : 1),
+                               rows.source);
     // A NaN or Inf would spread through θ̂ and L for ever: refuse the row, naming it.
     if (!rows.u.allFinite() || !rows.y.allFinite())
       for (Index t = 0; t < b; ++t)
@@ -104,11 +108,13 @@ class RlsStream final : public bayesid::StageStream {
               rows.source);
     // work = buffer (the last `history` samples) followed by the new rows.
     const Index hb = buffer_.samples();
-    Dataset work = buffer_;
-    work.u.conservativeResize(hb + b, rows.inputs());
-    work.y.conservativeResize(hb + b, rows.outputs());
-    work.u.bottomRows(b) = rows.u;
-    work.y.bottomRows(b) = rows.y;
+    Dataset work = hb == 0 ? rows : buffer_;
+    if (hb > 0) {
+      work.u.conservativeResize(hb + b, Eigen::NoChange);
+      work.y.conservativeResize(hb + b, Eigen::NoChange);
+      work.u.bottomRows(b) = rows.u;
+      work.y.bottomRows(b) = rows.y;
+    }
     const Index out_col = shared_ || rows.outputs() == 1 ? 0 : ws.output();
     const Index total = hb + b;
     // A model whose regression() needs more rows than a short stream has so far (FIR:
@@ -229,7 +235,7 @@ class RlsStream final : public bayesid::StageStream {
 
   Options o_;
   bool shared_ = false, moving_ = false;
-  Index outputs_ = 1, history_ = 0, model_min_ = 0, origin_ = 0, processed_ = 0, samples_ = 0;
+  Index outputs_ = 1, columns_ = 0, history_ = 0, model_min_ = 0, origin_ = 0, processed_ = 0, samples_ = 0;
   VectorXd eta_;
   double sigma2_ = 1.0;
   std::optional<SqrtRls> rls_;

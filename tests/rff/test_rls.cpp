@@ -64,6 +64,18 @@ Dataset fir_record(Index N, std::uint64_t seed) {
   return d;
 }
 
+// A second output −2y + 0.3u(t−1) beside y: a record that a per-output model (fir) fits one
+// workspace per output.
+Dataset two_outputs(Dataset d) {
+  const VectorXd y = d.y.col(0);
+  d.y.resize(d.samples(), 2);
+  d.y.col(0) = y;
+  d.y.col(1) = -2.0 * y;
+  for (Index t = 1; t < d.samples(); ++t) d.y(t, 1) += 0.3 * d.u(t - 1, 0);
+  d.output_names = {"y1", "y2"};
+  return d;
+}
+
 VectorXd vec(const nlohmann::json& j) {
   const auto v = j.get<std::vector<double>>();
   return Eigen::Map<const VectorXd>(v.data(), static_cast<Index>(v.size()));
@@ -146,17 +158,18 @@ TEST_CASE("rls with forget=1 ends at eb's posterior mean and covariance: rff wit
   const std::vector<Case> cases = {
       {"rff(d=20, seed=3)", "fixed(lambda=0.5, tau=1.2, sigma2=0.01)", static_map(300, 1)},
       {"rff(d=10, seed=3, bias=true)", "fixed(lambda=2, tau=0.7, sigma2=0.05)", static_map(120, 2)},
-      {"fir(n=10, kernel=tc)", "fixed(lambda=1, beta=0.8, sigma2=0.01)", fir_record(300, 3)}};
+      {"fir(n=10, kernel=tc)", "fixed(lambda=1, beta=0.8, sigma2=0.01)", fir_record(300, 3)},
+      {"fir(n=10, kernel=tc)", "fixed(lambda=1, beta=0.8, sigma2=0.01)", two_outputs(fir_record(300, 7))}};
   for (const auto& c : cases) {
     CAPTURE(c.model);
     const nlohmann::json a = bayesid::Pipeline::build(c.model + " | " + c.fixed + " | rls", registry()).run(c.data);
     const nlohmann::json b = bayesid::Pipeline::build(c.model + " | " + c.fixed + " | eb", registry()).run(c.data);
-    const bool shared = a.contains("outputs");
+    const bool shared = a.contains("shared_outputs");
     const Index m = c.data.outputs();
     for (Index k = 0; k < m; ++k) {
       CAPTURE(k);
-      const nlohmann::json& ra = shared ? a["outputs"][static_cast<std::size_t>(k)] : a;
-      const nlohmann::json& rb = shared ? b["outputs"][static_cast<std::size_t>(k)] : b;
+      const nlohmann::json& ra = m > 1 ? a["outputs"][static_cast<std::size_t>(k)] : a;
+      const nlohmann::json& rb = m > 1 ? b["outputs"][static_cast<std::size_t>(k)] : b;
       const VectorXd ta = vec(ra["theta"]), tb = vec(rb["theta"]);
       CHECK((ta - tb).norm() <= 1e-9 * tb.norm());
       const VectorXd sa = vec(ra["theta_std"]), sb = vec(rb["theta_std"]);
@@ -165,7 +178,8 @@ TEST_CASE("rls with forget=1 ends at eb's posterior mean and covariance: rff wit
       CHECK(rls["samples"].get<Index>() == c.data.samples());
       CHECK(rls["rms_error"].size() == static_cast<std::size_t>(shared ? m : 1));
       // The series are in diagnostics.rls, once for all outputs (one column each).
-      const auto errors = a["diagnostics"]["rls"]["errors"].get<std::vector<std::vector<double>>>();
+      const nlohmann::json& diagnostics = shared || m == 1 ? a["diagnostics"] : ra["diagnostics"];
+      const auto errors = diagnostics["rls"]["errors"].get<std::vector<std::vector<double>>>();
       REQUIRE(static_cast<Index>(errors.size()) == c.data.samples());
       REQUIRE(static_cast<Index>(errors[0].size()) == (shared ? m : 1));
       // θ̂_0 = 0: the first one-step-ahead error is the first output itself.
