@@ -1,1 +1,1 @@
-bayesid_add_plugin(model_rff SOURCES rff.cpp)
+bayesid_add_plugin(model_rff SOURCES rff.cpp LIBRARIES bayesid_rbd)

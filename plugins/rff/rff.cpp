@@ -26,69 +26,134 @@
 // What regression(), predict() and simulate() cannot know (plugin API 5): the tuned τ.
 // They use the spec's `tau` (the prior's initial value); only statistics_at sees η. See
 // docs/algorithms.md ("Random features") for what this means for validation scores.
+//
+// The semiparametric models (thesis §6.3.2, all in the form y = μ(x) + φ(x)ᵀθ + e, eq. 6.21),
+// `rbd=` with the RBD regressor Ψ_k of output k (rbd.hpp; base parameters π_b, from the
+// record's q, dq, ddq inputs and tau/fx..mz outputs, `robot`, `sensor`):
+//   rbd=none    NP  (6.26–6.29): as above.
+//   rbd=mean    SP  (6.30–6.33): y_k = Ψ_kπ + Φα_k + e_k with π a hyperparameter (after τ in η,
+//               Prior::set_mean_from_hyperparameters), shared by every output; `ml` minimises
+//               over (ρ², τ, π, σ²) jointly, whose minimum over π at fixed (ρ², τ, σ²) is the
+//               profile likelihood (6.46) at π̂_WLS (6.45); π starts at the LS estimate.
+//   rbd=ls      SP2 (6.34–6.37): π̂ by least squares of y on Ψ first (Prior::set_fixed_mean),
+//               the random features on the residuals y − Ψπ̂.
+//   rbd=kernel  SPK (6.38–6.42): θ_k = [π; α_k], Φ_k = [Ψ_k, Φ], prior blockdiag(γ²I, ρ²I): the
+//               `rbd_prior` block (diag: γ² = rbd.lambda) beside the features' block.
+// The model `rbd` (P, 6.22–6.24) is y_k = Ψ_kπ + e_k with the prior `kernel` on π.
+//
+// Outputs. NP, SP, SP2 share Φ and the prior across outputs (one factorisation; π of SP and
+// SP2 is one vector for every output through Ψ_k). SPK and P put π into θ; the outputs then
+// couple through it, which plugin API 5's shared path (θ = [θ_1; …; θ_m], one Φ) cannot
+// express, so SPK and P estimate one π per output channel (docs/algorithms.md).
 #include <fmt/format.h>
 
 #include <bayesid/plugin.hpp>
 #include <cmath>
-#include <random>
+#include <memory>
+
+#include "features.hpp"
+#include "rbd.hpp"
 
 namespace {
 
 using bayesid::Dataset;
+using bayesid::rff::RandomFeatures;
+using bayesid::rff::RbdRegressor;
 using Eigen::Index;
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
 
+enum class Rbd { none, mean, ls, kernel };
+
+/// The direction ∂Stats/∂s of Stats::shared(Φ, Y, Ψ) when Φ moves along dΦ (Y and Ψ fixed).
+bayesid::Stats direction(const MatrixXd& phi, const MatrixXd& dphi, const MatrixXd& Y, const std::vector<MatrixXd>& psi) {
+  bayesid::Stats ds(phi.cols());
+  ds.R.noalias() = dphi.transpose() * phi;
+  ds.R += ds.R.transpose().eval();
+  const MatrixXd dr = dphi.transpose() * Y;
+  ds.r = dr.col(0);
+  if (Y.cols() > 1) {
+    ds.r_more = dr.rightCols(Y.cols() - 1);
+    ds.yy_more = VectorXd::Zero(Y.cols() - 1);
+  }
+  if (!psi.empty()) {
+    const Index p = psi.front().cols();
+    ds.mean_cross.resize(phi.cols(), p * static_cast<Index>(psi.size()));
+    for (std::size_t k = 0; k < psi.size(); ++k)
+      ds.mean_cross.middleCols(static_cast<Index>(k) * p, p).noalias() = dphi.transpose() * psi[k];
+  }
+  return ds;
+}
+
 class RffModel final : public bayesid::Model {
  public:
-  RffModel(Index d, std::uint64_t seed, double tau, bool bias, std::shared_ptr<const bayesid::Kernel> kernel)
-      : d_(d), seed_(seed), tau_(tau), bias_(bias), kernel_(std::move(kernel)) {}
+  RffModel(RandomFeatures features, double tau, std::shared_ptr<const bayesid::Kernel> kernel, Rbd rbd,
+           std::shared_ptr<const RbdRegressor> regressor, std::shared_ptr<const bayesid::Kernel> rbd_prior)
+      : features_(std::move(features)),
+        tau_(tau),
+        kernel_(std::move(kernel)),
+        rbd_(rbd),
+        regressor_(std::move(regressor)),
+        rbd_prior_(std::move(rbd_prior)) {}
 
-  Index dim(const Dataset&) const override { return 2 * d_ + (bias_ ? 1 : 0); }
+  Index dim(const Dataset& data) const override {
+    return features_.dim() + (rbd_ == Rbd::kernel ? regressor_->dim(layout(data)) : 0);
+  }
   // One row already has a posterior (the prior regularises); `ml` with sigma2=ls needs more.
-  Index min_samples(const Dataset&) const override { return 1; }
+  // The record's columns are checked here, before any work (the pipeline asks this first;
+  // a stream asks it of an empty shape, so no sample count is checked here).
+  Index min_samples(const Dataset& data) const override {
+    if (regressor_) (void)layout(data);
+    return 1;
+  }
   Index history(const Dataset&) const override { return 0; }  // a static map: row t needs sample t only
 
   bayesid::Regression regression(const Dataset& data, Index output) const override {
     check(data);
-    return {features(data, tau_, nullptr), data.y.col(output), {}};
+    if (rbd_ == Rbd::none) return {features_(data.u, tau_, nullptr), data.y.col(output), {}};
+    const auto psi = rbd_psi(data, output);
+    if (rbd_ == Rbd::kernel) return {joined(psi.front(), features_(data.u, tau_, nullptr)), data.y.col(output), {}};
+    return {features_(data.u, tau_, nullptr), data.y.col(output), psi.front()};
   }
   bayesid::Stats statistics(const Dataset& data, Index output) const override {
     return statistics_at(data, output, prior(data).initial(), nullptr);
   }
-  bool shares_outputs(const Dataset&) const override { return true; }
+  bool shares_outputs(const Dataset&) const override { return rbd_ != Rbd::kernel; }
   bool regressors_depend_on_hyperparameters() const override { return true; }
 
   bayesid::Stats statistics_at(const Dataset& data, Index output, const VectorXd& eta,
                                std::vector<bayesid::Stats>* derivatives) const override {
     check(data);
-    const Index h = eta.size();
-    const double tau = eta(h - 1);  // τ comes after the kernel's hyperparameters
+    const Index t = tau_index();
+    if (eta.size() <= t) throw std::logic_error("rff: η has no τ");
+    const double tau = eta(t);
     if (!(tau > 0) || !std::isfinite(tau))
       throw bayesid::NumericalError(fmt::format("rff: the width tau = {} is not positive and finite", tau), "rff");
+    if (rbd_ == Rbd::kernel && output == all_outputs)
+      throw std::logic_error("rff(rbd=kernel) does not share its outputs");
     MatrixXd dphi;
-    const MatrixXd phi = features(data, tau, derivatives ? &dphi : nullptr);
+    MatrixXd phi = features_(data.u, tau, derivatives ? &dphi : nullptr);
     const MatrixXd Y = output == all_outputs ? data.y : MatrixXd(data.y.col(output));
-    bayesid::Stats s = bayesid::Stats::shared(phi, Y);
+    std::vector<MatrixXd> psi;
+    if (rbd_ != Rbd::none) psi = rbd_psi(data, output);
+    if (rbd_ == Rbd::kernel) {
+      // Φ_k = [Ψ_k, Φ(τ)]: Ψ_k does not move with τ.
+      phi = joined(psi.front(), phi);
+      if (derivatives) dphi = joined(MatrixXd::Zero(data.samples(), psi.front().cols()), dphi);
+      psi.clear();
+    }
+    bayesid::Stats s = bayesid::Stats::shared(phi, Y, psi);
     if (derivatives) {
-      derivatives->assign(static_cast<std::size_t>(h), bayesid::Stats());
-      bayesid::Stats& ds = derivatives->back();
-      ds = bayesid::Stats(phi.cols());
-      ds.R.noalias() = dphi.transpose() * phi;
-      ds.R += ds.R.transpose().eval();
-      const MatrixXd dr = dphi.transpose() * Y;
-      ds.r = dr.col(0);
-      if (Y.cols() > 1) {
-        ds.r_more = dr.rightCols(Y.cols() - 1);
-        ds.yy_more = VectorXd::Zero(Y.cols() - 1);
-      }
+      derivatives->assign(static_cast<std::size_t>(eta.size()), bayesid::Stats());
+      (*derivatives)[static_cast<std::size_t>(t)] = direction(phi, dphi, Y, psi);
     }
     return s;
   }
 
   bayesid::Prior prior(const Dataset& data) const override {
     bayesid::Prior p;
-    p.add_block(kernel_, dim(data));
+    if (rbd_ == Rbd::kernel) p.add_block(rbd_prior_, regressor_->dim(layout(data)), "rbd.");
+    p.add_block(kernel_, features_.dim());
     p.add_hyperparameters({bayesid::Hyper{.name = "tau",
                                           .lower = tau_ * 1e-3,
                                           .upper = tau_ * 1e3,
@@ -97,83 +162,150 @@ class RffModel final : public bayesid::Model {
                                           .magnitude = false,
                                           .doc = "width (length scale) of the Gaussian kernel the features approximate",
                                           .grid = {tau_ / 4, tau_, tau_ * 4}}});
-    return p;
-  }
-  VectorXd predict(const VectorXd& theta, const Dataset& data, Index) const override {
-    return features(data, tau_, nullptr) * theta;
-  }
-  VectorXd simulate(const VectorXd& theta, const Dataset& data, Index) const override {
-    return features(data, tau_, nullptr) * theta;
-  }
-
-  /// Φ(τ) (N × c) and, when `dphi` is non-null, ∂Φ/∂τ.
-  MatrixXd features(const Dataset& data, double tau, MatrixXd* dphi) const {
-    const MatrixXd omega = frequencies(data.inputs());
-    const MatrixXd a = data.u * omega.transpose();  // N × d: a_j = ω_jᵀx
-    const double s = 1.0 / std::sqrt(static_cast<double>(d_));
-    const Index N = data.samples(), c = dim(data);
-    // One pass over the angles, straight into Φ and ∂Φ/∂τ (no N × d temporaries: at
-    // N = 1000, d = 200 each would be a fresh 1.6 MB allocation per evaluation).
-    MatrixXd phi(N, c);
-    if (dphi) dphi->resize(N, c);
-    for (Index j = 0; j < d_; ++j) {
-      const double* aj = a.col(j).data();
-      double* pc = phi.col(j).data();
-      double* ps = phi.col(d_ + j).data();
-      for (Index i = 0; i < N; ++i) {
-        const double cs = std::cos(aj[i] / tau), sn = std::sin(aj[i] / tau);
-        pc[i] = s * cs;
-        ps[i] = s * sn;
-      }
-      if (dphi) {
-        double* dc = dphi->col(j).data();
-        double* ds = dphi->col(d_ + j).data();
-        for (Index i = 0; i < N; ++i) {
-          dc[i] = ps[i] * (aj[i] / (tau * tau));
-          ds[i] = -pc[i] * (aj[i] / (tau * tau));
-        }
+    if (rbd_ == Rbd::mean || rbd_ == Rbd::ls) {
+      const VectorXd pi = least_squares(data);
+      if (rbd_ == Rbd::ls) {
+        p.set_fixed_mean(pi);
+      } else {
+        std::vector<bayesid::Hyper> hypers;
+        for (Index i = 0; i < pi.size(); ++i)
+          hypers.push_back(bayesid::Hyper{.name = fmt::format("pi{}", i + 1),
+                                          .lower = -HUGE_VAL,
+                                          .upper = HUGE_VAL,
+                                          .initial = pi(i),
+                                          .log = false,
+                                          .magnitude = false,
+                                          .doc = "base inertial parameter of the RBD mean (starts at least squares)",
+                                          .grid = {pi(i)}});
+        const Index first = p.add_hyperparameters(hypers);
+        p.set_mean_from_hyperparameters(first, pi.size());
       }
     }
-    if (bias_) phi.col(2 * d_).setOnes();
-    if (dphi && bias_) dphi->col(2 * d_).setZero();
-    return phi;
+    return p;
   }
-  /// ω_1..ω_d ~ N(0, I_nx) (rows), a function of (seed, nx) only.
-  MatrixXd frequencies(Index nx) const {
-    std::mt19937_64 rng(seed_);
-    std::normal_distribution<double> normal;
-    MatrixXd omega(d_, nx);
-    for (Index j = 0; j < d_; ++j)
-      for (Index i = 0; i < nx; ++i) omega(j, i) = normal(rng);
-    return omega;
+  // predict/simulate use the spec's τ and, for SP and SP2, no mean (API 5's predict sees
+  // neither η nor the estimation record; docs/algorithms.md).
+  VectorXd predict(const VectorXd& theta, const Dataset& data, Index output) const override {
+    return regression(data, output).phi * theta;
+  }
+  VectorXd simulate(const VectorXd& theta, const Dataset& data, Index output) const override {
+    return predict(theta, data, output);
+  }
+  void report(const VectorXd&, const Dataset& data, nlohmann::json& out) const override {
+    if (rbd_ == Rbd::ls) {
+      const VectorXd pi = least_squares(data);
+      out["pi_ls"] = std::vector<double>(pi.data(), pi.data() + pi.size());
+    }
   }
 
+  /// π̂_LS of SP2 (and SP's start): least squares of every output on its Ψ_k.
+  VectorXd least_squares(const Dataset& data) const { return RbdRegressor::least_squares(rbd_psi(data, all_outputs), data.y); }
+
  private:
+  Index tau_index() const {
+    Index h = static_cast<Index>(kernel_->hyperparameters().size());
+    if (rbd_ == Rbd::kernel) h += static_cast<Index>(rbd_prior_->hyperparameters().size());
+    return h;
+  }
+  static MatrixXd joined(const MatrixXd& a, const MatrixXd& b) {
+    MatrixXd out(a.rows(), a.cols() + b.cols());
+    out << a, b;
+    return out;
+  }
+  RbdRegressor::Layout layout(const Dataset& data) const { return regressor_->layout(data, who()); }
+  /// Ψ_k of output `output`, or of every output for all_outputs.
+  std::vector<MatrixXd> rbd_psi(const Dataset& data, Index output) const {
+    auto psi = regressor_->psi(data, layout(data));
+    if (output == all_outputs) return psi;
+    return {std::move(psi[static_cast<std::size_t>(output)])};
+  }
+  std::string who() const {
+    static const char* names[] = {"rff", "rff(rbd=mean)", "rff(rbd=ls)", "rff(rbd=kernel)"};
+    return names[static_cast<int>(rbd_)];
+  }
   void check(const Dataset& data) const {
     if (data.inputs() < 1)
       throw bayesid::DataError("rff needs at least one input column (the input locations x)", data.source);
     if (data.samples() < 1) throw bayesid::DataError("rff needs at least one sample; the record has none", data.source);
+    if (regressor_) (void)layout(data);
   }
 
-  Index d_;
-  std::uint64_t seed_;
+  RandomFeatures features_;
   double tau_;
-  bool bias_;
+  std::shared_ptr<const bayesid::Kernel> kernel_;
+  Rbd rbd_;
+  std::shared_ptr<const RbdRegressor> regressor_;
+  std::shared_ptr<const bayesid::Kernel> rbd_prior_;
+};
+
+/// P (thesis eq. 6.6, 6.22–6.24): y_k = Ψ_kπ + e_k, π ~ N(0, K(η)) (diag: γ²I), per output.
+class RbdModel final : public bayesid::Model {
+ public:
+  RbdModel(std::shared_ptr<const RbdRegressor> regressor, std::shared_ptr<const bayesid::Kernel> kernel)
+      : regressor_(std::move(regressor)), kernel_(std::move(kernel)) {}
+
+  Index dim(const Dataset& data) const override { return regressor_->dim(layout(data)); }
+  Index min_samples(const Dataset& data) const override {
+    (void)layout(data);
+    return 1;
+  }
+  Index history(const Dataset&) const override { return 0; }
+  bayesid::Regression regression(const Dataset& data, Index output) const override {
+    auto psi = regressor_->psi(data, layout(data));
+    return {std::move(psi[static_cast<std::size_t>(output)]), data.y.col(output), {}};
+  }
+  bayesid::Prior prior(const Dataset& data) const override {
+    bayesid::Prior p;
+    p.add_block(kernel_, dim(data));
+    return p;
+  }
+  VectorXd predict(const VectorXd& theta, const Dataset& data, Index output) const override {
+    return regression(data, output).phi * theta;
+  }
+  VectorXd simulate(const VectorXd& theta, const Dataset& data, Index output) const override {
+    return predict(theta, data, output);
+  }
+
+ private:
+  RbdRegressor::Layout layout(const Dataset& data) const { return regressor_->layout(data, "rbd"); }
+  std::shared_ptr<const RbdRegressor> regressor_;
   std::shared_ptr<const bayesid::Kernel> kernel_;
 };
+
+void add_robot_params(bayesid::Schema& schema) {
+  using namespace bayesid;
+  schema.add(param::string("robot", "a bundled robot (bayesid robot list) whose RBD regressor ψᵀ gives the mean/kernel")
+                 .def_spec("'icub-right-arm'"));
+  schema.add(param::string("urdf", "a URDF file instead of a bundled robot ('' : use robot)").def_spec("''"));
+  schema.add(param::string("sensor", "the F/T sensor link for wrench outputs fx..mz; '' for the robot's default (iCub: "
+                                     "r_upper_arm, as the arm dataset), 'none' for joint torques only")
+                 .def_spec("''"));
+}
+
+std::shared_ptr<const RbdRegressor> make_regressor(const bayesid::Config& c) {
+  try {
+    return std::make_shared<const RbdRegressor>(c.string("robot"), c.string("urdf"), c.string("sensor"));
+  } catch (const bayesid::DataError& e) {
+    c.fail(c.string("urdf").empty() ? "sensor" : "urdf", e.what());
+  }
+}
 
 void register_components(bayesid::Registry& registry) {
   using namespace bayesid;
   Schema schema(Kind::model, "rff",
-                "random Fourier features of the Gaussian kernel, the NP model y_k = φ(x)ᵀα_k + e_k shared by every "
-                "output (thesis eq. 6.17–6.18, 6.26–6.29)");
+                "random Fourier features of the Gaussian kernel: the NP model y_k = φ(x)ᵀα_k + e_k shared by every "
+                "output (thesis eq. 6.17–6.18, 6.26–6.29) and, with rbd=, the semiparametric SP, SP2, SPK (6.30–6.42)");
   schema.describe(
       "φ(x) = d^{-1/2}[cos(ω_jᵀx/τ), sin(ω_jᵀx/τ)]_{j=1..d} ∈ R^{2d} with ω_j ~ N(0, I) drawn once from `seed` and x "
       "the inputs of the current row (a static map). φ(x)ᵀφ(x') approximates exp(−‖x − x'‖²/(2τ²)). Every output "
       "has α_k ~ N(0, ρ²I) with the prior `kernel` (diag: ρ² = lambda) and one noise variance, so `ml` tunes ρ², τ "
       "(and σ²) on the joint evidence from one factorisation, with the exact gradient through Φ(τ); NP-ML is "
       "'rff(d=200) | ml | eb'. `tau` is τ's starting value; ml searches it in [tau/1000, 1000·tau] from the grid "
-      "{tau/4, tau, 4·tau}. Give inputs of comparable scale (one τ serves every input).");
+      "{tau/4, tau, 4·tau}. Give inputs of comparable scale (one τ serves every input). rbd=mean (SP): the RBD mean "
+      "ψ(x)ᵀπ with the base parameters π as hyperparameters pi1..pip (start: least squares); rbd=ls (SP2): π by "
+      "least squares first, the features on the residuals; rbd=kernel (SPK): θ = [π; α] with the prior rbd_prior "
+      "on π (diag: γ² = rbd.lambda), one π per output. The RBD models read inputs q1..qn, dq1..dqn, ddq1..ddqn and "
+      "outputs tau1..taun or fx, fy, fz, mx, my, mz (the arm dataset's names).");
   schema.add(param::integer("d", "number of random frequencies (c = 2d features, +1 with bias)").def(100).in(
       Range::closed(1, 20000)));
   schema.add(param::integer("seed", "seed of the frequencies ω_1..ω_d ~ N(0, I)").def(1).in(Range::at_least(0)));
@@ -183,12 +315,38 @@ void register_components(bayesid::Registry& registry) {
                  .in(Range::above(0.0)));
   schema.add(param::boolean("bias", "add a constant regressor (prior variance from the same kernel)").def(false));
   schema.add(param::component("kernel", Kind::kernel, "prior covariance of each α_k (diag: ρ²I)").def_spec("diag"));
+  schema.add(param::enumeration("rbd", {"none", "mean", "ls", "kernel"},
+                                "the RBD part: none (NP), mean (SP, π a hyperparameter), ls (SP2, π by least squares), "
+                                "kernel (SPK, π in θ with the prior rbd_prior)")
+                 .def_spec("none"));
+  add_robot_params(schema);
+  schema.add(param::component("rbd_prior", Kind::kernel, "rbd=kernel: prior covariance of π (diag: γ²I)").def_spec("diag"));
   schema.provide("model");
   registry.add<Model>(schema, [](const Config& c) -> std::unique_ptr<Model> {
     const double tau = c.real("tau");
     if (!std::isfinite(tau) || !(tau > 0)) c.fail("tau", fmt::format("tau={} must be positive and finite", tau));
-    return std::make_unique<RffModel>(static_cast<Index>(c.integer("d")), static_cast<std::uint64_t>(c.integer("seed")),
-                                      tau, c.boolean("bias"), c.make<Kernel>("kernel"));
+    const std::string mode = c.string("rbd");
+    const Rbd rbd = mode == "mean" ? Rbd::mean : mode == "ls" ? Rbd::ls : mode == "kernel" ? Rbd::kernel : Rbd::none;
+    std::shared_ptr<const RbdRegressor> regressor;
+    if (rbd != Rbd::none) regressor = make_regressor(c);
+    return std::make_unique<RffModel>(
+        RandomFeatures(static_cast<Index>(c.integer("d")), static_cast<std::uint64_t>(c.integer("seed")),
+                       c.boolean("bias")),
+        tau, c.make<Kernel>("kernel"), rbd, std::move(regressor), c.make<Kernel>("rbd_prior"));
+  });
+
+  Schema p(Kind::model, "rbd",
+           "the parametric rigid-body-dynamics model P: y_k = ψ_k(x)ᵀπ + e_k in base parameters, π ~ N(0, K) per "
+           "output (thesis eq. 6.6, 6.22–6.24)");
+  p.describe(
+      "The RBD regressor ψᵀ (joint torques tau1..taun, or the F/T sensor wrench fx, fy, fz, mx, my, mz) of a bundled "
+      "robot or URDF from the inputs q1..qn, dq1..dqn, ddq1..ddqn; π are the base parameters of that regressor. "
+      "P is 'rbd | ml | eb' (γ² and σ² by ML, π̂ the posterior mean) or 'rbd | ls'.");
+  add_robot_params(p);
+  p.add(param::component("kernel", Kind::kernel, "prior covariance of π (diag: γ²I)").def_spec("diag"));
+  p.provide("model");
+  registry.add<Model>(p, [](const Config& c) -> std::unique_ptr<Model> {
+    return std::make_unique<RbdModel>(make_regressor(c), c.make<Kernel>("kernel"));
   });
 }
 

@@ -1,0 +1,68 @@
+// Random Fourier features of the Gaussian kernel (thesis eq. 6.15–6.18), shared by the
+// models of this plugin (rff.cpp: NP, SP, SP2, SPK). See the top of rff.cpp for the
+// formulas, the limit kernel and ∂φ/∂τ.
+#pragma once
+
+#include <Eigen/Core>
+#include <cmath>
+#include <cstdint>
+#include <random>
+
+namespace bayesid::rff {
+
+class RandomFeatures {
+ public:
+  RandomFeatures(Eigen::Index d, std::uint64_t seed, bool bias) : d_(d), seed_(seed), bias_(bias) {}
+
+  /// c = 2d (+1 with the bias).
+  [[nodiscard]] Eigen::Index dim() const noexcept { return 2 * d_ + (bias_ ? 1 : 0); }
+
+  /// Φ(τ) (N × c) of the rows of x (N × n_x) and, when `dphi` is non-null, ∂Φ/∂τ.
+  [[nodiscard]] Eigen::MatrixXd operator()(const Eigen::MatrixXd& x, double tau, Eigen::MatrixXd* dphi) const {
+    const Eigen::MatrixXd omega = frequencies(x.cols());
+    const Eigen::MatrixXd a = x * omega.transpose();  // N × d: a_j = ω_jᵀx
+    const double s = 1.0 / std::sqrt(static_cast<double>(d_));
+    const Eigen::Index N = x.rows(), c = dim();
+    // One pass over the angles, straight into Φ and ∂Φ/∂τ (no N × d temporaries: at
+    // N = 1000, d = 200 each would be a fresh 1.6 MB allocation per evaluation).
+    Eigen::MatrixXd phi(N, c);
+    if (dphi) dphi->resize(N, c);
+    for (Eigen::Index j = 0; j < d_; ++j) {
+      const double* aj = a.col(j).data();
+      double* pc = phi.col(j).data();
+      double* ps = phi.col(d_ + j).data();
+      for (Eigen::Index i = 0; i < N; ++i) {
+        pc[i] = s * std::cos(aj[i] / tau);
+        ps[i] = s * std::sin(aj[i] / tau);
+      }
+      if (dphi) {
+        double* dc = dphi->col(j).data();
+        double* ds = dphi->col(d_ + j).data();
+        for (Eigen::Index i = 0; i < N; ++i) {
+          dc[i] = ps[i] * (aj[i] / (tau * tau));
+          ds[i] = -pc[i] * (aj[i] / (tau * tau));
+        }
+      }
+    }
+    if (bias_) phi.col(2 * d_).setOnes();
+    if (dphi && bias_) dphi->col(2 * d_).setZero();
+    return phi;
+  }
+
+  /// ω_1..ω_d ~ N(0, I_nx) (rows), a function of (seed, nx) only.
+  [[nodiscard]] Eigen::MatrixXd frequencies(Eigen::Index nx) const {
+    std::mt19937_64 rng(seed_);
+    std::normal_distribution<double> normal;
+    Eigen::MatrixXd omega(d_, nx);
+    for (Eigen::Index j = 0; j < d_; ++j)
+      for (Eigen::Index i = 0; i < nx; ++i) omega(j, i) = normal(rng);
+    return omega;
+  }
+
+ private:
+  Eigen::Index d_;
+  std::uint64_t seed_;
+  bool bias_;
+};
+
+}  // namespace bayesid::rff

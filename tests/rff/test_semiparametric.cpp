@@ -1,0 +1,316 @@
+// The semiparametric inverse-dynamics models of thesis §6.3.2 in plugins/rff: P (`rbd`), SP
+// (`rff(rbd=mean)`), SP2 (`rff(rbd=ls)`), SPK (`rff(rbd=kernel)`). Proposition 6.3.1 as a
+// relation (SPK → SP as γ → ∞; the evidences differ by p log γ² + log det(ΨᵀR⁻¹Ψ), eq. 6.48),
+// SP2's π̂ against an independent least-squares solve, the evidence's π and τ gradients of SP
+// against central differences, P on noise-free simulated data, every thesis label from one
+// spec string through the CLI on a short `arm` record, and the one-line data errors.
+#include <fmt/format.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+#include <Eigen/QR>
+#include <bayesid/core.hpp>
+#include <bayesid/error.hpp>
+#include <bayesid/interfaces.hpp>
+#include <bayesid/rbd/chain.hpp>
+#include <bayesid/registry.hpp>
+#include <doctest/doctest.h>
+#include <nlohmann/json.hpp>
+#include <random>
+
+#include "support.hpp"
+
+using bayesid::Dataset;
+using bayesid::Model;
+using bayesid::Stats;
+using Eigen::Index;
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+namespace fs = std::filesystem;
+
+namespace {
+
+std::shared_ptr<Model> model(const std::string& spec) {
+  auto& registry = bayesid::Registry::instance();
+  return registry.create<Model>(*registry.bind_text(spec, bayesid::Kind::model));
+}
+
+Dataset arm_record(const std::string& spec) {
+  auto& registry = bayesid::Registry::instance();
+  const auto config = registry.bind_text(spec, bayesid::Kind::dataset);
+  Dataset d = registry.create<bayesid::DatasetGenerator>(*config)->generate(0).data;
+  // Keep the measured state (q, dq, ddq: the first 12 columns of the 4-DOF arm).
+  d.u = MatrixXd(d.u.leftCols(12));
+  d.input_names.resize(12);
+  return d;
+}
+
+// A pendulum about a horizontal axis: one joint, three base parameters (inertia, two first moments).
+const char* kPendulum = R"(<robot name="pendulum">
+  <link name="base"/>
+  <link name="arm"><inertial><origin xyz="0.3 0 0.05"/><mass value="2"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.015"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="10" velocity="5"/></joint>
+</robot>)";
+
+// N samples of the pendulum: torque = RBD + a smooth unmodelled part + noise.
+Dataset pendulum(Index N, std::uint64_t seed, const fs::path& urdf) {
+  const auto chain = bayesid::rbd::Chain::from_file(urdf);
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  std::normal_distribution<double> normal;
+  Dataset d;
+  d.source = "pendulum";
+  d.input_names = {"q1", "dq1", "ddq1"};
+  d.output_names = {"tau1"};
+  d.u.resize(N, 3);
+  d.y.resize(N, 1);
+  for (Index s = 0; s < N; ++s) {
+    VectorXd q(1), dq(1), ddq(1);
+    q << 2.0 * unit(rng);
+    dq << 2.0 * unit(rng);
+    ddq << 2.0 * unit(rng);
+    d.u.row(s) << q(0), dq(0), ddq(0);
+    d.y(s, 0) = (chain.regressor(q, dq, ddq) * chain.standard())(0) + 0.3 * std::sin(2.0 * q(0)) * dq(0) +
+                0.02 * normal(rng);
+  }
+  return d;
+}
+
+}  // namespace
+
+TEST_CASE("Proposition 6.3.1: SPK's estimate tends to SP's as γ → ∞ (ρ, σ, τ fixed), the evidences differ by "
+          "p log γ² + log det(ΨᵀR⁻¹Ψ) (6.47–6.48)") {
+  const fs::path dir = bayesid::test::temp_dir("sp-prop");
+  bayesid::test::write_file(dir / "p.urdf", kPendulum);
+  const Dataset data = pendulum(80, 3, dir / "p.urdf");
+  const std::string robot = fmt::format("urdf='{}', d=15, seed=2, tau=1.5", (dir / "p.urdf").string());
+  const auto sp = model("rff(rbd=mean, " + robot + ")");
+  const auto spk = model("rff(rbd=kernel, " + robot + ")");
+  const double rho2 = 0.7, tau = 1.5, sigma2 = 0.05;
+  // The naive quantities of the proof: R = ρ²ΦΦᵀ + σ²I (N × N), π̂_WLS (6.45).
+  const bayesid::Regression reg = sp->regression(data, 0);
+  const MatrixXd& Phi = reg.phi;
+  const MatrixXd& Psi = reg.psi;
+  const Index N = data.samples(), p = Psi.cols(), c = Phi.cols();
+  REQUIRE(p == 3);  // I_yy + m c_x², m c_x, m c_z (about the joint)
+  REQUIRE(spk->dim(data) == p + c);
+  const MatrixXd Rn = rho2 * Phi * Phi.transpose() + sigma2 * MatrixXd::Identity(N, N);
+  const Eigen::LLT<MatrixXd> llt(Rn);
+  const MatrixXd RiPsi = llt.solve(Psi);
+  const MatrixXd G = Psi.transpose() * RiPsi;
+  const VectorXd pi_wls = G.ldlt().solve(RiPsi.transpose() * reg.y);
+  const double logdet_G = std::log(G.determinant());
+
+  // SP at π̂_WLS: the profile optimum (zero π gradient), α̂ its posterior mean.
+  const bayesid::Prior prior_sp = sp->prior(data);
+  REQUIRE(prior_sp.hyper_count() == 2 + p);
+  VectorXd eta_sp(2 + p);
+  eta_sp << rho2, tau, pi_wls;
+  const Stats s_sp = sp->statistics_at(data, 0, eta_sp, nullptr);
+  bayesid::MarginalLikelihood f_sp(s_sp, prior_sp);
+  const bayesid::Evidence e_sp = f_sp.evaluate(eta_sp, sigma2, true);
+  CHECK(e_sp.d_eta.tail(p).norm() < 1e-6 * (1.0 + std::abs(e_sp.value)));
+  const VectorXd alpha_sp = f_sp.posterior(eta_sp, sigma2, false).mean;
+
+  const bayesid::Prior prior_k = spk->prior(data);
+  REQUIRE(prior_k.hyper_count() == 3);  // rbd.lambda (γ²), lambda (ρ²), tau
+  double last_pi = HUGE_VAL, last_alpha = HUGE_VAL, last_gap = HUGE_VAL;
+  for (const double gamma2 : {1e2, 1e4, 1e6, 1e8}) {
+    CAPTURE(gamma2);
+    VectorXd eta(3);
+    eta << gamma2, rho2, tau;
+    const Stats s = spk->statistics_at(data, 0, eta, nullptr);
+    bayesid::MarginalLikelihood f(s, prior_k);
+    const VectorXd theta = f.posterior(eta, sigma2, false).mean;
+    const double dpi = (theta.head(p) - pi_wls).norm() / pi_wls.norm();
+    const double dalpha = (theta.tail(c) - alpha_sp).norm() / alpha_sp.norm();
+    const double gap = std::abs(f.evaluate(eta, sigma2, false).value - e_sp.value - p * std::log(gamma2) - logdet_G);
+    CHECK(dpi < last_pi);
+    CHECK(dalpha < last_alpha);
+    CHECK(gap < last_gap);
+    last_pi = dpi;
+    last_alpha = dalpha;
+    last_gap = gap;
+  }
+  CHECK(last_pi < 1e-5);
+  CHECK(last_alpha < 1e-5);
+  CHECK(last_gap < 1e-5);
+}
+
+TEST_CASE("SP2's π̂ is the least-squares estimate of the RBD model, and SP starts there") {
+  const Dataset data = arm_record("arm(samples=120, seed=4)");
+  const auto sp2 = model("rff(d=10, rbd=ls)");
+  const auto sp = model("rff(d=10, rbd=mean)");
+  // The reference: the stacked RBD regressor in base parameters, solved by Householder QR.
+  const auto chain = bayesid::rbd::Chain::from_file(bayesid::rbd::robot_file("icub-right-arm"));
+  const Index sensor = chain.link_index("r_upper_arm");
+  const bayesid::rbd::BaseParameters base = bayesid::rbd::base_parameters(chain, sensor);
+  const Index N = data.samples(), p = base.rank;
+  MatrixXd W(6 * N, p);
+  VectorXd y(6 * N);
+  for (Index s = 0; s < N; ++s) {
+    const VectorXd q = data.u.row(s).segment(0, 4).transpose(), dq = data.u.row(s).segment(4, 4).transpose(),
+                   ddq = data.u.row(s).segment(8, 4).transpose();
+    W.middleRows(6 * s, 6) = base.columns(chain.sensor_regressor(sensor, q, dq, ddq));
+    y.segment(6 * s, 6) = data.y.row(s).transpose();
+  }
+  const VectorXd pi_ref = W.colPivHouseholderQr().solve(y);
+  const bayesid::Prior prior = sp2->prior(data);
+  REQUIRE(prior.mean_dim() == p);
+  VectorXd beta;
+  prior.mean(prior.initial(), beta, nullptr);
+  CHECK((W * beta - W * pi_ref).norm() <= 1e-8 * (W * pi_ref).norm());
+  CHECK((beta - pi_ref).norm() <= 1e-6 * pi_ref.norm());
+  // SP2 does not tune π; SP has it among the hyperparameters, starting at the same π̂.
+  CHECK(prior.hyper_count() == 2);
+  const bayesid::Prior prior_sp = sp->prior(data);
+  REQUIRE(prior_sp.hyper_count() == 2 + p);
+  CHECK((prior_sp.initial().tail(p) - pi_ref).norm() <= 1e-6 * pi_ref.norm());
+  // The mean regressors of output k are rows k of the stacked regressor.
+  const Stats st = sp2->statistics(data, Model::all_outputs);
+  REQUIRE(st.outputs() == 6);
+  REQUIRE(st.mean_dim() == p);
+  MatrixXd W0(N, p);
+  for (Index s = 0; s < N; ++s) W0.row(s) = W.row(6 * s);
+  CHECK((st.mean_gram.leftCols(p) - W0.transpose() * W0).norm() <= 1e-9 * (W0.transpose() * W0).norm());
+}
+
+TEST_CASE("SP's evidence: the gradient with respect to π and τ against central differences (six outputs)") {
+  const Dataset data = arm_record("arm(samples=60, seed=5)");
+  const auto sp = model("rff(d=8, rbd=mean, tau=2)");
+  const bayesid::Prior prior = sp->prior(data);
+  const Index h = prior.hyper_count();
+  VectorXd eta = prior.initial();
+  eta(0) = 0.5;
+  eta(1) = 2.5;
+  for (Index j = 2; j < h; ++j) eta(j) *= 1.0 + 0.05 * std::sin(static_cast<double>(j));  // off the LS point
+  const double sigma2 = 0.3;
+  const auto value = [&](const VectorXd& e) {
+    const Stats s = sp->statistics_at(data, Model::all_outputs, e, nullptr);
+    bayesid::MarginalLikelihood f(s, prior);
+    return f.evaluate(e, sigma2, false).value;
+  };
+  std::vector<Stats> directions;
+  const Stats s = sp->statistics_at(data, Model::all_outputs, eta, &directions);
+  REQUIRE(directions.size() == static_cast<std::size_t>(h));
+  CHECK(directions[1].dim() == s.dim());
+  CHECK(directions[1].mean_cross.cols() == s.mean_cross.cols());
+  bayesid::MarginalLikelihood f(s, prior);
+  bayesid::Evidence e;
+  f.evaluate(eta, sigma2, directions, e);
+  for (Index j = 1; j < h; ++j) {
+    CAPTURE(j);
+    const double step = 1e-5 * std::max(1.0, std::abs(eta(j)));
+    VectorXd a = eta, b = eta;
+    a(j) += step;
+    b(j) -= step;
+    const double fd = (value(a) - value(b)) / (2.0 * step);
+    CHECK(e.d_eta(j) == doctest::Approx(fd).epsilon(1e-5).scale(1e-3 * std::abs(e.value) * 1e-3));
+  }
+}
+
+TEST_CASE("P on noise-free simulated arm data predicts the wrench of new states (base parameters)") {
+  const auto chain = bayesid::rbd::Chain::from_file(bayesid::rbd::robot_file("icub-right-arm"));
+  const Index sensor = chain.link_index("r_upper_arm");
+  const VectorXd pi = chain.standard();
+  const auto record = [&](Index N, std::uint64_t seed) {
+    std::mt19937_64 rng(seed);
+    std::uniform_real_distribution<double> unit(-1.0, 1.0);
+    Dataset d;
+    d.source = "noise-free";
+    for (const char* pre : {"q", "dq", "ddq"})
+      for (int j = 1; j <= 4; ++j) d.input_names.push_back(fmt::format("{}{}", pre, j));
+    d.output_names = {"fx", "fy", "fz", "mx", "my", "mz"};
+    d.u.resize(N, 12);
+    d.y.resize(N, 6);
+    for (Index s = 0; s < N; ++s) {
+      for (Index i = 0; i < 12; ++i) d.u(s, i) = (i < 4 ? 1.5 : 2.0) * unit(rng);
+      const VectorXd x = d.u.row(s).transpose();
+      d.y.row(s) = (chain.sensor_regressor(sensor, x.segment(0, 4), x.segment(4, 4), x.segment(8, 4)) * pi).transpose();
+    }
+    return d;
+  };
+  const Dataset train = record(200, 1), test = record(50, 2);
+  const auto p = model("rbd(robot='icub-right-arm')");
+  for (Index k = 0; k < 6; ++k) {
+    CAPTURE(k);
+    // A vague prior (γ² = 1e4) and a tiny σ²: the posterior mean is least squares.
+    const Stats s = p->statistics(train, k);
+    const bayesid::Prior prior = p->prior(train);
+    bayesid::MarginalLikelihood f(s, prior);
+    const VectorXd theta = f.posterior(VectorXd::Constant(1, 1e4), 1e-6, false).mean;
+    const VectorXd predicted = p->predict(theta, test, k);
+    CHECK((predicted - test.y.col(k)).norm() <= 1e-6 * test.y.col(k).norm());
+  }
+}
+
+TEST_CASE("every thesis label of §6.3 is one spec string through the CLI on a short arm record") {
+  const fs::path dir = bayesid::test::temp_dir("sp-cli");
+  const Dataset data = arm_record("arm(samples=150, seed=2)");
+  std::string csv;
+  for (std::size_t i = 0; i < data.input_names.size(); ++i) csv += data.input_names[i] + ",";
+  csv += "fx,fy,fz,mx,my,mz\n";
+  for (Index t = 0; t < data.samples(); ++t) {
+    for (Index i = 0; i < data.inputs(); ++i) csv += fmt::format("{:.17g},", data.u(t, i));
+    for (Index i = 0; i < 6; ++i) csv += fmt::format("{:.17g}{}", data.y(t, i), i < 5 ? "," : "\n");
+  }
+  bayesid::test::write_file(dir / "arm.csv", csv);
+  const std::string inputs = "q1,q2,q3,q4,dq1,dq2,dq3,dq4,ddq1,ddq2,ddq3,ddq4";
+  struct Label {
+    const char* name;
+    const char* spec;
+    bool shared;
+  };
+  const Label labels[] = {{"P", "rbd(robot='icub-right-arm') | ml | eb", false},
+                          {"NP-ML", "rff(d=10, tau=3) | ml | eb", true},
+                          {"SP-ML", "rff(d=10, tau=3, rbd=mean, robot='icub-right-arm') | ml | eb", true},
+                          {"SP2-ML", "rff(d=10, tau=3, rbd=ls, robot='icub-right-arm') | ml | eb", true},
+                          {"SPK-ML", "rff(d=10, tau=3, rbd=kernel, robot='icub-right-arm') | ml | eb", false}};
+  std::map<std::string, double> evidence_fx;
+  for (const Label& label : labels) {
+    CAPTURE(label.name);
+    const auto res = bayesid::test::run_cli({"fit", "--spec", label.spec, "--data", (dir / "arm.csv").string(),
+                                             "--input", inputs, "--output", "fx,fy,fz,mx,my,mz", "--out",
+                                             (dir / "r.json").string()});
+    CAPTURE(res.err);
+    REQUIRE(res.code == 0);
+    const nlohmann::json r = nlohmann::json::parse(bayesid::test::read_file(dir / "r.json"));
+    REQUIRE(r["outputs"].size() == 6);
+    CHECK(r.value("shared_outputs", false) == label.shared);
+    for (const auto& channel : r["outputs"]) {
+      CHECK(channel["sigma2"].get<double>() > 0.0);
+      CHECK(channel.contains("theta"));
+    }
+  }
+}
+
+TEST_CASE("an RBD model on a record without the robot's columns is a one-line data error (exit 3)") {
+  const fs::path dir = bayesid::test::temp_dir("sp-errors");
+  bayesid::test::write_file(dir / "d.csv", "u1,u2,y1\n0.1,0.2,1\n0.3,0.1,2\n0.5,0.9,1.5\n0.2,0.4,1.1\n");
+  bayesid::test::write_file(dir / "q.csv", "q1,q2,q3,q4,dq1,dq2,dq3,dq4,ddq1,ddq2,ddq3,ddq4,y1\n"
+                                           "0,0,0,0,0,0,0,0,0,0,0,0,1\n1,1,1,1,1,1,1,1,1,1,1,1,2\n");
+  struct Case {
+    const char* spec;
+    const char* file;
+    const char* input;
+    const char* says;
+  };
+  for (const Case& c : {Case{"rff(rbd=mean) | ml | eb", "d.csv", "u1,u2", "no input 'q1'"},
+                        Case{"rbd | ml | eb", "d.csv", "u1,u2", "no input 'q1'"},
+                        Case{"rff(rbd=kernel) | ml | eb", "q.csv", "q1,q2,q3,q4,dq1,dq2,dq3,dq4,ddq1,ddq2,ddq3,ddq4",
+                             "output 'y1' is neither"}}) {
+    CAPTURE(c.spec);
+    const auto res = bayesid::test::run_cli({"fit", "--spec", c.spec, "--data", (dir / c.file).string(), "--input",
+                                             c.input, "--output", "y1"});
+    CAPTURE(res.err);
+    CHECK(res.code == 3);
+    CHECK(res.err.find(c.says) != std::string::npos);
+    CHECK(std::count(res.err.begin(), res.err.end(), '\n') <= 1);
+  }
+  // An unknown sensor link is a spec error (exit 2) before any data are read.
+  const auto res = bayesid::test::run_cli({"fit", "--spec", "rff(rbd=ls, sensor='hand') | ml | eb", "--data",
+                                           "/nonexistent/d.csv"});
+  CHECK(res.code == 2);
+}
