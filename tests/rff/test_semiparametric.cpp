@@ -12,10 +12,12 @@
 #include <bayesid/core.hpp>
 #include <bayesid/error.hpp>
 #include <bayesid/interfaces.hpp>
+#include <bayesid/pipeline.hpp>
 #include <bayesid/rbd/chain.hpp>
 #include <bayesid/registry.hpp>
 #include <doctest/doctest.h>
 #include <nlohmann/json.hpp>
+#include <algorithm>
 #include <random>
 
 #include "support.hpp"
@@ -268,7 +270,6 @@ TEST_CASE("every thesis label of §6.3 is one spec string through the CLI on a s
                           {"SP-ML", "rff(d=10, tau=3, rbd=mean, robot='icub-right-arm') | ml | eb", true},
                           {"SP2-ML", "rff(d=10, tau=3, rbd=ls, robot='icub-right-arm') | ml | eb", true},
                           {"SPK-ML", "rff(d=10, tau=3, rbd=kernel, robot='icub-right-arm') | ml | eb", false}};
-  std::map<std::string, double> evidence_fx;
   for (const Label& label : labels) {
     CAPTURE(label.name);
     const auto res = bayesid::test::run_cli({"fit", "--spec", label.spec, "--data", (dir / "arm.csv").string(),
@@ -313,4 +314,17 @@ TEST_CASE("an RBD model on a record without the robot's columns is a one-line da
   const auto res = bayesid::test::run_cli({"fit", "--spec", "rff(rbd=ls, sensor='hand') | ml | eb", "--data",
                                            "/nonexistent/d.csv"});
   CHECK(res.code == 2);
+}
+
+TEST_CASE("the documented spec strings of P, NP-ML, SP-ML, SP2-ML, SPK-ML build and print back canonically") {
+  for (const std::string spec :
+       {"rbd(robot='icub-right-arm') | ml | eb", "rff(d=200) | ml | eb",
+        "rff(d=200, rbd=mean, robot='icub-right-arm') | ml | eb", "rff(d=200, rbd=ls, robot='icub-right-arm') | ml | eb",
+        "rff(d=200, rbd=kernel, robot='icub-right-arm') | ml | eb",
+        "rff(d=200, rbd=mean, robot='franka-panda', sensor='none') | ml(sigma2=hyper) | eb"}) {
+    CAPTURE(spec);
+    const auto pipeline = bayesid::Pipeline::build(spec, bayesid::Registry::instance());
+    const auto again = bayesid::Pipeline::build(pipeline.canonical(), bayesid::Registry::instance());
+    CHECK(again.canonical() == pipeline.canonical());
+  }
 }
