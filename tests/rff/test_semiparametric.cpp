@@ -18,6 +18,7 @@
 #include <doctest/doctest.h>
 #include <nlohmann/json.hpp>
 #include <algorithm>
+#include <map>
 #include <random>
 
 #include "support.hpp"
@@ -270,6 +271,7 @@ TEST_CASE("every thesis label of §6.3 is one spec string through the CLI on a s
                           {"SP-ML", "rff(d=10, tau=3, rbd=mean, robot='icub-right-arm') | ml | eb", true},
                           {"SP2-ML", "rff(d=10, tau=3, rbd=ls, robot='icub-right-arm') | ml | eb", true},
                           {"SPK-ML", "rff(d=10, tau=3, rbd=kernel, robot='icub-right-arm') | ml | eb", false}};
+  std::map<std::string, double> evidence;
   for (const Label& label : labels) {
     CAPTURE(label.name);
     const auto res = bayesid::test::run_cli({"fit", "--spec", label.spec, "--data", (dir / "arm.csv").string(),
@@ -284,7 +286,10 @@ TEST_CASE("every thesis label of §6.3 is one spec string through the CLI on a s
       CHECK(channel["sigma2"].get<double>() > 0.0);
       CHECK(channel.contains("theta"));
     }
+    if (label.shared) evidence[label.name] = r["evidence"].get<double>();
   }
+  // SP2 is SP with π held at π̂_LS, where SP's search starts: SP's optimum is no worse.
+  CHECK(evidence["SP-ML"] <= evidence["SP2-ML"] + 1e-9 * std::abs(evidence["SP2-ML"]));
 }
 
 TEST_CASE("an RBD model on a record without the robot's columns is a one-line data error (exit 3)") {
