@@ -2,7 +2,7 @@
 // by 6 outputs (c = 400: one factor for all outputs; target ≤ 100 µs), and NP-ML — the
 // evidence of `rff(d=200)` tuned by `ml` on 1000 samples of the iCub-like `arm` (target
 // ≤ 1 s) — with its parts: the statistics at τ with ∂Stats/∂τ, and one evidence+gradient
-// evaluation. Prints JSON (medians).
+// evaluation; then the semiparametric models (P, SP, SP2, SPK) of §6.3.2. Prints JSON (medians).
 #include <bayesid/core.hpp>
 #include <bayesid/interfaces.hpp>
 #include <bayesid/pipeline.hpp>
@@ -132,6 +132,43 @@ int main() {
               << " ms, evidence+gradient " << t_eval * 1e3 << " ms, value " << t_value * 1e3 << " ms, whole fit "
               << t_ml << " s (" << last["diagnostics"]["ml"]["evaluations"] << " evaluations); ml(starts=1) " << t_ml1
               << " s (" << last1["diagnostics"]["ml"]["evaluations"] << " evaluations)\n";
+  }
+  // 3. The semiparametric models (§6.3.2) on 1000 samples of arm: the statistics of SP at τ
+  // (random features plus the RBD regressor Ψ_k, rebuilt at every τ) against NP's, at d = 200,
+  // and one whole fit `… | ml | eb` of each thesis label at d = 50 (SPK and P: one channel per
+  // output).
+  {
+    auto gen = registry.create<DatasetGenerator>(*registry.bind_text("arm(samples=1000, seed=1)", Kind::dataset));
+    Dataset data = gen->generate(0).data;
+    data.u = MatrixXd(data.u.leftCols(12));
+    data.input_names.resize(12);
+    auto sp = registry.create<Model>(*registry.bind_text("rff(d=200, seed=1, tau=1, rbd=mean)", Kind::model));
+    const Prior prior = sp->prior(data);
+    const VectorXd eta = prior.initial();
+    std::vector<Stats> directions;
+    Stats live;
+    const double t_stats = median_seconds([&] { live = sp->statistics_at(data, Model::all_outputs, eta, &directions); });
+    nlohmann::json fits = nlohmann::json::object();
+    for (const auto& [label, spec] : std::vector<std::pair<std::string, std::string>>{
+             {"P", "rbd | ml | eb"},
+             {"NP-ML", "rff(d=50, tau=3) | ml | eb"},
+             {"SP-ML", "rff(d=50, tau=3, rbd=mean) | ml | eb"},
+             {"SP2-ML", "rff(d=50, tau=3, rbd=ls) | ml | eb"},
+             {"SPK-ML", "rff(d=50, tau=3, rbd=kernel) | ml | eb"}}) {
+      const Pipeline pipeline = Pipeline::build(spec, registry, data.slice(0, 0));
+      nlohmann::json last;
+      const double t = median_seconds([&] { last = pipeline.run(data); }, 1.0, 3, 3);
+      // ml's evaluations (of the first output channel for the per-output SPK and P)
+      const nlohmann::json& diag = last.contains("diagnostics") ? last["diagnostics"] : last["outputs"][0]["diagnostics"];
+      fits[label] = {{"spec", spec}, {"fit_median_s", t}, {"ml_evaluations", diag["ml"]["evaluations"]}};
+      std::cerr << label << " (" << spec << ") N=1000: " << t << " s, " << diag["ml"]["evaluations"]
+                << " evaluations\n";
+    }
+    out["semiparametric"] = {{"N", data.samples()},
+                             {"sp_statistics_with_derivative_d200_median_s", t_stats},
+                             {"mean_parameters", prior.mean_dim()},
+                             {"fits", fits}};
+    std::cerr << "SP N=1000 d=200: statistics+∂ " << t_stats * 1e3 << " ms (p = " << prior.mean_dim() << ")\n";
   }
   std::cout << out.dump(2) << "\n";
 }
