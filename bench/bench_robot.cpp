@@ -1,0 +1,174 @@
+// Chapter 6 speed (issue 12): one square-root RLS update of d = 200 random features shared
+// by 6 outputs (c = 400: one factor for all outputs; target ≤ 100 µs), and NP-ML — the
+// evidence of `rff(d=200)` tuned by `ml` on 1000 samples of the iCub-like `arm` (target
+// ≤ 1 s) — with its parts: the statistics at τ with ∂Stats/∂τ, and one evidence+gradient
+// evaluation; then the semiparametric models (P, SP, SP2, SPK) of §6.3.2. Prints JSON (medians).
+#include <bayesid/core.hpp>
+#include <bayesid/interfaces.hpp>
+#include <bayesid/pipeline.hpp>
+#include <bayesid/registry.hpp>
+#include <algorithm>
+#include <chrono>
+#include <functional>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <vector>
+
+#include "../plugins/rls/sqrt_rls.hpp"
+
+using namespace bayesid;
+using Clock = std::chrono::steady_clock;
+using Eigen::Index;
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+namespace {
+
+double median_seconds(const std::function<void()>& f, double budget = 0.5, int min_reps = 5, int max_reps = 100000) {
+  std::vector<double> t;
+  const auto begin = Clock::now();
+  while (static_cast<int>(t.size()) < max_reps &&
+         (static_cast<int>(t.size()) < min_reps || seconds_since(begin) < budget)) {
+    const auto s = Clock::now();
+    f();
+    t.push_back(seconds_since(s));
+  }
+  std::nth_element(t.begin(), t.begin() + static_cast<std::ptrdiff_t>(t.size() / 2), t.end());
+  return t[t.size() / 2];
+}
+
+volatile double sink = 0;
+
+}  // namespace
+
+int main() {
+  Registry& registry = Registry::instance();
+  nlohmann::json out = {{"benchmark", "robot"}};
+
+  // 1. One RLS update, c = 400, m = 6 (features of unit scale, as d^{-1/2}[cos, sin] are).
+  {
+    const Index c = 400, m = 6;
+    std::mt19937_64 rng(3);
+    std::normal_distribution<double> normal;
+    const Index pool = 512;
+    MatrixXd phis(c, pool), ys(m, pool);
+    for (Index j = 0; j < pool; ++j) {
+      for (Index i = 0; i < c; ++i) phis(i, j) = normal(rng) / std::sqrt(200.0);
+      for (Index i = 0; i < m; ++i) ys(i, j) = normal(rng);
+    }
+    bayesid::rls::SqrtRls rls(MatrixXd::Identity(c, c) * 10.0, m, 1.0);
+    VectorXd e(m);
+    Index k = 0;
+    const double t = median_seconds(
+        [&] {
+          rls.update(phis.col(k % pool), ys.col(k % pool), e);
+          ++k;
+          sink = sink + e(0);
+        },
+        1.0);
+    // The same with the horizon index ε_t of (6.61), T = 25 (one circle of §6.5).
+    bayesid::rls::SqrtRls rls2(MatrixXd::Identity(c, c) * 10.0, m, 1.0);
+    bayesid::rls::HorizonIndex horizon(c, m, 25);
+    VectorXd eps(m);
+    Index k2 = 0;
+    const double t_h = median_seconds(
+        [&] {
+          const auto phi = phis.col(k2 % pool);
+          const auto y = ys.col(k2 % pool);
+          if (horizon.observe(phi, y, eps)) sink = sink + eps(0);
+          rls2.update(phi, y, e);
+          horizon.store(rls2.theta());
+          ++k2;
+        },
+        1.0);
+    out["rls_update"] = {{"c", c},          {"outputs", m},           {"median_s", t}, {"updates", k},
+                         {"target_s", 100e-6}, {"with_horizon_25_median_s", t_h}};
+    std::cerr << "rls update c=400 m=6: " << t * 1e6 << " µs (" << k << " updates); with ε_t, T = 25: " << t_h * 1e6
+              << " µs\n";
+  }
+
+  // 2. NP-ML on 1000 samples of arm (q, q̇, q̈ of 4 joints; the 6 F/T outputs).
+  {
+    auto gen = registry.create<DatasetGenerator>(*registry.bind_text("arm(samples=1000, seed=1)", Kind::dataset));
+    Dataset data = gen->generate(0).data;
+    data.u = MatrixXd(data.u.leftCols(12));
+    data.input_names.resize(12);
+    auto model = registry.create<Model>(*registry.bind_text("rff(d=200, seed=1, tau=1)", Kind::model));
+    const Prior prior = model->prior(data);
+    VectorXd eta = prior.initial();
+    eta(0) = 1.0;
+    eta(1) = 3.0;
+    std::vector<Stats> directions;
+    Stats live = model->statistics_at(data, Model::all_outputs, eta, &directions);
+    const double t_stats = median_seconds([&] { live = model->statistics_at(data, Model::all_outputs, eta, &directions); });
+    const double t_stats_value = median_seconds([&] { live = model->statistics_at(data, Model::all_outputs, eta, nullptr); });
+    live = model->statistics_at(data, Model::all_outputs, eta, &directions);
+    MarginalLikelihood ml(live, prior);
+    Evidence ev;
+    const double sigma2 = least_squares(live).sigma2;
+    const double t_eval = median_seconds([&] { ml.evaluate(eta, sigma2, directions, ev); sink = sink + ev.value; });
+    const double t_value = median_seconds([&] { ml.evaluate(eta, sigma2, false, ev); sink = sink + ev.value; });
+    const Pipeline pipeline = Pipeline::build("rff(d=200, seed=1, tau=1) | ml | eb", registry, data.slice(0, 0));
+    nlohmann::json last;
+    const double t_ml = median_seconds([&] { last = pipeline.run(data); }, 3.0, 3, 5);
+    const Pipeline one_start = Pipeline::build("rff(d=200, seed=1, tau=1) | ml(starts=1) | eb", registry, data.slice(0, 0));
+    nlohmann::json last1;
+    const double t_ml1 = median_seconds([&] { last1 = one_start.run(data); }, 2.0, 3, 5);
+    out["np_ml"] = {{"N", data.samples()},
+                    {"d", 200},
+                    {"c", 400},
+                    {"outputs", data.outputs()},
+                    {"statistics_with_derivative_median_s", t_stats},
+                    {"statistics_median_s", t_stats_value},
+                    {"evidence_gradient_median_s", t_eval},
+                    {"evidence_value_median_s", t_value},
+                    {"fit_median_s", t_ml},
+                    {"ml_evaluations", last["diagnostics"]["ml"]["evaluations"]},
+                    {"fit_one_start_median_s", t_ml1},
+                    {"ml_one_start_evaluations", last1["diagnostics"]["ml"]["evaluations"]},
+                    {"target_s", 1.0}};
+    std::cerr << "NP-ML N=1000 d=200: statistics+∂ " << t_stats * 1e3 << " ms, statistics " << t_stats_value * 1e3
+              << " ms, evidence+gradient " << t_eval * 1e3 << " ms, value " << t_value * 1e3 << " ms, whole fit "
+              << t_ml << " s (" << last["diagnostics"]["ml"]["evaluations"] << " evaluations); ml(starts=1) " << t_ml1
+              << " s (" << last1["diagnostics"]["ml"]["evaluations"] << " evaluations)\n";
+  }
+  // 3. The semiparametric models (§6.3.2) on 1000 samples of arm: the statistics of SP at τ
+  // (random features plus the RBD regressor Ψ_k, rebuilt at every τ) against NP's, at d = 200,
+  // and one whole fit `… | ml | eb` of each thesis label at d = 50 (SPK and P: one channel per
+  // output).
+  {
+    auto gen = registry.create<DatasetGenerator>(*registry.bind_text("arm(samples=1000, seed=1)", Kind::dataset));
+    Dataset data = gen->generate(0).data;
+    data.u = MatrixXd(data.u.leftCols(12));
+    data.input_names.resize(12);
+    auto sp = registry.create<Model>(*registry.bind_text("rff(d=200, seed=1, tau=1, rbd=mean)", Kind::model));
+    const Prior prior = sp->prior(data);
+    const VectorXd eta = prior.initial();
+    std::vector<Stats> directions;
+    Stats live;
+    const double t_stats = median_seconds([&] { live = sp->statistics_at(data, Model::all_outputs, eta, &directions); });
+    nlohmann::json fits = nlohmann::json::object();
+    for (const auto& [label, spec] : std::vector<std::pair<std::string, std::string>>{
+             {"P", "rbd | ml | eb"},
+             {"NP-ML", "rff(d=50, tau=3) | ml | eb"},
+             {"SP-ML", "rff(d=50, tau=3, rbd=mean) | ml | eb"},
+             {"SP2-ML", "rff(d=50, tau=3, rbd=ls) | ml | eb"},
+             {"SPK-ML", "rff(d=50, tau=3, rbd=kernel) | ml | eb"}}) {
+      const Pipeline pipeline = Pipeline::build(spec, registry, data.slice(0, 0));
+      nlohmann::json last;
+      const double t = median_seconds([&] { last = pipeline.run(data); }, 1.0, 3, 3);
+      // ml's evaluations (of the first output channel for the per-output SPK and P)
+      const nlohmann::json& diag = last.contains("diagnostics") ? last["diagnostics"] : last["outputs"][0]["diagnostics"];
+      fits[label] = {{"spec", spec}, {"fit_median_s", t}, {"ml_evaluations", diag["ml"]["evaluations"]}};
+      std::cerr << label << " (" << spec << ") N=1000: " << t << " s, " << diag["ml"]["evaluations"]
+                << " evaluations\n";
+    }
+    out["semiparametric"] = {{"N", data.samples()},
+                             {"sp_statistics_with_derivative_d200_median_s", t_stats},
+                             {"mean_parameters", prior.mean_dim()},
+                             {"fits", fits}};
+    std::cerr << "SP N=1000 d=200: statistics+∂ " << t_stats * 1e3 << " ms (p = " << prior.mean_dim() << ")\n";
+  }
+  std::cout << out.dump(2) << "\n";
+}
