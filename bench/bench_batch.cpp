@@ -22,32 +22,20 @@
 #include <string>
 #include <vector>
 
+#include "bench_support.hpp"
+
 using namespace bayesid;
+using bench::median_seconds;
+using bench::sink;
 using Clock = std::chrono::steady_clock;
 
 namespace {
-
-// Median seconds of `f` over repetitions filling about `budget` seconds (at least 5).
-double median_seconds(const std::function<void()>& f, double budget = 0.3, int min_reps = 5, int max_reps = 2000) {
-  std::vector<double> t;
-  const auto begin = Clock::now();
-  while (static_cast<int>(t.size()) < max_reps &&
-         (static_cast<int>(t.size()) < min_reps || seconds_since(begin) < budget)) {
-    const auto s = Clock::now();
-    f();
-    t.push_back(seconds_since(s));
-  }
-  std::nth_element(t.begin(), t.begin() + static_cast<std::ptrdiff_t>(t.size() / 2), t.end());
-  return t[t.size() / 2];
-}
 
 Dataset bank_record(Registry& registry, Eigen::Index N, std::uint64_t seed) {
   auto cfg = registry.bind_text("bank(systems=1, N=" + std::to_string(N) + ", seed=" + std::to_string(seed) + ")",
                                 Kind::dataset);
   return registry.create<DatasetGenerator>(*cfg)->generate(0).data;
 }
-
-volatile double sink = 0;
 
 double median(std::vector<double> v) {
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());

@@ -14,29 +14,14 @@
 #include <random>
 #include <vector>
 
+#include "bench_support.hpp"
+
 using namespace bayesid;
+using bench::median_seconds;
+using bench::sink;
 using Clock = std::chrono::steady_clock;
 using Eigen::Index;
 using Eigen::MatrixXd;
-
-namespace {
-
-double median_seconds(const std::function<void()>& f, double budget = 0.3, int min_reps = 5, int max_reps = 2000) {
-  std::vector<double> t;
-  const auto begin = Clock::now();
-  while (static_cast<int>(t.size()) < max_reps &&
-         (static_cast<int>(t.size()) < min_reps || seconds_since(begin) < budget)) {
-    const auto s = Clock::now();
-    f();
-    t.push_back(seconds_since(s));
-  }
-  std::nth_element(t.begin(), t.begin() + static_cast<std::ptrdiff_t>(t.size() / 2), t.end());
-  return t[t.size() / 2];
-}
-
-volatile double sink = 0;
-
-}  // namespace
 
 int main() {
   Registry& registry = Registry::instance();

@@ -17,30 +17,15 @@
 
 #include "../plugins/rls/sqrt_rls.hpp"
 
+#include "bench_support.hpp"
+
 using namespace bayesid;
+using bench::median_seconds;
+using bench::sink;
 using Clock = std::chrono::steady_clock;
 using Eigen::Index;
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
-
-namespace {
-
-double median_seconds(const std::function<void()>& f, double budget = 0.5, int min_reps = 5, int max_reps = 100000) {
-  std::vector<double> t;
-  const auto begin = Clock::now();
-  while (static_cast<int>(t.size()) < max_reps &&
-         (static_cast<int>(t.size()) < min_reps || seconds_since(begin) < budget)) {
-    const auto s = Clock::now();
-    f();
-    t.push_back(seconds_since(s));
-  }
-  std::nth_element(t.begin(), t.begin() + static_cast<std::ptrdiff_t>(t.size() / 2), t.end());
-  return t[t.size() / 2];
-}
-
-volatile double sink = 0;
-
-}  // namespace
 
 int main() {
   Registry& registry = Registry::instance();
@@ -101,14 +86,14 @@ int main() {
     eta(1) = 3.0;
     std::vector<Stats> directions;
     Stats live = model->statistics_at(data, Model::all_outputs, eta, &directions);
-    const double t_stats = median_seconds([&] { live = model->statistics_at(data, Model::all_outputs, eta, &directions); });
-    const double t_stats_value = median_seconds([&] { live = model->statistics_at(data, Model::all_outputs, eta, nullptr); });
+    const double t_stats = median_seconds([&] { live = model->statistics_at(data, Model::all_outputs, eta, &directions); }, 0.5);
+    const double t_stats_value = median_seconds([&] { live = model->statistics_at(data, Model::all_outputs, eta, nullptr); }, 0.5);
     live = model->statistics_at(data, Model::all_outputs, eta, &directions);
     MarginalLikelihood ml(live, prior);
     Evidence ev;
     const double sigma2 = least_squares(live).sigma2;
-    const double t_eval = median_seconds([&] { ml.evaluate(eta, sigma2, directions, ev); sink = sink + ev.value; });
-    const double t_value = median_seconds([&] { ml.evaluate(eta, sigma2, false, ev); sink = sink + ev.value; });
+    const double t_eval = median_seconds([&] { ml.evaluate(eta, sigma2, directions, ev); sink = sink + ev.value; }, 0.5);
+    const double t_value = median_seconds([&] { ml.evaluate(eta, sigma2, false, ev); sink = sink + ev.value; }, 0.5);
     const Pipeline pipeline = Pipeline::build("rff(d=200, seed=1, tau=1) | ml | eb", registry, data.slice(0, 0));
     nlohmann::json last;
     const double t_ml = median_seconds([&] { last = pipeline.run(data); }, 3.0, 3, 5);
@@ -147,7 +132,7 @@ int main() {
     const VectorXd eta = prior.initial();
     std::vector<Stats> directions;
     Stats live;
-    const double t_stats = median_seconds([&] { live = sp->statistics_at(data, Model::all_outputs, eta, &directions); });
+    const double t_stats = median_seconds([&] { live = sp->statistics_at(data, Model::all_outputs, eta, &directions); }, 0.5);
     nlohmann::json fits = nlohmann::json::object();
     for (const auto& [label, spec] : std::vector<std::pair<std::string, std::string>>{
              {"P", "rbd | ml | eb"},
