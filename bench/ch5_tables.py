@@ -52,6 +52,12 @@ checks = {
     "MCMC-mean the lowest IR error (median)": min(methods, key=lambda m: med(m, "ir_error")) == "MCMC-mean" if unstable else None,
     "COD of the four within 1 point of each other (median)": (max(med(m, "cod") for m in methods) - min(med(m, "cod") for m in methods)) < 1.0 if unstable else None,
     "COD of the four within 1 point of the true model's (median)": all(abs(med(m, "cod") - med("true", "cod")) < 1.0 for m in methods) if true_ok else None,
+    # The same relation record by record: the median over the records of COD_method − COD_true
+    # (the medians above are of different records' values, so their difference is not a gap
+    # any record has).
+    "COD of the four within 1 point of the true model's, paired (median of the differences)": all(
+        abs(q([by[k][m]["metrics"]["cod"] - by[k]["EB"]["metrics"]["cod_true"] for k in true_ok if k not in failed[m]], 0.5)) < 1.0
+        for m in methods) if true_ok else None,
 }
 summary_errors = [{"record": r["record"], "estimator": r["estimator"], "error": r.get("error")} for r in runs if r.get("status") != "ok"]
 summary = {"records": len(records), "unstable": len(unstable),
