@@ -17,12 +17,15 @@
 
 #include "oe/rational.hpp"
 #include "pem.hpp"
+#include "pipeline_support.hpp"
 #include "support.hpp"
 
 namespace {
 
 using bayesid::Dataset;
 using bayesid::OutputErrorOrder;
+using bayesid::test::spec_error;
+using bayesid::test::json_vector;
 using Eigen::Index;
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
@@ -55,20 +58,6 @@ nlohmann::json fit(const std::string& spec, const Dataset& d, const MatrixXd& g 
   options.seed = 5;
   options.truth = g;
   return p.run(d, options);
-}
-
-VectorXd vec(const nlohmann::json& j) {
-  const auto v = j.get<std::vector<double>>();
-  return Eigen::Map<const VectorXd>(v.data(), static_cast<Index>(v.size()));
-}
-
-std::string spec_error(const std::string& spec) {
-  try {
-    (void)bayesid::Pipeline::build(spec, bayesid::Registry::instance(), bayesid::Pipeline::shape());
-  } catch (const bayesid::SpecError& e) {
-    return e.what();
-  }
-  return "no spec error";
 }
 
 }  // namespace
@@ -134,7 +123,7 @@ TEST_CASE("pem: the analytic Jacobian ψ by filtering agrees with finite differe
 TEST_CASE("pem recovers a second-order OE system: exactly without noise, within the asymptotic std with noise") {
   SUBCASE("noise-free") {
     const auto r = fit("oe(nb=2, nf=2) | pem", record(400, 0.0, 3));
-    const VectorXd theta = vec(r["theta"]);
+    const VectorXd theta = json_vector(r["theta"]);
     CHECK((theta.head(2) - b0).norm() < 1e-7);
     CHECK((theta.tail(2) - f0).norm() < 1e-7);
     CHECK(r["criterion"].get<double>() < 1e-14);
@@ -145,7 +134,7 @@ TEST_CASE("pem recovers a second-order OE system: exactly without noise, within 
       Dataset d = record(500, 0.5, seed, 1.0);
       d.u *= 1e-3;  // b in the user's units is 1e3·b0
       const auto r = fit("oe(nb=2, nf=2) | pem", d, truth(50) * 1e3);
-      const VectorXd theta = vec(r["theta"]), sd = vec(r["theta_std"]);
+      const VectorXd theta = json_vector(r["theta"]), sd = json_vector(r["theta_std"]);
       VectorXd truth_theta(4);
       truth_theta << 1e3 * b0, f0;
       for (Index i = 0; i < 4; ++i) {
@@ -174,7 +163,7 @@ TEST_CASE("pem(select=bic) picks the true order on a clear case, aic and oracle 
   for (std::size_t k = 1; k < curve.size(); ++k)
     CHECK(curve[k]["V"].get<double>() <= curve[k - 1]["V"].get<double>() * (1 + 1e-9));
   // θ in the family's layout: order 2 padded with zeros to order 6, b and f trimmed.
-  const VectorXd theta = vec(bic["theta"]);
+  const VectorXd theta = json_vector(bic["theta"]);
   REQUIRE(theta.size() == 12);
   CHECK(theta.segment(2, 4).norm() == 0.0);
   CHECK(theta.tail(4).norm() == 0.0);
@@ -274,12 +263,12 @@ TEST_CASE("pem: an overparameterised order on noise-free data warns, never NaN")
   // Order 4 for a second-order system without noise: pole-zero cancellations make the
   // Jacobian singular at the optimum; the result stays finite and says so.
   const auto r = fit("oe(nb=4, nf=4) | pem", record(300, 0.0, 6));
-  CHECK(vec(r["theta"]).allFinite());
+  CHECK(json_vector(r["theta"]).allFinite());
   if (!r.contains("theta_std")) {
     REQUIRE(r["diagnostics"].contains("warnings"));
     CHECK(r["diagnostics"]["warnings"].dump().find("rank") != std::string::npos);
   }
-  const VectorXd g = vec(r["g"]);
+  const VectorXd g = json_vector(r["g"]);
   const VectorXd g0 = truth(100);
   CHECK((g - g0).norm() < 1e-4 * g0.norm());
 }
@@ -295,7 +284,7 @@ TEST_CASE("bayesid fit with oe | pem end to end, on a file and on bank-generated
   CAPTURE(r.err);
   REQUIRE(r.code == 0);
   const auto j = nlohmann::json::parse(bayesid::test::read_file(dir / "fit.json"));
-  CHECK((vec(j["theta"]).tail(2) - f0).norm() < 0.05);
+  CHECK((json_vector(j["theta"]).tail(2) - f0).norm() < 0.05);
   CHECK(j["order"]["nf"] == 2);
   CHECK(j["theta_std"].size() == 4);
 

@@ -13,22 +13,20 @@
 #include <nlohmann/json.hpp>
 #include <random>
 
+#include "pipeline_support.hpp"
 #include "support.hpp"
 
 using bayesid::Dataset;
 using bayesid::Model;
 using bayesid::Stats;
+using bayesid::test::json_vector;
+using bayesid::test::make_model;
 using Eigen::Index;
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
 namespace fs = std::filesystem;
 
 namespace {
-
-std::shared_ptr<Model> model(const std::string& spec) {
-  auto& registry = bayesid::Registry::instance();
-  return registry.create<Model>(*registry.bind_text(spec, bayesid::Kind::model));
-}
 
 // y_k = f_k(u) + noise: two outputs of a smooth static map of two inputs.
 Dataset static_map(Index N, std::uint64_t seed, double noise = 0.05) {
@@ -52,11 +50,6 @@ Dataset static_map(Index N, std::uint64_t seed, double noise = 0.05) {
 
 double rel(double a, double b) { return std::abs(a - b) / std::max({std::abs(a), std::abs(b), 1e-300}); }
 
-VectorXd vec(const nlohmann::json& j) {
-  const auto v = j.get<std::vector<double>>();
-  return Eigen::Map<const VectorXd>(v.data(), static_cast<Index>(v.size()));
-}
-
 std::string num(double x) { return fmt::format("{:.17g}", x); }
 
 }  // namespace
@@ -69,7 +62,7 @@ TEST_CASE("φ(x)ᵀφ(x') tends to exp(−‖x − x'‖²/(2τ²)) like 1/√d,
     for (Index j = 0; j < 40; ++j) K(i, j) = std::exp(-(data.u.row(i) - data.u.row(j)).squaredNorm() / (2 * tau * tau));
   std::vector<double> errors;
   for (const int d : {50, 800, 12800}) {
-    const MatrixXd phi = model(fmt::format("rff(d={}, seed=7, tau={})", d, tau))->regression(data, 0).phi;
+    const MatrixXd phi = make_model(fmt::format("rff(d={}, seed=7, tau={})", d, tau))->regression(data, 0).phi;
     REQUIRE(phi.cols() == 2 * d);
     const MatrixXd approx = phi * phi.transpose();
     CHECK((approx.diagonal().array() - 1.0).abs().maxCoeff() <= 1e-12);  // cos² + sin²
@@ -85,15 +78,15 @@ TEST_CASE("φ(x)ᵀφ(x') tends to exp(−‖x − x'‖²/(2τ²)) like 1/√d,
   }
   CHECK(errors.back() < 0.03);
   // The frequencies are a function of the seed: another seed, other features.
-  const MatrixXd a = model("rff(d=10, seed=1)")->regression(data, 0).phi, b = model("rff(d=10, seed=2)")->regression(data, 0).phi;
-  CHECK((a - model("rff(d=10, seed=1)")->regression(data, 0).phi).norm() == 0.0);
+  const MatrixXd a = make_model("rff(d=10, seed=1)")->regression(data, 0).phi, b = make_model("rff(d=10, seed=2)")->regression(data, 0).phi;
+  CHECK((a - make_model("rff(d=10, seed=1)")->regression(data, 0).phi).norm() == 0.0);
   CHECK((a - b).norm() > 0.1);
 }
 
 TEST_CASE("∂Stats/∂τ against central finite differences, with and without bias, one and all outputs") {
   const Dataset data = static_map(60, 4);
   for (const bool bias : {false, true}) {
-    const auto m = model(fmt::format("rff(d=15, seed=3, tau=1.5, bias={})", bias));
+    const auto m = make_model(fmt::format("rff(d=15, seed=3, tau=1.5, bias={})", bias));
     const bayesid::Prior prior = m->prior(data);
     REQUIRE(prior.hyper_count() == 2);
     CHECK(prior.hyperparameters()[1].name == "tau");
@@ -133,7 +126,7 @@ TEST_CASE("∂Stats/∂τ against central finite differences, with and without b
 
 TEST_CASE("the evidence's τ gradient through Φ(τ) against central finite differences of the value") {
   const Dataset data = static_map(80, 5);
-  const auto m = model("rff(d=20, seed=2, tau=1)");
+  const auto m = make_model("rff(d=20, seed=2, tau=1)");
   const bayesid::Prior prior = m->prior(data);
   for (const double tau : {0.4, 1.0, 2.5}) {
     VectorXd eta(2);
@@ -178,13 +171,13 @@ TEST_CASE("rff | fixed | eb on two outputs equals each output fitted alone at th
     const nlohmann::json rk = pipeline.run(one);
     sum += rk["evidence"].get<double>();
     const nlohmann::json& ck = rk.contains("outputs") ? rk["outputs"][0] : rk;
-    const VectorXd a = vec(r["outputs"][static_cast<std::size_t>(k)]["theta"]);
-    const VectorXd b = vec(ck["theta"]);
+    const VectorXd a = json_vector(r["outputs"][static_cast<std::size_t>(k)]["theta"]);
+    const VectorXd b = json_vector(ck["theta"]);
     CAPTURE(k);
     REQUIRE(a.size() == 50);
     CHECK((a - b).norm() <= 1e-10 * b.norm());
-    CHECK((vec(r["outputs"][static_cast<std::size_t>(k)]["theta_std"]) - vec(ck["theta_std"])).norm() <=
-          1e-10 * vec(ck["theta_std"]).norm());
+    CHECK((json_vector(r["outputs"][static_cast<std::size_t>(k)]["theta_std"]) - json_vector(ck["theta_std"])).norm() <=
+          1e-10 * json_vector(ck["theta_std"]).norm());
   }
   // The joint evidence is the sum of the single-output ones (one factorisation for both).
   CHECK(r["evidence"].get<double>() == doctest::Approx(sum).epsilon(1e-10));
@@ -212,7 +205,7 @@ TEST_CASE("NP-ML from one spec string through the CLI: ml tunes ρ², τ on the 
   CHECK(tau > 0.0);
   CHECK(r["outputs"][1]["hyperparameters"]["tau"].get<double>() == tau);
   // ml's optimum: the joint evidence is no better at nearby τ (rebuilt with the model).
-  const auto m = model("rff(d=40, seed=1, tau=1)");
+  const auto m = make_model("rff(d=40, seed=1, tau=1)");
   const bayesid::Prior prior = m->prior(data);
   const double sigma2 = r["outputs"][0]["sigma2"].get<double>();
   const auto value = [&](double t) {

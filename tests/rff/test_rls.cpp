@@ -13,10 +13,12 @@
 #include <random>
 
 #include "../../plugins/rls/sqrt_rls.hpp"
+#include "pipeline_support.hpp"
 #include "support.hpp"
 
 using bayesid::Dataset;
 using bayesid::Model;
+using bayesid::test::json_vector;
 using Eigen::Index;
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
@@ -74,11 +76,6 @@ Dataset two_outputs(Dataset d) {
   for (Index t = 1; t < d.samples(); ++t) d.y(t, 1) += 0.3 * d.u(t - 1, 0);
   d.output_names = {"y1", "y2"};
   return d;
-}
-
-VectorXd vec(const nlohmann::json& j) {
-  const auto v = j.get<std::vector<double>>();
-  return Eigen::Map<const VectorXd>(v.data(), static_cast<Index>(v.size()));
 }
 
 // The stage's estimate after pushing `data` in chunks of the given sizes (the rest last).
@@ -170,9 +167,9 @@ TEST_CASE("rls with forget=1 ends at eb's posterior mean and covariance: rff wit
       CAPTURE(k);
       const nlohmann::json& ra = m > 1 ? a["outputs"][static_cast<std::size_t>(k)] : a;
       const nlohmann::json& rb = m > 1 ? b["outputs"][static_cast<std::size_t>(k)] : b;
-      const VectorXd ta = vec(ra["theta"]), tb = vec(rb["theta"]);
+      const VectorXd ta = json_vector(ra["theta"]), tb = json_vector(rb["theta"]);
       CHECK((ta - tb).norm() <= 1e-9 * tb.norm());
-      const VectorXd sa = vec(ra["theta_std"]), sb = vec(rb["theta_std"]);
+      const VectorXd sa = json_vector(ra["theta_std"]), sb = json_vector(rb["theta_std"]);
       CHECK((sa - sb).norm() <= 1e-9 * sb.norm());
       const nlohmann::json& rls = ra["rls"];
       CHECK(rls["samples"].get<Index>() == c.data.samples());

@@ -21,22 +21,19 @@
 #include <map>
 #include <random>
 
+#include "pipeline_support.hpp"
 #include "support.hpp"
 
 using bayesid::Dataset;
 using bayesid::Model;
 using bayesid::Stats;
+using bayesid::test::make_model;
 using Eigen::Index;
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
 namespace fs = std::filesystem;
 
 namespace {
-
-std::shared_ptr<Model> model(const std::string& spec) {
-  auto& registry = bayesid::Registry::instance();
-  return registry.create<Model>(*registry.bind_text(spec, bayesid::Kind::model));
-}
 
 Dataset arm_record(const std::string& spec) {
   auto& registry = bayesid::Registry::instance();
@@ -89,8 +86,8 @@ TEST_CASE("Proposition 6.3.1: SPK's estimate tends to SP's as γ → ∞ (ρ, σ
   bayesid::test::write_file(dir / "p.urdf", kPendulum);
   const Dataset data = pendulum(80, 3, dir / "p.urdf");
   const std::string robot = fmt::format("urdf='{}', d=15, seed=2, tau=1.5", (dir / "p.urdf").string());
-  const auto sp = model("rff(rbd=mean, " + robot + ")");
-  const auto spk = model("rff(rbd=kernel, " + robot + ")");
+  const auto sp = make_model("rff(rbd=mean, " + robot + ")");
+  const auto spk = make_model("rff(rbd=kernel, " + robot + ")");
   const double rho2 = 0.7, tau = 1.5, sigma2 = 0.05;
   // The naive quantities of the proof: R = ρ²ΦΦᵀ + σ²I (N × N), π̂_WLS (6.45).
   const bayesid::Regression reg = sp->regression(data, 0);
@@ -144,8 +141,8 @@ TEST_CASE("Proposition 6.3.1: SPK's estimate tends to SP's as γ → ∞ (ρ, σ
 
 TEST_CASE("SP2's π̂ is the least-squares estimate of the RBD model, and SP starts there") {
   const Dataset data = arm_record("arm(samples=120, seed=4)");
-  const auto sp2 = model("rff(d=10, rbd=ls)");
-  const auto sp = model("rff(d=10, rbd=mean)");
+  const auto sp2 = make_model("rff(d=10, rbd=ls)");
+  const auto sp = make_model("rff(d=10, rbd=mean)");
   // The reference: the stacked RBD regressor in base parameters, solved by Householder QR.
   const auto chain = bayesid::rbd::Chain::from_file(bayesid::rbd::robot_file("icub-right-arm"));
   const Index sensor = chain.link_index("r_upper_arm");
@@ -182,7 +179,7 @@ TEST_CASE("SP2's π̂ is the least-squares estimate of the RBD model, and SP sta
 
 TEST_CASE("SP's evidence: the gradient with respect to π and τ against central differences (six outputs)") {
   const Dataset data = arm_record("arm(samples=60, seed=5)");
-  const auto sp = model("rff(d=8, rbd=mean, tau=2)");
+  const auto sp = make_model("rff(d=8, rbd=mean, tau=2)");
   const bayesid::Prior prior = sp->prior(data);
   const Index h = prior.hyper_count();
   VectorXd eta = prior.initial();
@@ -236,7 +233,7 @@ TEST_CASE("P on noise-free simulated arm data predicts the wrench of new states 
     return d;
   };
   const Dataset train = record(200, 1), test = record(50, 2);
-  const auto p = model("rbd(robot='icub-right-arm')");
+  const auto p = make_model("rbd(robot='icub-right-arm')");
   for (Index k = 0; k < 6; ++k) {
     CAPTURE(k);
     // A vague prior (γ² = 1e4) and a tiny σ²: the posterior mean is least squares.

@@ -16,11 +16,14 @@
 #include <random>
 
 #include "oe/rational.hpp"
+#include "pipeline_support.hpp"
 #include "support.hpp"
 
 namespace {
 
 using bayesid::Dataset;
+using bayesid::test::spec_error;
+using bayesid::test::json_vector;
 using Eigen::Index;
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
@@ -53,20 +56,6 @@ nlohmann::json run(const std::string& spec, const Dataset& d, const MatrixXd& g 
   return p.run(d, options);
 }
 
-VectorXd vec(const nlohmann::json& j) {
-  const auto v = j.get<std::vector<double>>();
-  return Eigen::Map<const VectorXd>(v.data(), static_cast<Index>(v.size()));
-}
-
-std::string spec_error(const std::string& spec) {
-  try {
-    (void)bayesid::Pipeline::build(spec, bayesid::Registry::instance(), bayesid::Pipeline::shape());
-  } catch (const bayesid::SpecError& e) {
-    return e.what();
-  }
-  return "no spec error";
-}
-
 }  // namespace
 
 TEST_CASE("rpem with nf = 0 is RLS with forgetting: the weighted, p0-regularised batch least squares") {
@@ -92,7 +81,7 @@ TEST_CASE("rpem with nf = 0 is RLS with forgetting: the weighted, p0-regularised
     rhs += w * phi * d.y(t, 0);
   }
   const VectorXd ref = A.ldlt().solve(rhs);
-  const VectorXd theta = vec(r["theta"]);
+  const VectorXd theta = json_vector(r["theta"]);
   CHECK((theta - ref).norm() <= 1e-9 * ref.norm());
   CHECK(r["updates"].size() == 7);  // k = 100, 150, …, 400
   CHECK(r["updates"][0]["k"] == 100);
@@ -101,13 +90,13 @@ TEST_CASE("rpem with nf = 0 is RLS with forgetting: the weighted, p0-regularised
 TEST_CASE("rpem converges to the true parameters of a simulated OE system (fixed order, γ = 1) and to pem's") {
   const Dataset d = record(b0, f0, 4000, 0.2, 7);
   const auto r = run("oe(nb=2, nf=2) | rpem(forget=1)", d);
-  const VectorXd theta = vec(r["theta"]);  // in the user's units
+  const VectorXd theta = json_vector(r["theta"]);  // in the user's units
   VectorXd truth(4);
   truth << b0, f0;
   CAPTURE(theta.transpose());
   CHECK((theta - truth).cwiseAbs().maxCoeff() < 0.02);
   const auto p = run("oe(nb=2, nf=2) | pem", d);
-  CHECK((theta - vec(p["theta"])).cwiseAbs().maxCoeff() < 0.02);
+  CHECK((theta - json_vector(p["theta"])).cwiseAbs().maxCoeff() < 0.02);
   // The fit of the impulse response along the updates rises to near 100.
   const auto r2 = run("oe(nb=2, nf=2) | rpem(forget=1)", d, bayesid::oe::impulse(b0, f0, 1, 50));
   const auto& ups = r2["updates"];
