@@ -234,6 +234,74 @@ Workspace::Scaling choose_scaling(const Model& model, const Dataset& data, Eigen
   return {};
 }
 
+// The record in the stages' units: each input column and output column k divided by its
+// scale (powers of two: exact).
+void normalise(Dataset& d, const Workspace::Scaling& scaling, Eigen::Index k) {
+  if (scaling.theta.size() == 0) return;
+  for (Eigen::Index i = 0; i < d.inputs(); ++i) d.u.col(i) /= scaling.inputs(i);
+  d.y.col(k) /= scaling.output;
+}
+
+// An impulse response in the stages' units: column i of g has the units of y / u_i, so it
+// is divided by output/inputs(i).
+Eigen::MatrixXd truth_in_stage_units(Eigen::MatrixXd g, const Workspace::Scaling& scaling) {
+  if (scaling.theta.size() > 0 && g.cols() == scaling.inputs.size())
+    for (Eigen::Index i = 0; i < g.cols(); ++i) g.col(i) *= scaling.inputs(i) / scaling.output;
+  return g;
+}
+
+// The rows −2 log p(Y) was computed on: a stage's `evidence_rows` where it says (online:
+// a window's rows), else `fallback` (the record's statistics).
+double evidence_rows(const nlohmann::json& channel, double fallback) {
+  const auto it = channel.find("evidence_rows");
+  return it != channel.end() && it->is_number() ? it->get<double>() : fallback;
+}
+
+// The stages' estimate in the user's units (docs/algorithms.md, "Scale invariance"): θ and
+// its covariance by the model's factors, η by each hyperparameter's, σ² by the output
+// scale², and −2 log p(Y) of `rows` rows by 2 n log b (Y = b·Y' has density
+// p'(Y')/b^n). Without a scaling everything is copied. Used by the batch channels and by
+// streams.
+void to_user_estimate(Workspace& ws, const Workspace::Scaling& scaling, Workspace& out, nlohmann::json& channel,
+                      std::optional<Eigen::VectorXd>& theta_std, std::optional<double> rows) {
+  if (scaling.theta.size() == 0) {
+    out.theta = ws.theta;
+    out.covariance = ws.covariance;
+    if (ws.covariance) theta_std = ws.covariance->diagonal().cwiseMax(0.0).cwiseSqrt();
+    out.eta = ws.eta;
+    out.sigma2 = ws.sigma2;
+    return;
+  }
+  const Eigen::VectorXd& f = scaling.theta;
+  if (ws.theta) {
+    Eigen::VectorXd theta(ws.theta->size());
+    for (Eigen::Index i = 0; i < theta.size(); ++i)
+      theta(i) = to_user_units((*ws.theta)(i), {f(i)}, fmt::format("theta[{}]", i));
+    out.theta = theta;
+  }
+  if (ws.covariance) {
+    // Standard deviations scale by f (not f², which could leave the range of a double).
+    Eigen::VectorXd sd = ws.covariance->diagonal().cwiseMax(0.0).cwiseSqrt();
+    for (Eigen::Index i = 0; i < sd.size(); ++i) sd(i) = to_user_units(sd(i), {f(i)}, fmt::format("theta_std[{}]", i));
+    theta_std = sd;
+    out.covariance = f.asDiagonal() * *ws.covariance * f.asDiagonal();
+  }
+  if (ws.eta) {
+    const auto hypers = ws.prior().hyperparameters();
+    Eigen::VectorXd eta = *ws.eta;
+    for (Eigen::Index j = 0; j < eta.size(); ++j)
+      eta(j) = to_user_units(eta(j), {ws.hyper_theta_factor(j), ws.hyper_theta_factor(j)},
+                             fmt::format("the hyperparameter '{}'", hypers[static_cast<std::size_t>(j)].name));
+    out.eta = eta;
+  }
+  if (ws.sigma2) out.sigma2 = to_user_units(*ws.sigma2, {scaling.output, scaling.output}, "sigma2");
+  if (rows && channel.contains("evidence") && channel["evidence"].is_number())
+    channel["evidence"] = channel["evidence"].get<double>() + 2.0 * *rows * std::log(scaling.output);
+  ws.diagnostics["scaling"] = {
+      {"inputs", std::vector<double>(scaling.inputs.data(), scaling.inputs.data() + scaling.inputs.size())},
+      {"output", scaling.output}};
+}
+
 // A record too short for the model, said in terms of what the user chose (--split).
 void check_estimation_rows(const Model& model, const Dataset& data, Eigen::Index from, Eigen::Index record,
                            bool detrended) {
@@ -436,10 +504,7 @@ nlohmann::json Pipeline::run(const Dataset& record, const RunOptions& options) c
     const Workspace::Scaling scaling = choose_scaling(*model, data, k);
     Dataset normalised = data;
     const bool scaled = scaling.theta.size() > 0;
-    if (scaled) {
-      for (Eigen::Index i = 0; i < normalised.inputs(); ++i) normalised.u.col(i) /= scaling.inputs(i);
-      normalised.y.col(k) /= scaling.output;
-    }
+    normalise(normalised, scaling, k);
     // Each output channel draws its own random numbers: channel 0 keeps the run's seed
     // (single-output results are unchanged), channel k > 0 gets a splitmix64 step of
     // seed + k, so that no two channels share a stream.
@@ -449,17 +514,10 @@ nlohmann::json Pipeline::run(const Dataset& record, const RunOptions& options) c
     // online stage's fits compare against them): column i of g has the units of y / u_i,
     // so it is divided by output/inputs(i).
     const std::optional<Eigen::MatrixXd> truth = truth_of(options.truth, data, k);
-    {
-      const auto to_stage_units = [&](Eigen::MatrixXd g) {
-        if (scaled && g.cols() == normalised.inputs())
-          for (Eigen::Index i = 0; i < g.cols(); ++i) g.col(i) *= scaling.inputs(i) / scaling.output;
-        return g;
-      };
-      if (truth) ws.truth = to_stage_units(*truth);
-      // A time-varying truth (read_timed_truth: one input, one output's) is output 1's.
-      if (k == 0)
-        for (const auto& t : options.truths) ws.truths.push_back({t.from, to_stage_units(t.g)});
-    }
+    if (truth) ws.truth = truth_in_stage_units(*truth, scaling);
+    // A time-varying truth (read_timed_truth: one input, one output's) is output 1's.
+    if (k == 0)
+      for (const auto& t : options.truths) ws.truths.push_back({t.from, truth_in_stage_units(t.g, scaling)});
     run_chain(elements_, ws);
     // Back to the user's units: θ, its covariance, η, σ², the evidence.
     Workspace out(data, k, channel_seed(options.seed, k));
@@ -471,43 +529,11 @@ nlohmann::json Pipeline::run(const Dataset& record, const RunOptions& options) c
     }
     nlohmann::json channel = ws.result;
     std::optional<Eigen::VectorXd> theta_std;
-    if (scaled) {
-      const Eigen::VectorXd& f = scaling.theta;
-      if (ws.theta) {
-        Eigen::VectorXd theta(ws.theta->size());
-        for (Eigen::Index i = 0; i < theta.size(); ++i)
-          theta(i) = to_user_units((*ws.theta)(i), {f(i)}, fmt::format("theta[{}]", i));
-        out.theta = theta;
-      }
-      if (ws.covariance) {
-        // Standard deviations scale by f (not f², which could leave the range of a double).
-        Eigen::VectorXd sd = ws.covariance->diagonal().cwiseMax(0.0).cwiseSqrt();
-        for (Eigen::Index i = 0; i < sd.size(); ++i) sd(i) = to_user_units(sd(i), {f(i)}, fmt::format("theta_std[{}]", i));
-        theta_std = sd;
-        out.covariance = f.asDiagonal() * *ws.covariance * f.asDiagonal();
-      }
-      if (ws.eta) {
-        const auto hypers = ws.prior().hyperparameters();
-        Eigen::VectorXd eta = *ws.eta;
-        for (Eigen::Index j = 0; j < eta.size(); ++j)
-          eta(j) = to_user_units(eta(j), {ws.hyper_theta_factor(j), ws.hyper_theta_factor(j)},
-                                 fmt::format("the hyperparameter '{}'", hypers[static_cast<std::size_t>(j)].name));
-        out.eta = eta;
-      }
-      if (ws.sigma2) out.sigma2 = to_user_units(*ws.sigma2, {scaling.output, scaling.output}, "sigma2");
-      // −2 log p(Y): Y = b·Y' has density p'(Y')/b^n, so the value grows by 2 n log b.
-      if (channel.contains("evidence") && channel["evidence"].is_number())
-        channel["evidence"] = channel["evidence"].get<double>() + 2.0 * ws.stats().n * std::log(scaling.output);
-      ws.diagnostics["scaling"] = {
-          {"inputs", std::vector<double>(scaling.inputs.data(), scaling.inputs.data() + scaling.inputs.size())},
-          {"output", scaling.output}};
-    } else {
-      out.theta = ws.theta;
-      out.covariance = ws.covariance;
-      if (ws.covariance) theta_std = ws.covariance->diagonal().cwiseMax(0.0).cwiseSqrt();
-      out.eta = ws.eta;
-      out.sigma2 = ws.sigma2;
-    }
+    // (the statistics' row count only when there is an evidence to convert: a stage such
+    // as pem never builds them)
+    const bool has_evidence = scaled && channel.contains("evidence") && channel["evidence"].is_number();
+    to_user_estimate(ws, scaling, out, channel, theta_std,
+                     has_evidence ? std::optional<double>(evidence_rows(channel, ws.stats().n)) : std::nullopt);
     if (out.theta) {
       publish_estimate(out, channel, theta_std);
       if (from > 0) channel["validation"] = validate(*model, *out.theta, full, from, k);
@@ -597,6 +623,38 @@ struct PipelineStream::State {
   std::unique_ptr<StageStream> stream;
   std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
   bool finished = false;
+  // The stream's units (docs/algorithms.md, "Scale invariance"): chosen from its first
+  // `scale_rows` samples (the model's minimum), which are held back until then; every row
+  // the stage sees after is divided by them.
+  Eigen::Index scale_rows = 1;
+  bool scaled = false;
+  Dataset pending;
+  Workspace::Scaling scaling;
+  std::vector<Workspace::TimedTruth> user_truths;
+  std::optional<Eigen::MatrixXd> user_truth;
+
+  void choose_units() {
+    // Exactly the first scale_rows samples (or all there are), however they were pushed.
+    scaling = choose_scaling(*model, pending.slice(0, std::min(scale_rows, pending.samples())), 0);
+    ws.scaling = scaling;
+    if (user_truth) ws.truth = truth_in_stage_units(*user_truth, scaling);
+    ws.truths.clear();
+    for (const auto& t : user_truths) ws.truths.push_back({t.from, truth_in_stage_units(t.g, scaling)});
+    scaled = true;
+  }
+  std::vector<nlohmann::json> push_normalised(Dataset rows) {
+    normalise(rows, scaling, 0);
+    std::vector<nlohmann::json> updates = stream->push(ws, rows);
+    for (const auto& u : updates) check_finite(u, "update");
+    return updates;
+  }
+  // The held-back rows, normalised, to the stage.
+  std::vector<nlohmann::json> release() {
+    choose_units();
+    Dataset rows = std::move(pending);
+    pending = shape;
+    return push_normalised(std::move(rows));
+  }
 };
 
 PipelineStream::PipelineStream(const Pipeline& pipeline, const Dataset& shape_in, const RunOptions& options) {
@@ -613,8 +671,10 @@ PipelineStream::PipelineStream(const Pipeline& pipeline, const Dataset& shape_in
   st.spec = pipeline.canonical();
   st.stage_name = el[1].config->name();
   st.ws.set_model(st.model);
-  if (options.truth.size() > 0) st.ws.truth = options.truth;
-  st.ws.truths = options.truths;
+  if (options.truth.size() > 0) st.user_truth = options.truth;
+  st.user_truths = options.truths;
+  st.scale_rows = std::max<Eigen::Index>(st.model->min_samples(shape), 1);
+  st.pending = shape;
   st.stream = el[1].stage->stream(st.ws);
   if (!st.stream)
     throw SpecError(fmt::format("stage '{}' does not stream (use a streaming stage such as 'online')", st.stage_name),
@@ -632,17 +692,24 @@ std::vector<nlohmann::json> PipelineStream::push(const Dataset& rows) {
     for (Eigen::Index t = 0; t < rows.samples(); ++t)
       if (!rows.u.row(t).allFinite() || !rows.y.row(t).allFinite())
         throw DataError(fmt::format("sample {} of the stream is not finite (NaN or Inf)", samples_ + t + 1), rows.source);
-  std::vector<nlohmann::json> updates = st.stream->push(st.ws, rows);
   samples_ += rows.samples();
-  for (const auto& u : updates) check_finite(u, "update");
-  return updates;
+  if (st.scaled) return st.push_normalised(rows);
+  const Eigen::Index old = st.pending.samples();
+  st.pending.u.conservativeResize(old + rows.samples(), Eigen::NoChange);
+  st.pending.y.conservativeResize(old + rows.samples(), Eigen::NoChange);
+  st.pending.u.bottomRows(rows.samples()) = rows.u;
+  st.pending.y.bottomRows(rows.samples()) = rows.y;
+  if (st.pending.samples() < st.scale_rows) return {};
+  return st.release();
 }
 
 nlohmann::json PipelineStream::finish() {
   State& st = *state_;
   if (st.finished) throw std::logic_error("bayesid::PipelineStream::finish twice");
   st.finished = true;
-  std::vector<nlohmann::json> last = st.stream->finish(st.ws);
+  std::vector<nlohmann::json> last;
+  if (!st.scaled) last = st.release();  // fewer samples than scale_rows: the units from what there is
+  for (auto& u : st.stream->finish(st.ws)) last.push_back(std::move(u));
   nlohmann::json result;
   result["bayesid"] = {{"version", version()}};
   result["spec"] = st.spec;
@@ -655,14 +722,16 @@ nlohmann::json PipelineStream::finish() {
   nlohmann::json channel = st.ws.result;
   if (!last.empty()) channel["final_updates"] = last;  // also in channel["updates"]
   Workspace& ws = st.ws;
-  if (const Eigen::MatrixXd* g = ws.truth_at(samples_)) ws.truth = *g;
-  if (ws.theta) {
-    std::optional<Eigen::VectorXd> sd;
-    if (ws.covariance) sd = Eigen::VectorXd(ws.covariance->diagonal().cwiseMax(0.0).cwiseSqrt());
-    publish_estimate(ws, channel, sd);
-  } else {
-    publish_hyperparameters(ws, channel);
-  }
+  // Back to the user's units (the stage gave its updates and its evidence in them).
+  Workspace out(st.shape, 0, st.options.seed);
+  out.set_model(st.model);
+  out.truth = st.user_truth.value_or(Eigen::MatrixXd());
+  out.truths = st.user_truths;
+  if (const Eigen::MatrixXd* g = out.truth_at(samples_)) out.truth = *g;
+  std::optional<Eigen::VectorXd> sd;
+  to_user_estimate(ws, st.scaling, out, channel, sd, evidence_rows(channel, static_cast<double>(samples_)));
+  if (out.theta) publish_estimate(out, channel, sd);
+  else publish_hyperparameters(out, channel);
   ws.add_time("total", seconds_since(st.start));
   channel["timing"] = ws.timing;
   channel["diagnostics"] = ws.diagnostics;

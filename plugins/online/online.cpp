@@ -184,6 +184,9 @@ class OnlineStream final : public bayesid::StageStream {
     ws.covariance = post.covariance;
     ws.result["updates"] = updates_;
     ws.result["evidence"] = evidence_value(last_value_);
+    // The rows of the final statistics (a window's, not the record's): the pipeline's unit
+    // conversion of the evidence (2 n log b) and the reader need them.
+    ws.result["evidence_rows"] = S_.n;
     nlohmann::json info = {{"update", o_.update_name},
                            {"hyper", o_.scale_only ? "scale" : "all"},
                            {"forget", o_.forget_name},

@@ -240,9 +240,10 @@ class RpemStream final : public bayesid::StageStream {
     cumulative_ += seconds;
     last_update_ = k_;
     const OutputErrorOrder o = candidates_[best].order();
+    const double out_scale = ws.scaling.output;  // σ² in the user's units (Workspace::scaling)
     nlohmann::json u = {{"k", k_},
                         {"order", {{"nb", o.nb}, {"nf", o.nf}}},
-                        {"sigma2", candidates_[best].loss() / candidates_[best].weight()},
+                        {"sigma2", candidates_[best].loss() / candidates_[best].weight() * out_scale * out_scale},
                         {"seconds", seconds},
                         {"cumulative_seconds", cumulative_}};
     if (std::isfinite(fits[best])) u["fit"] = fits[best];

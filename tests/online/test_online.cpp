@@ -361,6 +361,71 @@ TEST_CASE("online: a stream pushed row by row equals one push of the whole recor
   CHECK_THROWS_AS(bayesid::PipelineStream(build("fir(n=30) | ml | eb"), d.slice(0, 0)), bayesid::SpecError);
 }
 
+TEST_CASE("streams are scale invariant: their units come from the first samples, as a batch's from the record") {
+  // A stream of bayesid online, u in 2⁻⁷ and y in 2²⁰ of the units: the stages see the same
+  // bits (powers of two divide exactly), so every update is the same, with η, σ², θ and
+  // the evidence converted; before, a stream was never normalised and its fits moved with
+  // the units. The units are fixed by the first min_samples rows, so pushing row by row
+  // changes nothing.
+  const VectorXd g = damped(30);
+  const bayesid::Dataset d = fir_record(g, 1200, 0.3, 61);
+  const double su = std::ldexp(1.0, -7), sy = std::ldexp(1.0, 20), sg = sy / su;
+  bayesid::Dataset big = d;
+  big.u *= su;
+  big.y *= sy;
+  bayesid::RunOptions o, ob;
+  o.truths = {{1, g}};
+  ob.truths = {{1, g * sg}};
+  const auto stream = [](const std::string& spec, const bayesid::Dataset& data, const bayesid::RunOptions& opt,
+                         bool by_rows) {
+    bayesid::PipelineStream s(build(spec), data.slice(0, 0), opt);
+    if (by_rows)
+      for (Index t = 0; t < data.samples(); ++t) (void)s.push(data.slice(t, 1));
+    else
+      (void)s.push(data);
+    return s.finish();
+  };
+  for (const std::string forget : {"forget=none", "forget=ff, gamma=0.995", "forget=window, window=500"}) {
+    CAPTURE(forget);
+    const std::string spec = "fir(n=30, kernel=tc) | online(every=10, init=300, " + forget + ")";
+    const nlohmann::json a = stream(spec, d, o, false), b = stream(spec, big, ob, true);
+    REQUIRE(a["updates"].size() == b["updates"].size());
+    for (std::size_t i = 0; i < a["updates"].size(); ++i) {
+      const auto &ua = a["updates"][i], &ub = b["updates"][i];
+      CHECK(ua["fit"].get<double>() == ub["fit"].get<double>());
+      CHECK(ua["eta"]["beta"].get<double>() == ub["eta"]["beta"].get<double>());
+      CHECK(ub["eta"]["lambda"].get<double>() == ua["eta"]["lambda"].get<double>() * sg * sg);
+      CHECK(ub["sigma2"].get<double>() == ua["sigma2"].get<double>() * sy * sy);
+    }
+    CHECK(b["g"][5].get<double>() == doctest::Approx(a["g"][5].get<double>() * sg).epsilon(1e-12));
+    CHECK(b["sigma2"].get<double>() == doctest::Approx(a["sigma2"].get<double>() * sy * sy).epsilon(1e-12));
+    // −2 log p(Y) of the rows in the final statistics (a window's 500) grows by 2 n log b.
+    const double rows = a["evidence_rows"].get<double>();
+    CHECK(rows == (forget.find("window") != std::string::npos ? 500.0 : 1200.0));
+    CHECK(b["evidence"].get<double>() ==
+          doctest::Approx(a["evidence"].get<double>() + 2.0 * rows * std::log(sy)).epsilon(1e-12));
+    CHECK(b["diagnostics"]["scaling"]["output"].get<double>() / a["diagnostics"]["scaling"]["output"].get<double>() ==
+          sy);
+  }
+  // Units that are not a power of two: not the same bits, but the same estimator (within
+  // a point of fit), where the unnormalised stream lost several points at y in 1e-8.
+  bayesid::Dataset tiny = d;
+  tiny.y *= 1e-8;
+  bayesid::RunOptions ot;
+  ot.truths = {{1, g * 1e-8}};
+  const std::string spec = "fir(n=30, kernel=tc) | online(every=10, init=300)";
+  CHECK(std::abs(median_fit(stream(spec, tiny, ot, false), 300) - median_fit(stream(spec, d, o, false), 300)) < 1.0);
+  // Recursive PEM streams in the same units: the same orders and fits, σ² converted.
+  const nlohmann::json pa = stream("oe(orders=[1, 3]) | rpem(forget=0.998, select=bic)", d, o, false);
+  const nlohmann::json pb = stream("oe(orders=[1, 3]) | rpem(forget=0.998, select=bic)", big, ob, false);
+  REQUIRE(pa["updates"].size() == pb["updates"].size());
+  for (std::size_t i = 0; i < pa["updates"].size(); i += 7) {
+    CHECK(pa["updates"][i]["order"] == pb["updates"][i]["order"]);
+    CHECK(pa["updates"][i]["fit"].get<double>() == pb["updates"][i]["fit"].get<double>());
+    CHECK(pb["updates"][i]["sigma2"].get<double>() == pa["updates"][i]["sigma2"].get<double>() * sy * sy);
+  }
+}
+
 TEST_CASE("online: a numerically failed step is rejected with a warning, the previous η kept, no NaN in an update") {
   const bayesid::Dataset d = fir_record(damped(30), 600, 0.3, 61);
   const auto p = build("fir(n=30, kernel=tc) | online(every=10, init=300)");
