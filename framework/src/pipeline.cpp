@@ -725,7 +725,7 @@ nlohmann::json PipelineStream::finish() {
   // Back to the user's units (the stage gave its updates and its evidence in them).
   Workspace out(st.shape, 0, st.options.seed);
   out.set_model(st.model);
-  out.truth = st.user_truth.value_or(Eigen::MatrixXd());
+  if (st.user_truth) out.truth = *st.user_truth;
   out.truths = st.user_truths;
   if (const Eigen::MatrixXd* g = out.truth_at(samples_)) out.truth = *g;
   std::optional<Eigen::VectorXd> sd;

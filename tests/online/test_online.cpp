@@ -407,6 +407,14 @@ TEST_CASE("streams are scale invariant: their units come from the first samples,
     CHECK(b["diagnostics"]["scaling"]["output"].get<double>() / a["diagnostics"]["scaling"]["output"].get<double>() ==
           sy);
   }
+  // Without a truth: the same estimate, and no fit anywhere.
+  {
+    const std::string spec = "fir(n=30, kernel=tc) | online(every=10, init=300)";
+    const nlohmann::json a = stream(spec, d, o, false), b = stream(spec, big, {}, false);
+    CHECK_FALSE(b.contains("fit"));
+    CHECK_FALSE(b["updates"][3].contains("fit"));
+    CHECK(b["g"][5].get<double>() == doctest::Approx(a["g"][5].get<double>() * sg).epsilon(1e-12));
+  }
   // Units that are not a power of two: not the same bits, but the same estimator (within
   // a point of fit), where the unnormalised stream lost several points at y in 1e-8.
   bayesid::Dataset tiny = d;
