@@ -1,0 +1,1 @@
+bayesid_add_plugin(stage_vs SOURCES vs.cpp)
