@@ -25,27 +25,53 @@
 #include <bayesid/testing.hpp>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 namespace {
 
+using bayesid::Dataset;
 using Eigen::Index;
 using Eigen::VectorXd;
 
 class MlStage final : public bayesid::Stage {
  public:
   MlStage(std::shared_ptr<const bayesid::Optimizer> optimizer, std::string optimizer_spec, bool sigma2_hyper,
-          int starts, int max_grid, bool check)
+          int starts, int max_grid, bool check, long samples)
       : optimizer_(std::move(optimizer)),
         optimizer_spec_(std::move(optimizer_spec)),
         sigma2_hyper_(sigma2_hyper),
         starts_(starts),
         max_grid_(max_grid),
-        check_(check) {}
+        check_(check),
+        samples_(samples) {}
 
   void run(bayesid::Workspace& ws) const override {
     const auto start_time = std::chrono::steady_clock::now();
-    const bayesid::Stats& stats = ws.stats();
-    const bayesid::Prior& prior = ws.prior();
+    // samples=K: tune on the first K samples only (thesis §6.5: η from the initialisation
+    // set, then rls over the record); the later stages see the whole record.
+    const bayesid::Model& model = ws.model();
+    const Dataset& record = ws.data();
+    if (samples_ > record.samples())
+      throw bayesid::DataError(fmt::format("ml(samples={}) tunes on the first {} samples; the record has {}", samples_,
+                                           samples_, record.samples()),
+                               record.source);
+    const bool prefix = samples_ > 0 && samples_ < record.samples();
+    const Dataset head = prefix ? record.slice(0, samples_) : Dataset();
+    const Dataset& data = prefix ? head : record;
+    if (prefix && samples_ < model.min_samples(data))
+      throw bayesid::DataError(fmt::format("ml(samples={}): the model needs at least {} samples", samples_,
+                                           model.min_samples(data)),
+                               record.source);
+    std::optional<bayesid::Prior> own_prior;
+    std::optional<bayesid::Stats> own_stats;
+    if (prefix) {
+      own_prior = model.prior(data);
+      own_stats = model.regressors_depend_on_hyperparameters()
+                      ? model.statistics_at(data, ws.output(), own_prior->initial(), nullptr)
+                      : model.statistics(data, ws.output());
+    }
+    const bayesid::Stats& stats = prefix ? *own_stats : ws.stats();
+    const bayesid::Prior& prior = prefix ? *own_prior : ws.prior();
     const auto hypers = prior.hyperparameters();
     const Index h = static_cast<Index>(hypers.size());
     const Index d = h + (sigma2_hyper_ ? 1 : 0);
@@ -81,7 +107,6 @@ class MlStage final : public bayesid::Stage {
     // statistics are rebuilt at each evaluation point (in place, so `ml` keeps reading
     // them) and the gradient gains the part through Φ (MarginalLikelihood::evaluate with
     // the directions ∂Stats/∂η_j).
-    const bayesid::Model& model = ws.model();
     const bool moving = model.regressors_depend_on_hyperparameters();
     bayesid::Stats live = stats;
     std::vector<bayesid::Stats> directions;
@@ -93,7 +118,7 @@ class MlStage final : public bayesid::Stage {
       ++evaluations;
       const double sigma2 = sigma2_hyper_ ? x(h) : ls.sigma2;
       if (moving) {
-        live = model.statistics_at(ws.data(), ws.output(), x.head(h), gradient ? &directions : nullptr);
+        live = model.statistics_at(data, ws.output(), x.head(h), gradient ? &directions : nullptr);
         if (gradient) ml.evaluate(x.head(h), sigma2, directions, ev);
         else ml.evaluate(x.head(h), sigma2, false, ev);
       } else {
@@ -200,9 +225,11 @@ class MlStage final : public bayesid::Stage {
     ws.eta = best->x.head(h);
     ws.sigma2 = sigma2_hyper_ ? best->x(h) : ls.sigma2;
     // Re-evaluate at the optimum: the reported evidence belongs to the reported η.
-    if (moving) live = model.statistics_at(ws.data(), ws.output(), *ws.eta, nullptr);
+    if (moving) live = model.statistics_at(data, ws.output(), *ws.eta, nullptr);
     const bayesid::Evidence at = ml.evaluate(*ws.eta, *ws.sigma2, false);
-    ws.result["evidence"] = at.value;
+    // With samples=K the value is the prefix's: in diagnostics.ml (user units), not the
+    // record's "evidence" (eb, after, gives that).
+    if (!prefix) ws.result["evidence"] = at.value;
 
     // Hyperparameters that end on their bounds. A scale (λ, c) with lower bound 0 has
     // units (those of θ²), so "at 0" is judged relative to the data: its blocks' prior
@@ -265,6 +292,10 @@ class MlStage final : public bayesid::Stage {
                             {"fast_path", at.fast_path || fast_path},
                             {"ls_rank", ls.rank},
                             {"runs", runs}};
+    if (prefix) {
+      ws.diagnostics["ml"]["samples"] = samples_;
+      ws.diagnostics["ml"]["evidence"] = at.value + shift;
+    }
     ws.add_time("tuning", bayesid::seconds_since(start_time));
   }
 
@@ -377,6 +408,7 @@ class MlStage final : public bayesid::Stage {
   int starts_;
   int max_grid_;
   bool check_;
+  long samples_;
 };
 
 void register_components(bayesid::Registry& registry) {
@@ -402,11 +434,16 @@ void register_components(bayesid::Registry& registry) {
   schema.add(param::boolean("check", "compare the evidence gradient with central finite differences at the start "
                                      "(a plugin error naming the hyperparameter when they disagree)")
                  .def(false));
+  schema.add(param::integer("samples", "tune on the first this many samples only (0: the whole record); the "
+                                       "later stages see the whole record (thesis §6.5: η from the initialisation "
+                                       "set, then rls over the stream)")
+                 .def(0)
+                 .in(Range::closed(0, 1000000000000)));
   schema.need("model").provide("hyperparameters");
   registry.add<Stage>(schema, [](const Config& c) -> std::unique_ptr<Stage> {
     return std::make_unique<MlStage>(c.make<Optimizer>("optimizer"), c.component("optimizer").canonical(),
                                      c.string("sigma2") == "hyper", static_cast<int>(c.integer("starts")),
-                                     static_cast<int>(c.integer("grid")), c.boolean("check"));
+                                     static_cast<int>(c.integer("grid")), c.boolean("check"), c.integer("samples"));
   });
 }
 

@@ -159,6 +159,37 @@ TEST_CASE("ml(sigma2=hyper) tunes sigma2: a stationary point in sigma2, and no w
   }
 }
 
+TEST_CASE("ml(samples=K) tunes on the first K samples; the stages after it see the whole record") {
+  // The thesis §6.5 protocol: η from the initialisation set, θ from everything.
+  const VectorXd g = damped(20, 0.8);
+  const Dataset d = fir_record(g, 1000, 0.5, 91);
+  const nlohmann::json part = run("fir(n=20, kernel=tc) | ml(samples=300) | eb", d);
+  const nlohmann::json head = run("fir(n=20, kernel=tc) | ml | eb", d.slice(0, 300));
+  for (const char* name : {"lambda", "beta"})
+    CHECK(part["hyperparameters"][name].get<double>() ==
+          doctest::Approx(head["hyperparameters"][name].get<double>()).epsilon(1e-5));
+  CHECK(part["sigma2"].get<double>() == doctest::Approx(head["sigma2"].get<double>()).epsilon(1e-9));
+  // ml's value is the prefix's (diagnostics.ml, user units); "evidence" is eb's, of the record.
+  CHECK(part["diagnostics"]["ml"]["evidence"].get<double>() ==
+        doctest::Approx(head["evidence"].get<double>()).epsilon(1e-7));
+  CHECK(part["diagnostics"]["ml"]["samples"] == 300);
+  // eb used all 1000 samples: θ is fixed(η̂) | eb's on the whole record, not the prefix's.
+  const nlohmann::json fixed =
+      run(fmt::format("fir(n=20, kernel=tc) | fixed(lambda={:.17g}, beta={:.17g}, sigma2={:.17g}) | eb",
+                      part["hyperparameters"]["lambda"].get<double>(), part["hyperparameters"]["beta"].get<double>(),
+                      part["sigma2"].get<double>()),
+          d);
+  const VectorXd a = vec(part["g"]), b = vec(fixed["g"]), c = vec(head["g"]);
+  CHECK((a - b).norm() <= 1e-9 * b.norm());
+  CHECK((a - c).norm() > 1e-3 * c.norm());
+  // samples beyond the record, or too few for the model: data errors before the work.
+  CHECK_THROWS_AS((void)run("fir(n=20, kernel=tc) | ml(samples=2000) | eb", d), bayesid::DataError);
+  CHECK_THROWS_AS((void)run("fir(n=20, kernel=tc) | ml(samples=10) | eb", d), bayesid::DataError);
+  // samples ≥ N is the whole record.
+  const nlohmann::json all = run("fir(n=20, kernel=tc) | ml(samples=1000) | eb", d);
+  CHECK(all["evidence"].get<double>() == run("fir(n=20, kernel=tc) | ml | eb", d)["evidence"].get<double>());
+}
+
 TEST_CASE("ml with ceres and with ipopt reach the same optimum on bank records, tc and dc") {
   const std::string bank = "bank(systems=5, N=400, seed=2)";
   for (std::size_t i = 0; i < 5; ++i) {
