@@ -68,8 +68,13 @@ std::vector<double> log_axis(double lo, double hi, int points) {
 
 class VsStage final : public bayesid::Stage {
  public:
-  VsStage(double train, int points, double span, long max_points, bayesid::Config config)
-      : train_(train), points_(points), span_(span), max_points_(max_points), config_(std::move(config)) {}
+  VsStage(double train, int points, double span, long max_points, long samples, bayesid::Config config)
+      : train_(train),
+        points_(points),
+        span_(span),
+        max_points_(max_points),
+        samples_(samples),
+        config_(std::move(config)) {}
 
   void check(const bayesid::Model& model, const Dataset& shape) const override {
     // The grid's shape needs only the prior (no rows): a hyperparameter that cannot be
@@ -100,7 +105,14 @@ class VsStage final : public bayesid::Stage {
   void run(bayesid::Workspace& ws) const override {
     const auto start_time = std::chrono::steady_clock::now();
     const bayesid::Model& model = ws.model();
-    const Dataset& data = ws.data();
+    const Dataset& record = ws.data();
+    if (samples_ > record.samples())
+      throw bayesid::DataError(fmt::format("vs(samples={}) tunes on the first {} samples; the record has {}", samples_,
+                                           samples_, record.samples()),
+                               record.source);
+    // samples=K: the split of the first K samples (the later stages see the whole record).
+    const Dataset head = samples_ > 0 ? record.slice(0, samples_) : Dataset();
+    const Dataset& data = samples_ > 0 ? head : record;
     check(model, data);
     const Index N = data.samples(), n_train = static_cast<Index>(std::floor(train_ * static_cast<double>(N)));
     const Index n_valid = N - n_train;
@@ -231,7 +243,8 @@ class VsStage final : public bayesid::Stage {
       for (double& x : a) x *= ws.hyper_factor(j);
       axes_json[hypers[static_cast<std::size_t>(j)].name] = a;
     }
-    nlohmann::json info = {{"train_samples", n_train},
+    nlohmann::json info = {{"samples", N},
+                           {"train_samples", n_train},
                            {"validation_samples", n_valid},
                            {"grid_points", total},
                            {"failed_points", failed},
@@ -281,6 +294,7 @@ class VsStage final : public bayesid::Stage {
   int points_;
   double span_;
   long max_points_;
+  long samples_;
   bayesid::Config config_;
 };
 
@@ -306,10 +320,14 @@ void register_components(bayesid::Registry& registry) {
   schema.add(param::real("span", "each log axis spans [centre/span, centre·span]").def(1000.0).in(Range{1.0, 1e12, false, false}));
   schema.add(param::integer("max_points", "refuse grids with more points than this").def(100000).in(
       Range::closed(1, 100000000)));
+  schema.add(param::integer("samples", "split only the first this many samples (0: the whole record); the later "
+                                       "stages see the whole record (thesis §6.5's initialisation set)")
+                 .def(0)
+                 .in(Range::closed(0, 1000000000000)));
   schema.need("model").provide("hyperparameters");
   registry.add<Stage>(schema, [](const Config& c) -> std::unique_ptr<Stage> {
     return std::make_unique<VsStage>(c.real("train"), static_cast<int>(c.integer("points")), c.real("span"),
-                                     static_cast<long>(c.integer("max_points")), c);
+                                     static_cast<long>(c.integer("max_points")), static_cast<long>(c.integer("samples")), c);
   });
 }
 

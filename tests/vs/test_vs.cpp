@@ -83,6 +83,14 @@ TEST_CASE("vs: every grid point's validation MSE is the naive hold-out error, an
   CHECK(r["hyperparameters"]["lambda"].get<double>() == doctest::Approx(argmin["lambda"].get<double>()).epsilon(1e-12));
   CHECK(r["hyperparameters"]["beta"].get<double>() == doctest::Approx(argmin["beta"].get<double>()).epsilon(1e-12));
   CHECK(r["validation_mse"].get<double>() == doctest::Approx(best).epsilon(1e-8));
+  // vs(samples=K) splits only the first K samples: the same grid as vs on that prefix.
+  const nlohmann::json part = run("fir(n=12, kernel=tc) | vs(points=4, train=0.6, samples=200) | eb", d);
+  const nlohmann::json head = run("fir(n=12, kernel=tc) | vs(points=4, train=0.6) | eb", d.slice(0, 200));
+  CHECK(part["diagnostics"]["vs"]["train_samples"] == 120);
+  CHECK(part["hyperparameters"]["lambda"].get<double>() ==
+        doctest::Approx(head["hyperparameters"]["lambda"].get<double>()).epsilon(1e-9));
+  CHECK(part["validation_mse"].get<double>() == doctest::Approx(head["validation_mse"].get<double>()).epsilon(1e-9));
+  CHECK_THROWS_AS((void)run("fir(n=12, kernel=tc) | vs(samples=300) | eb", d), bayesid::DataError);
   // The axes: β inside its box, λ over span^±1 in the user's units.
   const auto lam = info["axes"]["lambda"].get<std::vector<double>>();
   CHECK(lam.back() / lam.front() == doctest::Approx(1e6).epsilon(1e-9));
