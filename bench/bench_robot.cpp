@@ -120,8 +120,8 @@ int main() {
   }
   // 3. The semiparametric models (§6.3.2) on 1000 samples of arm: the statistics of SP at τ
   // (random features plus the RBD regressor Ψ_k, rebuilt at every τ) against NP's, at d = 200,
-  // and one whole fit `… | ml | eb` of each thesis label at d = 50 (SPK and P: one channel per
-  // output).
+  // and one whole fit `… | ml | eb` (or `… | vs | eb`) of each thesis label at d = 50 (SPK and
+  // P: one channel per output).
   {
     auto gen = registry.create<DatasetGenerator>(*registry.bind_text("arm(samples=1000, seed=1)", Kind::dataset));
     Dataset data = gen->generate(0).data;
@@ -139,15 +139,17 @@ int main() {
              {"NP-ML", "rff(d=50, tau=3) | ml | eb"},
              {"SP-ML", "rff(d=50, tau=3, rbd=mean) | ml | eb"},
              {"SP2-ML", "rff(d=50, tau=3, rbd=ls) | ml | eb"},
-             {"SPK-ML", "rff(d=50, tau=3, rbd=kernel) | ml | eb"}}) {
+             {"SPK-ML", "rff(d=50, tau=3, rbd=kernel) | ml | eb"},
+             {"NP-VS", "rff(d=50, tau=3) | vs | eb"},
+             {"SP2-VS", "rff(d=50, tau=3, rbd=ls) | vs | eb"}}) {
       const Pipeline pipeline = Pipeline::build(spec, registry, data.slice(0, 0));
       nlohmann::json last;
       const double t = median_seconds([&] { last = pipeline.run(data); }, 1.0, 3, 3);
-      // ml's evaluations (of the first output channel for the per-output SPK and P)
+      // ml's evaluations (of the first output channel for the per-output SPK and P), or vs's grid
       const nlohmann::json& diag = last.contains("diagnostics") ? last["diagnostics"] : last["outputs"][0]["diagnostics"];
-      fits[label] = {{"spec", spec}, {"fit_median_s", t}, {"ml_evaluations", diag["ml"]["evaluations"]}};
-      std::cerr << label << " (" << spec << ") N=1000: " << t << " s, " << diag["ml"]["evaluations"]
-                << " evaluations\n";
+      const nlohmann::json evaluations = diag.contains("ml") ? diag["ml"]["evaluations"] : diag["vs"]["grid_points"];
+      fits[label] = {{"spec", spec}, {"fit_median_s", t}, {diag.contains("ml") ? "ml_evaluations" : "vs_grid_points", evaluations}};
+      std::cerr << label << " (" << spec << ") N=1000: " << t << " s, " << evaluations << " evaluations\n";
     }
     out["semiparametric"] = {{"N", data.samples()},
                              {"sp_statistics_with_derivative_d200_median_s", t_stats},
