@@ -159,7 +159,7 @@ TEST_CASE("ml(sigma2=hyper) tunes sigma2: a stationary point in sigma2, and no w
   }
 }
 
-TEST_CASE("ml(samples=K) tunes on the first K samples; the stages after it see the whole record") {
+TEST_CASE("ml(samples=K) tunes on the first K samples, and the stages after it see the whole record") {
   // The thesis §6.5 protocol: η from the initialisation set, θ from everything.
   const VectorXd g = damped(20, 0.8);
   const Dataset d = fir_record(g, 1000, 0.5, 91);

@@ -128,7 +128,7 @@ TEST_CASE("vs on random features: statistics once per τ, the validation MSE of 
   CHECK(checked == 3);
 }
 
-TEST_CASE("NP-VS and SP2-VS are one spec string each through the CLI; VS's π-free rule refuses SP") {
+TEST_CASE("NP-VS and SP2-VS are one spec string each through the CLI, and vs refuses SP (its π has no range)") {
   const fs::path dir = bayesid::test::temp_dir("vs-cli");
   const bayesid::Dataset data = arm_record("arm(samples=150, seed=2)");
   std::string csv;
