@@ -26,9 +26,17 @@ on="fir(n=80, kernel=tc) | online(every=10, init=300"
   --estimator "BFGS_l=$on, update=bfgs, hyper=scale)" --estimator "EM2_l=$on, update=em2, hyper=scale)" \
   --estimator "EM1_l=$on, update=em1, hyper=scale)" \
   --metric fit --metric time \
-  --out "$work/study"
+  --out "$work/study" || { rc=$?; [ "$rc" -eq 8 ] || exit "$rc"; }  # 8: some runs failed (kept, listed)
 mkdir -p "$out"
 for f in summary.txt summary.json study.json; do cp "$work/study/$f" "$out/$f"; done
+# The failed runs, one line each (estimator, record, error), for the reader of the summary.
+python3 - "$work/study/runs.jsonl" > "$out/failures.txt" <<'PY'
+import json, sys
+for line in open(sys.argv[1]):
+    r = json.loads(line)
+    if r.get("status") != "ok":
+        print(r.get("estimator"), r.get("record"), r.get("status"), r.get("error"), sep="\t")
+PY
 cp "$work/study/"*.svg "$out/" 2>/dev/null || true
 echo "$systems systems" > "$out/SYSTEMS"
 echo "wrote $out" >&2
