@@ -70,8 +70,15 @@ class RlsStream final : public bayesid::StageStream {
     moving_ = model.regressors_depend_on_hyperparameters();
     if (moving_ && !shared_)
       throw bayesid::PluginError(
-          "rls: the model's regressors depend on hyperparameters but it does not share its outputs; rls takes such "
-          "rows from Model::statistics_at of all outputs at once");
+          "rls: the model's regressors depend on hyperparameters but it does not share its outputs (SPK: "
+          "rff(rbd=kernel)); rls takes such rows from Model::statistics_at of all outputs at once");
+    // A prior mean Ψβ (SP, SP2: rff(rbd=mean|ls)) would have to be subtracted sample by
+    // sample, and plugin API 5 gives rls no η-aware rows of Ψ: refused here, plainly,
+    // instead of a wrong estimate (or an error about the rows it builds internally).
+    if (ws.prior().mean_dim() > 0)
+      throw bayesid::PluginError(
+          "rls: the model's prior has a mean Ψβ (SP, SP2: rff(rbd=mean|ls)); rls updates θ of y = φᵀθ + e only, "
+          "and cannot subtract the mean sample by sample yet: use eb for these models");
     outputs_ = shared_ ? data.outputs() : 1;
     history_ = model.history(data);
     model_min_ = model.min_samples(data);

@@ -265,3 +265,23 @@ TEST_CASE("rls: the stage rules and bad parameters are spec errors") {
   const auto res = bayesid::test::run_cli({"fit", "--spec", "rff | ml | rls(forget=2)", "--data", "/nonexistent.csv"});
   CHECK(res.code == 2);
 }
+
+TEST_CASE("rls refuses the models it cannot update yet: SP and SP2 (a prior mean) and SPK (per-output regressors in τ)") {
+  auto& reg = registry();
+  Dataset d = reg.create<bayesid::DatasetGenerator>(*reg.bind_text("arm(samples=80, seed=3)", bayesid::Kind::dataset))
+                  ->generate(0)
+                  .data;
+  d.u = MatrixXd(d.u.leftCols(12));
+  d.input_names.resize(12);
+  for (const std::string rbd : {"mean", "ls", "kernel"}) {
+    const std::string spec = "rff(d=4, tau=3, rbd=" + rbd + ", robot='icub-right-arm') | ml(starts=1, grid=1) | rls";
+    CAPTURE(spec);
+    try {
+      (void)bayesid::Pipeline::build(spec, reg).run(d);
+      FAIL("no error");
+    } catch (const bayesid::PluginError& e) {
+      CHECK(std::string(e.what()).find(rbd == "kernel" ? "does not share its outputs" : "has a mean") !=
+            std::string::npos);
+    }
+  }
+}

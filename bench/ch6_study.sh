@@ -1,0 +1,194 @@
+#!/usr/bin/env bash
+# Thesis §6.5 (Figs 6.4–6.5), generated (never typed): online inverse-dynamics learning on the
+# iCub-like arm. For each model of §6.3.2 that rls can update (P, NP-ML, NP-VS; see below):
+#   initialisation  η (ml or vs) and θ̂_0 on the first 1000 XY samples  (ml(samples=1000))
+#   stage 1         rls over the other 9000 XY samples                   (rls over the record)
+#   stage 2         5 XZ subsets of 2000 samples, each from θ̂¹           (one run per subset on
+#                   XY ++ subset: the rls state after XY is θ̂¹)
+# with the horizon index ε_t (6.61), T = 25 (one circle), per output; ε^F and ε^T average the
+# forces and the moments. Written to docs/results/ch6/: summary.md (steady-state medians after
+# 30 s, the first-60-s means, the thesis's relations), epsilon.csv (stage 2, averaged over the
+# subsets), epsilon.svg (Fig. 6.4), steady.svg (Fig. 6.5).
+#
+#   bench/ch6_study.sh [BAYESID] [D] [JOBS]    (default: build/bin/bayesid, 200 features, 2)
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cli="${1:-$root/build/bin/bayesid}"
+d="${2:-200}"
+jobs="${3:-2}"
+out="${CH6_OUT:-$root/docs/results/ch6}"
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+"$cli" simulate --spec "arm(samples=10000, trajectory=xy, seed=1)" --out "$work/xy" 2>/dev/null
+"$cli" simulate --spec "arm(samples=10000, trajectory=xz, seed=2)" --out "$work/xz" 2>/dev/null
+# XY ++ XZ subset i (2000 samples each): the records of stage 2.
+python3 - "$work" <<'PY'
+import sys
+work = sys.argv[1]
+xy = open(f"{work}/xy/001.csv").read().splitlines()
+xz = open(f"{work}/xz/001.csv").read().splitlines()
+for i in range(5):
+    with open(f"{work}/run{i + 1}.csv", "w") as f:
+        f.write("\n".join(xy + xz[1 + 2000 * i:1 + 2000 * (i + 1)]) + "\n")
+PY
+robot="robot='icub-right-arm'"
+# SP-ML, SP2-ML, SP2-VS (a prior mean Ψβ) and SPK-ML (per-output regressors that move with τ)
+# are not run: rls cannot update them yet (it refuses them; plugin API 5 has no η-aware rows
+# of Ψ). Their batch fits are `… | ml | eb` (bench_robot).
+cat > "$work/models" <<EOS
+P	rbd($robot) | ml(samples=1000) | rls(horizon=25)
+NP-ML	rff(d=$d, tau=3) | ml(samples=1000) | rls(horizon=25)
+NP-VS	rff(d=$d, tau=3) | vs(samples=1000) | rls(horizon=25)
+EOS
+: > "$work/jobs"
+while IFS=$'\t' read -r name spec; do
+  for i in 1 2 3 4 5; do printf '%s\t%s\t%s\n' "$name" "$i" "$spec" >> "$work/jobs"; done
+done < "$work/models"
+export cli work
+run_one() {
+  IFS=$'\t' read -r name i spec <<< "$1"
+  local start end
+  start=$(date +%s.%N)
+  nice -n 10 "$cli" fit --spec "$spec" --data "$work/run$i.csv" \
+    --input q1,q2,q3,q4,dq1,dq2,dq3,dq4,ddq1,ddq2,ddq3,ddq4 --output fx,fy,fz,mx,my,mz \
+    --out "$work/$name.$i.json" 2>"$work/$name.$i.err" || echo "failed" > "$work/$name.$i.failed"
+  end=$(date +%s.%N)
+  awk -v a="$start" -v b="$end" 'BEGIN { printf "%.3f\n", b - a }' > "$work/$name.$i.seconds"
+}
+export -f run_one
+tr '\n' '\0' < "$work/jobs" | xargs -0 -P "$jobs" -I{} bash -c 'run_one "$1"' _ {}
+mkdir -p "$out"
+python3 - "$work" "$out" "$d" <<'PY'
+import json, os, statistics, sys
+work, out, d = sys.argv[1], sys.argv[2], sys.argv[3]
+models = [l.split("\t")[0] for l in open(f"{work}/models").read().splitlines()]
+specs = dict(l.split("\t", 1) for l in open(f"{work}/models").read().splitlines())
+XY, T, RATE = 10000, 25, 20.0
+def epsilon(r):
+    """ε_t per output: rows t = 1..N−T (one column per output)."""
+    if "outputs" in r and "diagnostics" not in r:  # one channel per output (P, SPK)
+        cols = [o["diagnostics"]["rls"]["epsilon"] for o in r["outputs"]]
+        return [[c[t][0] for c in cols] for t in range(len(cols[0]))]
+    return r["diagnostics"]["rls"]["epsilon"]
+series, stage1, seconds, failed = {}, {}, {}, {}
+for m in models:
+    runs, secs = [], []
+    for i in range(1, 6):
+        if os.path.exists(f"{work}/{m}.{i}.failed"):
+            failed.setdefault(m, []).append(open(f"{work}/{m}.{i}.err").read().strip())
+            continue
+        e = epsilon(json.load(open(f"{work}/{m}.{i}.json")))
+        # stage 2: θ̂_t for t = XY + s (s XZ samples seen), row t − 1
+        f = [sum(row[:3]) / 3 for row in e]
+        q = [sum(row[3:]) / 3 for row in e]
+        runs.append((f[XY - 1:], q[XY - 1:]))
+        if i == 1:
+            stage1[m] = (f[999:XY - 1], q[999:XY - 1])
+        secs.append(float(open(f"{work}/{m}.{i}.seconds").read()))
+    if not runs:
+        continue
+    L = min(len(r[0]) for r in runs)
+    series[m] = ([statistics.fmean(r[0][s] for r in runs) for s in range(L)],
+                 [statistics.fmean(r[1][s] for r in runs) for s in range(L)])
+    seconds[m] = statistics.median(secs)
+steady = int(30 * RATE)
+first60 = int(60 * RATE)
+def med(x): return statistics.median(x) if x else float("nan")
+def mean(x): return statistics.fmean(x) if x else float("nan")
+table = {}
+for m, (f, q) in series.items():
+    table[m] = {"steady_F_median": med(f[steady:]), "steady_T_median": med(q[steady:]),
+                "steady_F_q25": statistics.quantiles(f[steady:], n=4)[0], "steady_F_q75": statistics.quantiles(f[steady:], n=4)[2],
+                "steady_T_q25": statistics.quantiles(q[steady:], n=4)[0], "steady_T_q75": statistics.quantiles(q[steady:], n=4)[2],
+                "first60_F_mean": mean(f[:first60]), "first60_T_mean": mean(q[:first60]),
+                "stage1_F_median": med(stage1.get(m, ([], []))[0]), "stage1_T_median": med(stage1.get(m, ([], []))[1]),
+                "seconds_per_run_median": seconds[m], "spec": specs[m]}
+with open(f"{out}/epsilon.csv", "w") as fh:
+    fh.write("t_s," + ",".join(f"{m}_F,{m}_T" for m in series) + "\n")
+    L = min(len(v[0]) for v in series.values())
+    for s in range(L):
+        fh.write(f"{s / RATE:.2f}," + ",".join(f"{series[m][0][s]:.6g},{series[m][1][s]:.6g}" for m in series) + "\n")
+def ok(x): return x == x  # not NaN
+t = table
+rel = []
+others = [m for m in t if m != "P"]
+if "P" in t and others:
+    rel.append(("P is the worst (steady-state medians of ε^F and ε^T)",
+                all(t["P"][k] > t[m][k] for m in others for k in ("steady_F_median", "steady_T_median"))))
+for a, b in (("NP-ML", "NP-VS"), ("SP2-ML", "SP2-VS")):
+    if a in t and b in t:
+        rel.append((f"{a} better than {b} in the first 60 s (mean ε^F and ε^T)",
+                    all(t[a][k] < t[b][k] for k in ("first60_F_mean", "first60_T_mean"))))
+best = [m for m in ("SP-ML", "SPK-ML") if m in t]
+rest = [m for m in t if m not in best]
+if best and rest:
+    rel.append(("SP-ML and SPK-ML are the best of §6.3's models (steady-state medians)",
+                all(t[b][k] <= min(t[m][k] for m in rest) for b in best for k in ("steady_F_median", "steady_T_median"))))
+if "SP2-ML" in t and best:
+    rel.append(("SP2-ML slightly worse than SP-ML / SPK-ML on the torques (steady ε^T)",
+                t["SP2-ML"]["steady_T_median"] > min(t[b]["steady_T_median"] for b in best)))
+lines = [f"# Thesis §6.5 on the simulated iCub right arm, d = {d} features (generated by bench/ch6_study.sh)", "",
+         "Initialisation on the first 1000 XY samples, rls over the other 9000 (stage 1), then 5 XZ subsets of "
+         "2000 samples each from θ̂¹ (stage 2); ε_t of (6.61) with T = 25 (one circle), ε^F over the forces, ε^T over "
+         "the moments, averaged over the 5 subsets. Steady state: after 30 s of the subset.", "",
+         "| model | ε^F steady median [q25, q75] | ε^T steady median [q25, q75] | ε^F first 60 s | ε^T first 60 s | "
+         "ε^F stage 1 | ε^T stage 1 | s per run |", "|---|---|---|---|---|---|---|---|"]
+for m, r in t.items():
+    lines.append(f"| {m} | {r['steady_F_median']:.4f} [{r['steady_F_q25']:.4f}, {r['steady_F_q75']:.4f}] | "
+                 f"{r['steady_T_median']:.4f} [{r['steady_T_q25']:.4f}, {r['steady_T_q75']:.4f}] | "
+                 f"{r['first60_F_mean']:.4f} | {r['first60_T_mean']:.4f} | {r['stage1_F_median']:.4f} | "
+                 f"{r['stage1_T_median']:.4f} | {r['seconds_per_run_median']:.1f} |")
+lines += ["", "Spec strings (one per thesis label):", ""] + [f"- {m}: `{s}`" for m, s in specs.items()]
+if failed:
+    lines += ["", "Failed runs:", ""] + [f"- {m}: {len(v)} of 5 ({v[0][:200]})" for m, v in failed.items()]
+lines += ["", "## The thesis' relations on this run", ""]
+lines += [f"- {'holds' if okk else 'does not hold'}: {text}" for text, okk in rel]
+lines += ["", "Not reproduced here: SP-ML, SP2-ML, SP2-VS and SPK-ML online (rls cannot subtract a prior mean "
+          "Ψβ sample by sample, nor take per-output regressors that move with τ: plugin API 5 gives it no η-aware "
+          "rows of Ψ; it refuses them with a plugin error), so the relations among §6.3's semiparametric models; "
+          "NP-ML-FVA and NP-ML-FSF (§6.4, derivative-free input locations) and theirs."]
+open(f"{out}/summary.md", "w").write("\n".join(lines) + "\n")
+json.dump({"d": int(d), "models": t, "relations": [{"relation": a, "holds": bool(b)} for a, b in rel]},
+          open(f"{out}/summary.json", "w"), indent=2)
+print(f"{len(series)} models", file=sys.stderr)
+PY
+# Fig. 6.4 (ε over time in stage 2) and Fig. 6.5 (steady-state medians and quartiles).
+python3 - "$out" <<'PY' > "$work/plot.gp"
+import json, sys
+out = sys.argv[1]
+header = open(f"{out}/epsilon.csv").readline().strip().split(",")
+models = [h[:-2] for h in header[1::2]]
+print('set terminal svg size 1000,700 font "sans,10"')
+print(f'set output "{out}/epsilon.svg"')
+print('set datafile separator ","')
+print('set logscale y')
+print('set key outside right')
+print('set xlabel "time in the XZ subset [s]"')
+print('set multiplot layout 2,1 title "ε_t (6.61), T = 25, averaged over 5 XZ subsets (thesis Fig. 6.4)"')
+for part, col0 in (("forces ε^F", 2), ("moments ε^T", 3)):
+    print(f'set ylabel "{part}"')
+    print("plot " + ", ".join(f'"{out}/epsilon.csv" using 1:{col0 + 2 * i} with lines title "{m}"' for i, m in enumerate(models)))
+print("unset multiplot")
+s = json.load(open(f"{out}/summary.json"))["models"]
+with open(f"{out}/steady.dat", "w") as fh:
+    for i, m in enumerate(s):
+        r = s[m]
+        fh.write(f'{i} "{m}" {r["steady_F_median"]} {r["steady_F_q25"]} {r["steady_F_q75"]} {r["steady_T_median"]} {r["steady_T_q25"]} {r["steady_T_q75"]}\n')
+print('set datafile separator whitespace')
+print(f'set output "{out}/steady.svg"')
+print('set terminal svg size 900,400 font "sans,10"')
+print('unset logscale y')
+print('set logscale y')
+print('set multiplot layout 1,2 title "steady state (after 30 s): median and quartiles of ε (thesis Fig. 6.5)"')
+print('set xtics rotate by -30')
+print('set xrange [-0.5:%d]' % len(s))
+print('unset key')
+for part, c in (("ε^F", 3), ("ε^T", 6)):
+    print(f'set ylabel "{part}"')
+    print(f'plot "{out}/steady.dat" using 1:{c}:{c + 1}:{c + 2}:xtic(2) with yerrorbars pt 7')
+print("unset multiplot")
+PY
+gnuplot "$work/plot.gp"
+rm -f "$out/steady.dat"
+echo "$d features" > "$out/FEATURES"
+echo "wrote $out" >&2
