@@ -105,7 +105,10 @@ double to_user_units(double x, std::initializer_list<double> parts, const std::s
     y *= p;
     log10_y += std::log10(p);
   }
-  if ((x != 0.0 && (y == 0.0 || !std::isnormal(y))) || !std::isfinite(y))
+  // Only a number the conversion pushes out of range is refused: the stages see signals
+  // of RMS about 1, so a value below 1e-250 there (a coefficient an estimator drove to 0,
+  // e.g. EM with λ → 0) is 0 for every purpose and converts as it is, to 0 if need be.
+  if ((std::abs(x) > 1e-250 && (y == 0.0 || !std::isnormal(y))) || !std::isfinite(y))
     throw NumericalError(fmt::format("{} would be about 1e{:.0f} in the units of the data, beyond the range of a "
                                      "double: rescale the input or the output",
                                      what, log10_y));

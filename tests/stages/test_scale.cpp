@@ -167,3 +167,16 @@ TEST_CASE("data at 1e-300 are not 'fitted exactly', and a result beyond a double
   CHECK_THROWS_WITH_AS(run("fir(n=10) | ls", scaled(data, VectorXd::Constant(1, 1e-160), 1e160)),
                        doctest::Contains("beyond the range of a double"), bayesid::NumericalError);
 }
+
+TEST_CASE("a coefficient an estimator drove to about 0 converts to the user's units without an error") {
+  // λ = 1e-300 with β = 0.01: θ_k ~ λ β^k reaches subnormal numbers in the normalised units
+  // (EM's λ → 0 in a stream did this); in u·16 units it is about 0 still, not "beyond the
+  // range of a double" (which stays the error for a normal value pushed out of range).
+  const bayesid::Dataset data = fir_record(damped(10), 300, 0.1, 33);
+  const nlohmann::json r =
+      run("fir(n=10, kernel=tc) | fixed(lambda=1e-300, beta=0.01, sigma2=1) | eb", scaled(data, VectorXd::Constant(1, 16.0), 1.0));
+  const VectorXd g = vec(r["g"]);
+  CHECK(g.allFinite());
+  CHECK(g.cwiseAbs().maxCoeff() < 1e-290);
+  CHECK(std::abs(g(9)) < 1e-307);  // subnormal or 0
+}
