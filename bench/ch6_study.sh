@@ -19,8 +19,8 @@ jobs="${3:-2}"
 out="${CH6_OUT:-$root/docs/results/ch6}"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
-"$cli" simulate --spec "arm(samples=10000, trajectory=xy, seed=1)" --out "$work/xy" 2>/dev/null
-"$cli" simulate --spec "arm(samples=10000, trajectory=xz, seed=2)" --out "$work/xz" 2>/dev/null
+"$cli" simulate --spec "arm(samples=10000, trajectory=xy, seed=1)" --out "$work/xy" >/dev/null
+"$cli" simulate --spec "arm(samples=10000, trajectory=xz, seed=2)" --out "$work/xz" >/dev/null
 # XY ++ XZ subset i (2000 samples each): the records of stage 2.
 python3 - "$work" <<'PY'
 import sys
