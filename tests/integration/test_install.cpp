@@ -282,5 +282,29 @@ TEST_CASE("the plugin template builds against the installed SDK and is found on 
     }
   }
 
+  // 9. A host program (examples/host, docs/embedding.md) built against the installed SDK:
+  //    its fit of a file is the installed CLI's, bit for bit on g and the hyperparameters;
+  //    a record built in memory fits; a bad spec is a SpecError with the caret.
+  {
+    const fs::path host_build = tmp / "host-build";
+    configure(bayesid::test::source_dir() / "examples" / "host", host_build, "");
+    must_run(cmake, {"--build", host_build.string()});
+    const std::string host = (host_build / "bayesid_host").string();
+    const std::string eb = "fir(n=20, kernel=tc) | ml | eb";
+    const auto from_host = nlohmann::json::parse(must_run(host, {eb, data.string()}).out);
+    const auto from_cli =
+        nlohmann::json::parse(must_run(installed_cli.string(), {"fit", "--spec", eb, "--data", data.string()}).out);
+    CHECK(from_host["g"] == from_cli["g"]);
+    CHECK(from_host["hyperparameters"] == from_cli["hyperparameters"]);
+    CHECK(from_host["sigma2"] == from_cli["sigma2"]);
+    const auto memory = nlohmann::json::parse(must_run(host, {"fir(n=5) | ls", "-"}).out);
+    CHECK(memory["g"][0].get<double>() == doctest::Approx(0.5).epsilon(1e-9));
+    CHECK(memory["g"][1].get<double>() == doctest::Approx(0.25).epsilon(1e-9));
+    const auto bad = run_program(host, {"fir(n=5) | nosuchstage", "-"});
+    CHECK(bad.code == 2);
+    CHECK(contains(bad.err, "spec error: "));
+    CHECK(contains(bad.err, "nosuchstage"));
+  }
+
   fs::remove_all(tmp);
 }

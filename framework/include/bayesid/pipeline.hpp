@@ -91,8 +91,8 @@ class Pipeline {
 /// A pipeline run over a stream (docs/architecture.md, "Streaming"): `MODEL | STAGE` where
 /// the stage streams (Stage::stream; e.g. `online`). Rows are pushed as they arrive; each
 /// push returns the updates it made; finish() makes the last update and returns the whole
-/// result, shaped like Pipeline::run's. The stream is not scale-normalised (its scales
-/// are not known in advance): the stage sees the user's units. One output channel.
+/// result, shaped like Pipeline::run's. The stream is scale-normalised by its first
+/// min_samples rows (held back until then; docs/algorithms.md). One output channel.
 class PipelineStream {
  public:
   /// Throws SpecError when the pipeline is not a model followed by one streaming stage,
