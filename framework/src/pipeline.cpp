@@ -725,7 +725,8 @@ nlohmann::json PipelineStream::finish() {
   nlohmann::json channel = st.ws.result;
   if (!last.empty()) channel["final_updates"] = last;  // also in channel["updates"]
   Workspace& ws = st.ws;
-  // Back to the user's units (the stage gave its updates and its evidence in them).
+  // Back to the user's units (the stage gave its updates in them; the evidence converts
+  // with the rows of the stage's final statistics, `evidence_rows`).
   Workspace out(st.shape, 0, st.options.seed);
   out.set_model(st.model);
   if (st.user_truth) out.truth = *st.user_truth;

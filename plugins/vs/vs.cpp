@@ -11,6 +11,8 @@
 // the variance axes span the ratios. Without least squares (fewer training rows than
 // coefficients) σ² is ȳ²/10, said in a warning.
 //
+// The validation rows keep their true past: their statistics are the record's minus the
+// training rows' (a FIR's first validation regressors hold training samples, not zeros).
 // Everything is done on sufficient statistics: with the validation set's R, r, yᵀy and
 // (for a prior mean Ψβ) its cross products, the validation error of output k is
 //   ‖y − Ψβ − Φθ‖² = yᵀy − 2rᵀθ + θᵀRθ − 2βᵀΨᵀy + 2βᵀ(ΦᵀΨ)ᵀθ + βᵀΨᵀΨβ,
@@ -57,6 +59,24 @@ double validation_sse(const Stats& v, const VectorXd& theta, const VectorXd& bet
     sse += e;
   }
   return sse;
+}
+
+// The statistics of the rows of `whole` that are not in `head` (its first rows): for a
+// causal model the validation rows keep their true past (a FIR's first lags are the
+// training samples, not zeros), as Pipeline's --split validation does.
+Stats rows_after(const Stats& whole, const Stats& head) {
+  Stats s = whole;
+  s.R -= head.R;
+  s.r -= head.r;
+  s.yy -= head.yy;
+  s.n -= head.n;
+  s.logdet_w -= head.logdet_w;
+  s.r_more -= head.r_more;
+  s.yy_more -= head.yy_more;
+  s.mean_cross -= head.mean_cross;
+  s.mean_gram -= head.mean_gram;
+  s.mean_rhs -= head.mean_rhs;
+  return s;
 }
 
 std::vector<double> log_axis(double lo, double hi, int points) {
@@ -123,7 +143,7 @@ class VsStage final : public bayesid::Stage {
                                            "least 1",
                                            train_, N, n_train, n_valid, need),
                                data.source);
-    const Dataset training = data.slice(0, n_train), validation = data.slice(n_train, n_valid);
+    const Dataset training = data.slice(0, n_train);
     const bayesid::Prior prior = model.prior(training);
     const auto hypers = prior.hyperparameters();
     const Index h = static_cast<Index>(hypers.size());
@@ -190,22 +210,18 @@ class VsStage final : public bayesid::Stage {
     long failed = 0, rebuilt = 0;
     nlohmann::json table = nlohmann::json::array();
     VectorXd eta(h), beta;
+    bayesid::MarginalLikelihood ml(train, prior);  // reads `train` as it is rebuilt in place
     for (std::size_t point = 0; point < total; ++point) {
       for (Index j = 0; j < h; ++j) eta(j) = axes[static_cast<std::size_t>(j)][at[static_cast<std::size_t>(j)]];
       VectorXd key(h);
       for (Index j = 0; j < h; ++j) key(j) = in_phi[static_cast<std::size_t>(j)] ? eta(j) : 0.0;
       if (!have_stats || key != phi_key) {
-        if (moving) {
-          train = model.statistics_at(training, out, eta, nullptr);
-          valid = model.statistics_at(validation, out, eta, nullptr);
-        } else {
-          valid = model.statistics(validation, out);
-        }
+        if (moving) train = model.statistics_at(training, out, eta, nullptr);
+        valid = rows_after(moving ? model.statistics_at(data, out, eta, nullptr) : model.statistics(data, out), train);
         phi_key = key;
         have_stats = true;
         ++rebuilt;
       }
-      bayesid::MarginalLikelihood ml(train, prior);
       if (prior.mean_dim() > 0) prior.mean(eta, beta, nullptr);
       double mse = std::numeric_limits<double>::quiet_NaN();
       try {

@@ -27,14 +27,13 @@ namespace {
 // trained on `train`, on the rows of `valid`; TC: K_ij = λ β^max(i,j), i, j = 1..n.
 double naive_tc_mse(const bayesid::Regression& train, const bayesid::Regression& valid, double lambda, double beta,
                     double sigma2) {
-  const Index n = train.phi.cols(), N = train.phi.rows();
+  const Index n = train.phi.cols();
   MatrixXd K(n, n);
   for (Index i = 0; i < n; ++i)
     for (Index j = 0; j < n; ++j) K(i, j) = lambda * std::pow(beta, static_cast<double>(std::max(i, j) + 1));
   MatrixXd S = train.phi * K * train.phi.transpose();
   S.diagonal().array() += sigma2;
   const VectorXd theta = K * train.phi.transpose() * S.ldlt().solve(train.y);
-  (void)N;
   return (valid.y - valid.phi * theta).squaredNorm() / static_cast<double>(valid.y.size());
 }
 
@@ -67,7 +66,13 @@ TEST_CASE("vs: every grid point's validation MSE is the naive hold-out error, an
   CHECK(info["grid_points"] == 16);
   CHECK(info["statistics_built"] == 1);  // nothing in Φ moves with λ, β
   const auto fir = bayesid::test::make_model("fir(n=12)");
-  const bayesid::Regression train = fir->regression(d.slice(0, 156), 0), valid = fir->regression(d.slice(156, 104), 0);
+  // The validation rows with their true past: rows 156.. of the whole record's regression
+  // (their first lags are training samples, not zeros).
+  const bayesid::Regression train = fir->regression(d.slice(0, 156), 0), whole = fir->regression(d, 0);
+  bayesid::Regression valid;
+  valid.phi = whole.phi.bottomRows(104);
+  valid.y = whole.y.tail(104);
+  CHECK(valid.phi.row(0).tail(11).norm() > 0);  // lags 2..12 reach into the training samples
   const double sigma2 = naive_ls_sigma2(train);
   CHECK(info["sigma2"].get<double>() == doctest::Approx(sigma2).epsilon(1e-9));
   CHECK(r["sigma2"].get<double>() == doctest::Approx(sigma2).epsilon(1e-9));
