@@ -12,6 +12,7 @@ endif()
 option(BAYESID_WERROR "Treat warnings in bayesid's own code as errors" ON)
 option(BAYESID_TESTS "Build the test suite" ON)
 option(BAYESID_BENCH "Build the benchmarks" ON)
+option(BAYESID_PYTHON "Build the Python package (pybind11-dev, python3-dev)" ON)
 
 include(GNUInstallDirs)
 list(APPEND CMAKE_MODULE_PATH "${PROJECT_SOURCE_DIR}/cmake")
@@ -37,6 +38,13 @@ target_compile_options(bayesid_warnings INTERFACE
 include(BayesidPlugin)  # bayesid_add_plugin(), also installed for third parties
 
 add_custom_target(bayesid_all_plugins)  # every in-tree plugin (tests depend on it)
+# The plugin API version, read from the one place it is defined (registry.hpp).
+file(STRINGS framework/include/bayesid/registry.hpp api_line REGEX "plugin_api_version = [0-9]+;")
+string(REGEX MATCH "plugin_api_version = ([0-9]+)" api_match "${api_line}")
+set(BAYESID_PLUGIN_API_VERSION "${CMAKE_MATCH_1}")
+if(NOT BAYESID_PLUGIN_API_VERSION MATCHES "^[0-9]+$")
+  message(FATAL_ERROR "cannot read plugin_api_version from framework/include/bayesid/registry.hpp")
+endif()
 add_subdirectory(framework)
 add_subdirectory(kernels)
 add_subdirectory(plugins)
@@ -52,13 +60,6 @@ endif()
 
 # --- install: the SDK (headers, library, CMake package), CLI and plugins -------------
 include(CMakePackageConfigHelpers)
-# The plugin API version, read from the one place it is defined (registry.hpp).
-file(STRINGS framework/include/bayesid/registry.hpp api_line REGEX "plugin_api_version = [0-9]+;")
-string(REGEX MATCH "plugin_api_version = ([0-9]+)" api_match "${api_line}")
-set(BAYESID_PLUGIN_API_VERSION "${CMAKE_MATCH_1}")
-if(NOT BAYESID_PLUGIN_API_VERSION MATCHES "^[0-9]+$")
-  message(FATAL_ERROR "cannot read plugin_api_version from framework/include/bayesid/registry.hpp")
-endif()
 install(EXPORT bayesidTargets NAMESPACE bayesid:: DESTINATION "${CMAKE_INSTALL_LIBDIR}/cmake/bayesid")
 configure_package_config_file(cmake/bayesidConfig.cmake.in "${PROJECT_BINARY_DIR}/bayesidConfig.cmake"
   INSTALL_DESTINATION "${CMAKE_INSTALL_LIBDIR}/cmake/bayesid"

@@ -40,3 +40,7 @@ add_dependencies(bench_multi bayesid_all_plugins)
 add_executable(bench_robot bench_robot.cpp)
 target_link_libraries(bench_robot PRIVATE bayesid bayesid_warnings)
 add_dependencies(bench_robot bayesid_all_plugins)
+# Threads: one pipeline's fits on 1, 2 and 4 threads, with Ceres and with Ipopt (docs/embedding.md).
+add_executable(bench_threads bench_threads.cpp)
+target_link_libraries(bench_threads PRIVATE bayesid bayesid_warnings Threads::Threads)
+add_dependencies(bench_threads bayesid_all_plugins)

@@ -133,7 +133,7 @@ int main(int argc, char** argv) {
       // The whole ml stage through a pipeline (its statistics included).
       const auto pipeline = Pipeline::build("fir(n=" + std::to_string(n) + ", kernel=tc) | ml", registry);
       nlohmann::json last;
-      row["ml_total_s"] = median_seconds([&] { last = pipeline.run(data); }, 1.0, 3, 50);
+      row["ml_total_s"] = median_seconds([&] { last = pipeline.run(data).to_json(); }, 1.0, 3, 50);
       row["ml_tuning_s"] = last["timing"]["tuning"];
       row["ml_evaluations"] = last["diagnostics"]["ml"]["evaluations"];
       row["ml_iterations"] = last["diagnostics"]["ml"]["iterations"];
@@ -147,7 +147,7 @@ int main(int argc, char** argv) {
   for (const char* opt : {"ceres", "ipopt"}) {
     const auto pipeline = Pipeline::build(std::string("fir(n=100, kernel=tc) | ml(optimizer=") + opt + ") | eb", registry);
     nlohmann::json last;
-    const double t = median_seconds([&] { last = pipeline.run(data); }, 1.0, 5, 100);
+    const double t = median_seconds([&] { last = pipeline.run(data).to_json(); }, 1.0, 5, 100);
     out["fit_N1000_n100_tc"][opt] = {{"total_s", t},
                                      {"evaluations", last["diagnostics"]["ml"]["evaluations"]},
                                      {"timing", last["timing"]}};

@@ -38,7 +38,7 @@ nlohmann::json time_stream(Registry& registry, const std::string& spec, const Da
     const auto start = std::chrono::steady_clock::now();
     PipelineStream s(p, data.slice(0, 0));
     (void)s.push(data);
-    last = s.finish();
+    last = s.finish().to_json();
     total.push_back(seconds_since(start));
     const nlohmann::json& info = last.contains("online") ? last["online"] : last["rpem"];
     cum.push_back(info["cumulative_seconds"].get<double>());

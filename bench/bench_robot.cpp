@@ -96,10 +96,10 @@ int main() {
     const double t_value = median_seconds([&] { ml.evaluate(eta, sigma2, false, ev); sink = sink + ev.value; }, 0.5);
     const Pipeline pipeline = Pipeline::build("rff(d=200, seed=1, tau=1) | ml | eb", registry, data.slice(0, 0));
     nlohmann::json last;
-    const double t_ml = median_seconds([&] { last = pipeline.run(data); }, 3.0, 3, 5);
+    const double t_ml = median_seconds([&] { last = pipeline.run(data).to_json(); }, 3.0, 3, 5);
     const Pipeline one_start = Pipeline::build("rff(d=200, seed=1, tau=1) | ml(starts=1) | eb", registry, data.slice(0, 0));
     nlohmann::json last1;
-    const double t_ml1 = median_seconds([&] { last1 = one_start.run(data); }, 2.0, 3, 5);
+    const double t_ml1 = median_seconds([&] { last1 = one_start.run(data).to_json(); }, 2.0, 3, 5);
     out["np_ml"] = {{"N", data.samples()},
                     {"d", 200},
                     {"c", 400},
@@ -144,7 +144,7 @@ int main() {
              {"SP2-VS", "rff(d=50, tau=3, rbd=ls) | vs | eb"}}) {
       const Pipeline pipeline = Pipeline::build(spec, registry, data.slice(0, 0));
       nlohmann::json last;
-      const double t = median_seconds([&] { last = pipeline.run(data); }, 1.0, 3, 3);
+      const double t = median_seconds([&] { last = pipeline.run(data).to_json(); }, 1.0, 3, 3);
       // ml's evaluations (of the first output channel for the per-output SPK and P), or vs's grid
       const nlohmann::json& diag = last.contains("diagnostics") ? last["diagnostics"] : last["outputs"][0]["diagnostics"];
       const nlohmann::json evaluations = diag.contains("ml") ? diag["ml"]["evaluations"] : diag["vs"]["grid_points"];

@@ -58,13 +58,13 @@ int main(int argc, char** argv) {
     ++scanned;
     RunOptions options;
     options.truth = rec.truth;
-    const nlohmann::json r = eb.run(train, options);
+    const nlohmann::json r = eb.run(train, options).to_json();
     fit_seconds.push_back(r["timing"]["total"].get<double>());
     if (r["forward_stable"].get<bool>()) continue;
     ++found;
     eb_fits.push_back(r.value("fit", 0.0));
     for (std::size_t m = 0; m < methods.size(); ++m) {
-      const nlohmann::json s = pipelines[m].run(train, options);
+      const nlohmann::json s = pipelines[m].run(train, options).to_json();
       seconds[methods[m]].push_back(s["stabilize"]["seconds"].get<double>());
       fits[methods[m]].push_back(s.value("fit", 0.0));
     }

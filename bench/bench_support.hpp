@@ -3,6 +3,7 @@
 #pragma once
 
 #include <algorithm>
+#include <bayesid/interfaces.hpp>
 #include <bayesid/pipeline.hpp>
 #include <chrono>
 #include <functional>

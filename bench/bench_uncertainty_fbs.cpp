@@ -26,7 +26,7 @@ nlohmann::json fbs(bool quick) {
     RunOptions o;
     o.seed = static_cast<std::uint64_t>(rep + 1);
     o.truth = rec.truth;
-    const nlohmann::json r = pipeline.run(rec.data, o);
+    const nlohmann::json r = pipeline.run(rec.data, o).to_json();
     fbs.push_back(r["timing"]["stage.fbs"].get<double>());
     chain.push_back(r["diagnostics"]["fbs"]["seconds"]["chain"].get<double>());
     draws.push_back(r["diagnostics"]["fbs"]["seconds"]["draws"].get<double>());

@@ -50,7 +50,7 @@ nlohmann::json pem(bool quick) {
       options.seed = static_cast<std::uint64_t>(i + 1);
       const auto start = std::chrono::steady_clock::now();
       const double c0 = cpu_seconds();
-      const nlohmann::json r = pipeline.run(g.data, options);
+      const nlohmann::json r = pipeline.run(g.data, options).to_json();
       cpu.push_back(cpu_seconds() - c0);
       seconds.push_back(seconds_since(start));
       double it = 0;

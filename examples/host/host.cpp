@@ -1,35 +1,19 @@
-// A host program: one pipeline from a spec string, one record from a CSV file and one
-// in memory, the result as JSON, every library error caught as bayesid::Error.
+// A host program: a registry it owns, one pipeline from a spec string, one record from a
+// CSV file or built in memory, the typed result and its JSON, every library error caught
+// as bayesid::Error.
 //
-//   bayesid_host SPEC FILE.csv     prints the fit of FILE's columns u, y
+//   bayesid_host SPEC FILE.csv     prints the fit of FILE's columns u, y as JSON
 //   bayesid_host SPEC -            the same for a record built in memory (y = 0.5 u(t−1) + …)
-#include <bayesid/dataset.hpp>
-#include <bayesid/error.hpp>
-#include <bayesid/pipeline.hpp>
-#include <bayesid/registry.hpp>
+//
+// The typed fields go to stderr (one line each), the JSON — what `bayesid fit` prints —
+// to stdout.
+#include <bayesid/bayesid.hpp>
 
 #include <cmath>
+#include <cstdio>
 #include <iostream>
-#include <nlohmann/json.hpp>
 #include <string>
-
-namespace {
-
-// A record built in memory: u(t) = sin(0.3 t) + cos(1.7 t), y(t) = 0.5 u(t−1) + 0.25 u(t−2).
-bayesid::Dataset in_memory(Eigen::Index n) {
-  bayesid::Dataset d;
-  d.source = "in-memory";
-  d.input_names = {"u"};
-  d.output_names = {"y"};
-  d.u.resize(n, 1);
-  d.y.resize(n, 1);
-  for (Eigen::Index t = 0; t < n; ++t) d.u(t, 0) = std::sin(0.3 * static_cast<double>(t)) + std::cos(1.7 * static_cast<double>(t));
-  for (Eigen::Index t = 0; t < n; ++t)
-    d.y(t, 0) = (t >= 1 ? 0.5 * d.u(t - 1, 0) : 0.0) + (t >= 2 ? 0.25 * d.u(t - 2, 0) : 0.0);
-  return d;
-}
-
-}  // namespace
+#include <vector>
 
 int main(int argc, char** argv) {
   if (argc != 3) {
@@ -37,21 +21,42 @@ int main(int argc, char** argv) {
     return 2;
   }
   try {
-    // The process registry: the plugins installed beside the library, and those on
-    // BAYESID_PLUGIN_PATH. A pipeline is immutable: build it once, run it many times
-    // (from several threads too: each run has its own workspace).
-    bayesid::Registry& registry = bayesid::Registry::instance();
+    // A registry of our own: the plugins beside libbayesid.so and on BAYESID_PLUGIN_PATH.
+    // One that cannot be loaded is reported here, not thrown; the others load.
+    bayesid::PluginReport report;
+    const std::shared_ptr<bayesid::Registry> registry = bayesid::make_registry(&report);
+    for (const auto& p : report.problems) std::cerr << "warning: " << p.file << " not loaded: " << p.reason << "\n";
+
+    // A pipeline is immutable: build it once, run it many times, from several threads too.
     const bayesid::Pipeline pipeline = bayesid::Pipeline::build(argv[1], registry);
+
     const std::string file = argv[2];
-    const bayesid::Dataset data =
-        file == "-" ? in_memory(400) : bayesid::select(bayesid::read_table(file), {"u"}, {"y"});
-    bayesid::RunOptions options;
-    options.seed = 0;
-    const nlohmann::json result = pipeline.run(data, options);
-    std::cout << result.dump() << "\n";
+    bayesid::Dataset data;
+    if (file == "-") {
+      // u(t) = sin(0.3 t) + cos(1.7 t), y(t) = 0.5 u(t−1) + 0.25 u(t−2): checked like a file.
+      std::vector<double> u(400), y(400, 0.0);
+      for (std::size_t t = 0; t < u.size(); ++t) u[t] = std::sin(0.3 * double(t)) + std::cos(1.7 * double(t));
+      for (std::size_t t = 1; t < y.size(); ++t) y[t] = 0.5 * u[t - 1] + (t >= 2 ? 0.25 * u[t - 2] : 0.0);
+      data = bayesid::Dataset::from(u, y, "in-memory");
+    } else {
+      data = bayesid::select(bayesid::read_table(file));  // columns u and y
+    }
+
+    bayesid::RunOptions options;  // seed, truth, validation split, detrending
+    const bayesid::Result result = pipeline.run(data, options);
+
+    const bayesid::OutputResult& out = result.output();
+    std::cerr << "spec " << result.spec << "\n";
+    std::cerr << "g " << out.g.rows() << " x " << out.g.cols() << ", g(0) " << (out.g.size() ? out.g(0, 0) : NAN)
+              << "\n";
+    for (const auto& h : out.hyperparameters) std::cerr << "eta " << h.name << " " << h.value << "\n";
+    if (out.sigma2) std::cerr << "sigma2 " << *out.sigma2 << "\n";
+    if (out.evidence) std::cerr << "evidence " << *out.evidence << "\n";
+    std::cerr << "seconds " << result.seconds << "\n";
+    std::cout << result.dump() << "\n";  // the JSON of `bayesid fit`
     return 0;
-  } catch (const bayesid::SpecError& e) {  // with the position in the spec
-    std::cerr << "spec error: " << e.what() << "\n";
+  } catch (const bayesid::SpecError& e) {  // report(): the message, the spec and a caret line
+    std::cerr << "spec error: " << e.report() << "\n";
     return 2;
   } catch (const bayesid::Error& e) {  // data, plugin, numerical, output errors
     std::cerr << "error: " << e.what() << "\n";

@@ -74,7 +74,7 @@ testing::Violations check_metric(const Metric& metric, Registry& registry, const
     options.seed = vm["seed"].as<std::uint64_t>();
     options.truth = *c.truth;
     options.validate_from = c.validate_from;
-    const nlohmann::json result = pipeline.run(data, options);
+    const nlohmann::json result = pipeline.run(data, options).to_json();
     const MetricInput input{result, data, *c.truth, c.validate_from};
     bool supported = false;
     try {

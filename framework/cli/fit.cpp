@@ -179,7 +179,7 @@ int fit_main(const po::variables_map& vm) {
   }
   // Now that the inputs are known: the result must not replace any of them.
   if (to_file) check_output_file(vm["out"].as<std::string>());
-  const nlohmann::json result = pipeline.run(data, options);
+  const nlohmann::json result = pipeline.run(data, options).to_json();
   if (to_file) {
     write_json_atomically(vm["out"].as<std::string>(), result);
     std::cerr << fmt::format("wrote {}\n", escape_control(vm["out"].as<std::string>()));

@@ -109,7 +109,7 @@ int online_main(const po::variables_map& vm) {
   }
   if (in->bad()) throw DataError("reading the data failed", source);
   if (stream.samples() == 0) throw DataError("the stream ended before its first row", source);
-  nlohmann::json result = stream.finish();
+  nlohmann::json result = stream.finish().to_json();
   if (result.contains("final_updates"))
     for (const auto& u : result["final_updates"]) print_line(u);
   result.erase("final_updates");

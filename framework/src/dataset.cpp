@@ -42,6 +42,30 @@ void Dataset::name_columns() {
   if (output_names.empty()) output_names = default_names("y", outputs());
 }
 
+Dataset Dataset::from(const Eigen::Ref<const Eigen::MatrixXd>& u_columns, const Eigen::Ref<const Eigen::MatrixXd>& y_columns,
+                      std::vector<std::string> inputs_named, std::vector<std::string> outputs_named,
+                      std::string record_source) {
+  Dataset d;
+  d.source = std::move(record_source);
+  d.input_names = std::move(inputs_named);
+  d.output_names = std::move(outputs_named);
+  d.u = u_columns;
+  d.y = y_columns;
+  d.name_columns();
+  d.validate();
+  return d;
+}
+
+Dataset Dataset::from(std::span<const double> u_values, std::span<const double> y_values, std::string record_source) {
+  if (u_values.size() != y_values.size())
+    throw DataError(fmt::format("the input has {} sample{} and the output {}: every sample needs both", u_values.size(),
+                                u_values.size() == 1 ? "" : "s", y_values.size()),
+                    record_source);
+  const auto n = static_cast<Eigen::Index>(u_values.size());
+  return from(Eigen::Map<const Eigen::MatrixXd>(u_values.data(), n, 1), Eigen::Map<const Eigen::MatrixXd>(y_values.data(), n, 1),
+              {}, {}, std::move(record_source));
+}
+
 void Dataset::validate() const {
   if (u.rows() != y.rows())
     throw DataError(fmt::format("the inputs have {} row{} and the outputs {}: every sample needs both", u.rows(),

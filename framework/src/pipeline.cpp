@@ -355,6 +355,18 @@ Pipeline Pipeline::build(std::string_view spec_text, Registry& registry) {
   return build(spec_text, registry, shape());
 }
 
+Pipeline Pipeline::build(std::string_view spec_text, const std::shared_ptr<Registry>& registry) {
+  return build(spec_text, registry, shape());
+}
+
+Pipeline Pipeline::build(std::string_view spec_text, const std::shared_ptr<Registry>& registry,
+                         const Dataset& shape) {
+  if (!registry) throw UsageError("Pipeline::build: the registry is null (make_registry gives one)");
+  Pipeline pipeline = build(spec_text, *registry, shape);
+  pipeline.registry_ = registry;
+  return pipeline;
+}
+
 Pipeline Pipeline::build(std::string_view spec_text, Registry& registry, const Dataset& shape) {
   auto spec = std::make_shared<const std::string>(spec_text);
   const ast::Pipeline parsed = ast::parse_pipeline(*spec);
@@ -451,7 +463,11 @@ std::string Pipeline::explain() const {
   return out;
 }
 
-nlohmann::json Pipeline::run(const Dataset& record, const RunOptions& options) const {
+Result Pipeline::run(const Dataset& record, const RunOptions& options) const {
+  return Result::from_json(run_document(record, options));
+}
+
+nlohmann::json Pipeline::run_document(const Dataset& record, const RunOptions& options) const {
   if (elements_.empty() || !elements_.front().model)
     throw std::logic_error("bayesid::Pipeline::run: an empty pipeline (build one with Pipeline::build)");
   // A record built in memory gets the readers' checks too: shapes, names, finite cells.
@@ -633,7 +649,7 @@ struct PipelineStream::State {
   bool scaled = false;
   Dataset pending;
   Workspace::Scaling scaling;
-  std::vector<Workspace::TimedTruth> user_truths;
+  std::vector<TimedTruth> user_truths;
   std::optional<Eigen::MatrixXd> user_truth;
 
   void choose_units() {
@@ -706,7 +722,7 @@ std::vector<nlohmann::json> PipelineStream::push(const Dataset& rows) {
   return st.release();
 }
 
-nlohmann::json PipelineStream::finish() {
+Result PipelineStream::finish() {
   State& st = *state_;
   if (st.finished) throw std::logic_error("bayesid::PipelineStream::finish twice");
   st.finished = true;
@@ -741,7 +757,7 @@ nlohmann::json PipelineStream::finish() {
   channel["diagnostics"] = ws.diagnostics;
   check_finite(channel, "");
   for (auto& [key, value] : channel.items()) result[key] = value;
-  return result;
+  return Result::from_json(std::move(result));
 }
 
 }  // namespace bayesid

@@ -240,12 +240,16 @@ void Registry::add_entry(Schema schema, AnyFactory factory) {
   if (loading_) loading_->added.push_back(std::move(key));
 }
 
-std::vector<fs::path> Registry::default_search_path() {
-  std::vector<fs::path> path;
+fs::path Registry::builtin_plugin_folder() {
   // libbayesid.so lives in build/lib (build tree) or PREFIX/lib (installed); its
   // plugins live in lib/bayesid/plugins beside it in both layouts.
   const fs::path self(boost::dll::this_line_location().string());
-  path.push_back(self.parent_path() / "bayesid" / "plugins");
+  return self.parent_path() / "bayesid" / "plugins";
+}
+
+std::vector<fs::path> Registry::default_search_path() {
+  std::vector<fs::path> path;
+  path.push_back(builtin_plugin_folder());
   // Loading is strict: an entry that names nothing is a mistake the user must hear about.
   if (const char* env = std::getenv("BAYESID_PLUGIN_PATH")) {
     for (const auto& item : text::split(env, ':')) {
@@ -304,6 +308,28 @@ const char* not_plugin_reason() { return "not a bayesid plugin: it does not expo
 
 void Registry::load_path(const std::vector<fs::path>& folders) {
   for (const auto& f : plugin_files(folders)) load_checked(f);
+}
+
+std::vector<SkippedFile> Registry::load_path_reporting(const std::vector<fs::path>& folders) {
+  std::vector<SkippedFile> failed;
+  std::vector<fs::path> files;
+  try {
+    files = plugin_files(folders);
+  } catch (const Error& e) {
+    failed.push_back({folders.empty() ? std::string() : folders.front().string(), e.what()});
+    return failed;
+  }
+  for (const auto& f : files) {
+    try {
+      load_checked(f);
+    } catch (const Error& e) {  // registration is all-or-nothing: nothing of it stays
+      // the reason without the file's name in front (the messages start with it)
+      std::string reason = e.what();
+      for (const std::string prefix = f.string() + ": "; reason.rfind(prefix, 0) == 0;) reason.erase(0, prefix.size());
+      failed.push_back({f.string(), std::move(reason)});
+    }
+  }
+  return failed;
 }
 
 // A file on the search path: a plugin is loaded, a shared library that does not

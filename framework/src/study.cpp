@@ -466,7 +466,7 @@ json StudyKit::run(const StudyPlan::RunKey& key, const StudyRecord& record, json
                                     record.data.samples()),
                         record.source);
     }
-    const json result = impl_->pipelines[key.estimator].run(record.data, options);
+    const json result = impl_->pipelines[key.estimator].run(record.data, options).to_json();
     const MetricInput input{result, record.data, record.truth, options.validate_from};
     json metrics = json::object();
     for (const auto& [name, metric] : impl_->metrics) {

@@ -30,6 +30,7 @@
 #include <thread>
 
 #include "bayesid/error.hpp"
+#include "bayesid/interfaces.hpp"
 #include "bayesid/pipeline.hpp"
 #include "study_internal.hpp"
 

@@ -31,10 +31,10 @@ Eigen::MatrixXd read_truth(const std::filesystem::path& file) {
   return untimed(t);
 }
 
-std::vector<Workspace::TimedTruth> read_timed_truth(const std::filesystem::path& file) {
+std::vector<TimedTruth> read_timed_truth(const std::filesystem::path& file) {
   const Table t = read_table(file);
   if (!t.had_header) throw DataError("the truth file needs a header line (a column 'g' or columns 'g@K')", file.string());
-  std::vector<Workspace::TimedTruth> out;
+  std::vector<TimedTruth> out;
   bool timed = false;
   for (const auto& n : t.names) timed = timed || n.rfind("g@", 0) == 0;
   if (!timed) {

@@ -46,7 +46,7 @@ VectorXd bank_fits(const std::string& estimator, Index N) {
     const bayesid::GeneratedData record = bank->generate(static_cast<std::size_t>(i));
     bayesid::RunOptions options;
     options.truth = record.truth;
-    fits(i) = pipeline.run(record.data, options).at("fit").get<double>();
+    fits(i) = pipeline.run(record.data, options).to_json().at("fit").get<double>();
   }
   return fits;
 }

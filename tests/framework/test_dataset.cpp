@@ -4,6 +4,7 @@
 #include <bayesid/dataset.hpp>
 #include <bayesid/error.hpp>
 #include <bayesid/io.hpp>
+#include <nlohmann/json.hpp>
 #include <sys/stat.h>
 #include <unistd.h>
 

@@ -430,7 +430,7 @@ TEST_CASE("plugins are tested the LLVM way: the spec fails before the folder is 
   registry.load_path({fixture_dir() / "good"});
   const auto pipeline = bayesid::Pipeline::build(spec, registry);
   CHECK(pipeline.canonical() == "fir(n=6, kernel=fixture_white, ic=zero) | ls(tol=0.0) | fixture_trace(factor=2.0)");
-  const auto result = pipeline.run(fir_record(200, 7));
+  const auto result = pipeline.run(fir_record(200, 7)).to_json();
   // fixture_trace ran the plugin's kernel through the model's prior: trace(λ₀ I_6)·2 = 12.
   REQUIRE(result.contains("prior_trace"));
   CHECK(result["prior_trace"].get<double>() == doctest::Approx(12.0));
@@ -559,7 +559,7 @@ TEST_CASE("registry cache: a later registry loads only the plugins its lookups n
   CHECK(loaded(registry, "bayesid_fixture_good.so"));
   CHECK(loaded(registry, "bayesid_model_fir.so"));
   CHECK_FALSE(loaded(registry, "bayesid_optimizer_ipopt.so"));
-  CHECK(pipeline.run(fir_record(100, 3)).contains("g"));
+  CHECK(pipeline.run(fir_record(100, 3)).to_json().contains("g"));
   // Listing loads the rest.
   CHECK(registry.plugins().size() == all);
   CHECK(registry.entries().size() >= all);

@@ -16,3 +16,9 @@ target_compile_definitions(test_integration PRIVATE
   BAYESID_CXX_LAUNCHER="${CMAKE_CXX_COMPILER_LAUNCHER}"
   BAYESID_INSTALL_LIBDIR="${CMAKE_INSTALL_LIBDIR}"
   BAYESID_INSTALL_BINDIR="${CMAKE_INSTALL_BINDIR}")
+# The installed Python package too (step 10), when it is built.
+if(TARGET _bayesid AND NOT CMAKE_CXX_FLAGS MATCHES "sanitize")
+  target_compile_definitions(test_integration PRIVATE
+    BAYESID_PYTHON_EXECUTABLE="${BAYESID_PYTHON_EXECUTABLE}"
+    BAYESID_PYTHON_INSTALL_DIR="${BAYESID_PYTHON_INSTALL_DIR}")
+endif()

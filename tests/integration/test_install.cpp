@@ -291,7 +291,12 @@ TEST_CASE("the plugin template builds against the installed SDK and is found on 
     must_run(cmake, {"--build", host_build.string()});
     const std::string host = (host_build / "bayesid_host").string();
     const std::string eb = "fir(n=20, kernel=tc) | ml | eb";
-    const auto from_host = nlohmann::json::parse(must_run(host, {eb, data.string()}).out);
+    const auto host_run = must_run(host, {eb, data.string()});
+    const auto from_host = nlohmann::json::parse(host_run.out);
+    // The typed fields (stderr): g's shape and η in the prior's order.
+    CHECK(contains(host_run.err, "g 20 x 1"));
+    CHECK(host_run.err.find("eta lambda ") < host_run.err.find("eta beta "));
+    CHECK(contains(host_run.err, "sigma2 "));
     const auto from_cli =
         nlohmann::json::parse(must_run(installed_cli.string(), {"fit", "--spec", eb, "--data", data.string()}).out);
     CHECK(from_host["g"] == from_cli["g"]);
@@ -305,6 +310,35 @@ TEST_CASE("the plugin template builds against the installed SDK and is found on 
     CHECK(contains(bad.err, "spec error: "));
     CHECK(contains(bad.err, "nosuchstage"));
   }
+
+#ifdef BAYESID_PYTHON_EXECUTABLE
+  // 10. The installed Python package imports from the prefix (PYTHONPATH), finds the
+  //     installed library and plugins, and fits what the installed CLI fits, bit for bit.
+  {
+    const fs::path site = prefix / BAYESID_PYTHON_INSTALL_DIR;
+    CHECK(fs::exists(site / "bayesid" / "__init__.py"));
+    CHECK(fs::exists(site / "bayesid" / "__init__.pyi"));
+    const std::string eb = "fir(n=20, kernel=tc) | ml | eb";
+    const std::string script =
+        "import json, sys, numpy as np, bayesid\n"
+        "t = np.genfromtxt(sys.argv[1], delimiter=',', names=True)\n"
+        "r = bayesid.fit(sys.argv[2], np.asarray(t['u'], float), np.asarray(t['y'], float))\n"
+        "print(json.dumps({'g': r['g'].tolist(), 'hyperparameters': r['hyperparameters'], 'sigma2': r['sigma2'],"
+        " 'lib': bayesid.plugin_report()['folders'][0]}))\n";
+    const auto py = run_program(BAYESID_PYTHON_EXECUTABLE, {"-c", script, data.string(), eb},
+                                {{"PYTHONPATH", site.string()}});
+    INFO(py.err);
+    REQUIRE(py.code == 0);
+    const auto from_python = nlohmann::json::parse(py.out);
+    const auto from_cli =
+        nlohmann::json::parse(must_run(installed_cli.string(), {"fit", "--spec", eb, "--data", data.string()}).out);
+    CHECK(from_python["g"] == from_cli["g"]);
+    CHECK(from_python["hyperparameters"] == from_cli["hyperparameters"]);
+    CHECK(from_python["sigma2"] == from_cli["sigma2"]);
+    // the plugins beside the installed library, not the build tree's
+    CHECK(contains(from_python["lib"].get<std::string>(), prefix.string()));
+  }
+#endif
 
   fs::remove_all(tmp);
 }

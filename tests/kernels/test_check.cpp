@@ -403,7 +403,7 @@ TEST_CASE("ml searches a log hyperparameter in log coordinates from its absolute
     CAPTURE(optimizer);
     const auto pipeline =
         bayesid::Pipeline::build(fmt::format("fir(n=15, kernel=x_exp) | ml(optimizer={})", optimizer), registry);
-    const auto result = pipeline.run(data);
+    const auto result = pipeline.run(data).to_json();
     const double lambda = result["hyperparameters"]["lambda"], ell = result["hyperparameters"]["ell"];
     const double best = result["evidence"];
     // No point of a dense log grid over the box (λ around the data scale) is better.

@@ -344,7 +344,7 @@ TEST_CASE("online: a stream pushed row by row equals one push of the whole recor
     CHECK(all[i]["eta"]["lambda"].get<double>() == one[i]["eta"]["lambda"].get<double>());
     CHECK(all[i]["fit"].get<double>() == one[i]["fit"].get<double>());
   }
-  const nlohmann::json r = whole.finish();
+  const nlohmann::json r = whole.finish().to_json();
   CHECK(r["updates"].size() == 41);
   CHECK(r.contains("g"));
   CHECK(r["online"]["partial_last_chunk"] == false);
@@ -383,7 +383,7 @@ TEST_CASE("streams are scale invariant: their units come from the first samples,
       for (Index t = 0; t < data.samples(); ++t) (void)s.push(data.slice(t, 1));
     else
       (void)s.push(data);
-    return s.finish();
+    return s.finish().to_json();
   };
   for (const std::string forget : {"forget=none", "forget=ff, gamma=0.995", "forget=window, window=500"}) {
     CAPTURE(forget);

@@ -57,7 +57,7 @@ nlohmann::json fit(const std::string& spec, const Dataset& d, const MatrixXd& g 
   bayesid::RunOptions options;
   options.seed = 5;
   options.truth = g;
-  return p.run(d, options);
+  return p.run(d, options).to_json();
 }
 
 }  // namespace

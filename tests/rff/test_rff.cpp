@@ -160,7 +160,7 @@ TEST_CASE("rff | fixed | eb on two outputs equals each output fitted alone at th
   const Dataset data = static_map(150, 6);
   const std::string fixed = "fixed(lambda=0.5, tau=1.2, sigma2=0.01)";
   const auto pipeline = bayesid::Pipeline::build("rff(d=25, seed=4) | " + fixed + " | eb", bayesid::Registry::instance());
-  const nlohmann::json r = pipeline.run(data);
+  const nlohmann::json r = pipeline.run(data).to_json();
   REQUIRE(r["shared_outputs"].get<bool>());
   REQUIRE(r["outputs"].size() == 2);
   double sum = 0.0;
@@ -168,7 +168,7 @@ TEST_CASE("rff | fixed | eb on two outputs equals each output fitted alone at th
     Dataset one = data;
     one.y = data.y.col(k);
     one.output_names = {data.output_names[static_cast<std::size_t>(k)]};
-    const nlohmann::json rk = pipeline.run(one);
+    const nlohmann::json rk = pipeline.run(one).to_json();
     sum += rk["evidence"].get<double>();
     const nlohmann::json& ck = rk.contains("outputs") ? rk["outputs"][0] : rk;
     const VectorXd a = json_vector(r["outputs"][static_cast<std::size_t>(k)]["theta"]);

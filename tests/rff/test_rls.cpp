@@ -159,8 +159,8 @@ TEST_CASE("rls with forget=1 ends at eb's posterior mean and covariance: rff wit
       {"fir(n=10, kernel=tc)", "fixed(lambda=1, beta=0.8, sigma2=0.01)", two_outputs(fir_record(300, 7))}};
   for (const auto& c : cases) {
     CAPTURE(c.model);
-    const nlohmann::json a = bayesid::Pipeline::build(c.model + " | " + c.fixed + " | rls", registry()).run(c.data);
-    const nlohmann::json b = bayesid::Pipeline::build(c.model + " | " + c.fixed + " | eb", registry()).run(c.data);
+    const nlohmann::json a = bayesid::Pipeline::build(c.model + " | " + c.fixed + " | rls", registry()).run(c.data).to_json();
+    const nlohmann::json b = bayesid::Pipeline::build(c.model + " | " + c.fixed + " | eb", registry()).run(c.data).to_json();
     const bool shared = a.contains("shared_outputs");
     const Index m = c.data.outputs();
     for (Index k = 0; k < m; ++k) {
@@ -214,7 +214,7 @@ TEST_CASE("rls(horizon=T): ε_t of (6.61) equals the naive sums over θ̂_t's pr
   const nlohmann::json r = bayesid::Pipeline::build(
                                "rff(d=10, seed=3, tau=1.2) | fixed(lambda=0.5, tau=1.2, sigma2=0.01) | rls(horizon=7)",
                                registry())
-                               .run(data);
+                               .run(data).to_json();
   // Naive: every θ̂_t from the recursion, then the sums of (6.61) directly.
   const auto model = registry().create<Model>(*registry().bind_text("rff(d=10, seed=3, tau=1.2)", bayesid::Kind::model));
   const MatrixXd phi = model->regression(data, 0).phi;  // Φ at the spec's τ = the fixed τ

@@ -53,7 +53,7 @@ nlohmann::json run(const std::string& spec, const Dataset& d, const MatrixXd& g 
   const auto p = bayesid::Pipeline::build(spec, bayesid::Registry::instance(), bayesid::Pipeline::shape());
   bayesid::RunOptions options;
   options.truth = g;
-  return p.run(d, options);
+  return p.run(d, options).to_json();
 }
 
 }  // namespace
@@ -140,7 +140,7 @@ TEST_CASE("rpem streams: sample by sample equals one push, a time-varying truth 
   // After k = 501 the truth is halved: the same estimate fits it far worse.
   CHECK(all[20]["k"] == 500);
   CHECK(all[21]["fit"].get<double>() < all[20]["fit"].get<double>() - 20);
-  const nlohmann::json r = whole.finish();
+  const nlohmann::json r = whole.finish().to_json();
   CHECK(r["updates"].size() == 41);
   CHECK(r["rpem"]["partial_last_chunk"] == false);
 }

@@ -77,7 +77,7 @@ const Unstable& unstable_case() {
       auto rec = armax_record(i, 1);
       Dataset train = rec.data.slice(0, 400);
       const json r = bayesid::Pipeline::build("arx(na=30, nb=30, kernel=ss) | ml | eb", Registry::instance())
-                         .run(train, {});
+                         .run(train, {}).to_json();
       if (!r["forward_stable"].get<bool>()) return Unstable{std::move(rec), r};
     }
     throw std::runtime_error("no unstable case among 400 armax records");
@@ -128,7 +128,7 @@ TEST_CASE("stabilize: dρ̄/dη through the posterior mean against finite differ
                        ly, by, lu, bu);
   };
   const std::vector<double> eta{0.3, 0.8, 0.5, 0.85};
-  const json r0 = bayesid::Pipeline::build(spec(eta[0], eta[1], eta[2], eta[3]), Registry::instance()).run(train, {});
+  const json r0 = bayesid::Pipeline::build(spec(eta[0], eta[1], eta[2], eta[3]), Registry::instance()).run(train, {}).to_json();
   const json& d = r0["stabilize"]["dominant_pole_d_eta"];
   const std::vector<std::string> names{"y.lambda", "y.beta", "u.lambda", "u.beta"};
   for (std::size_t j = 0; j < 4; ++j) {
@@ -141,7 +141,7 @@ TEST_CASE("stabilize: dρ̄/dη through the posterior mean against finite differ
                                                           "sigma2=0.5) | eb",
                                                           base, e[0], e[1], e[2], e[3]),
                                               Registry::instance())
-                         .run(train, {});
+                         .run(train, {}).to_json();
       return r["dominant_pole"].get<double>();
     };
     const double fd = (rho(ep) - rho(em)) / (2 * h);
@@ -155,13 +155,13 @@ TEST_CASE("stabilize: an already stable forward model is unchanged and says so (
   const Dataset train = rec.data.slice(0, 400);
   int checked = 0;
   for (const std::string model : {"arx(na=4, nb=10)", "arx(na=0, nb=10)"}) {
-    const json eb = bayesid::Pipeline::build(model + " | ml | eb", Registry::instance()).run(train, {});
+    const json eb = bayesid::Pipeline::build(model + " | ml | eb", Registry::instance()).run(train, {}).to_json();
     REQUIRE(eb["forward_stable"].get<bool>());
     ++checked;
     for (const std::string method : {"lmi", "penalty", "mcmc"}) {
       const json r =
           bayesid::Pipeline::build(model + " | ml | eb | stabilize(method=" + method + ")", Registry::instance())
-              .run(train, {});
+              .run(train, {}).to_json();
       CAPTURE(model);
       CAPTURE(method);
       CHECK(r["stabilize"]["changed"] == false);
@@ -189,7 +189,7 @@ TEST_CASE("stabilize: ρ̄ exactly 1 is unstable and every method returns ρ̄ <
   const auto rec = armax_record(5, 3);
   const Dataset train = rec.data.slice(0, 400);
   // η and σ² from ml; θ then replaced by one whose A(z) = z² − 1 has roots ±1 (ρ̄ = 1 exactly).
-  const json base = bayesid::Pipeline::build("arx(na=2, nb=6) | ml | eb", reg).run(train, {});
+  const json base = bayesid::Pipeline::build("arx(na=2, nb=6) | ml | eb", reg).run(train, {}).to_json();
   for (const std::string method : {"lmi", "penalty", "mcmc"}) {
     auto model = make_model("arx(na=2, nb=6)");
     bayesid::Workspace ws(train, 0, 5);
@@ -222,7 +222,7 @@ TEST_CASE("stabilize on an unstable §5.6 estimate: each method makes it stable 
   std::map<std::string, json> r;
   for (const std::string s : {"stabilize(method=lmi)", "stabilize(method=penalty)",
                               "stabilize(method=mcmc, estimate=mean)", "stabilize(method=mcmc, estimate=map)"}) {
-    r[s] = bayesid::Pipeline::build(base + s, Registry::instance()).run(train, {});
+    r[s] = bayesid::Pipeline::build(base + s, Registry::instance()).run(train, {}).to_json();
     CAPTURE(s);
     const json& st = r[s]["stabilize"];
     CHECK(st["changed"] == true);
@@ -362,7 +362,7 @@ TEST_CASE("stabilize(method=lmi): scope=factor keeps the roots below the thresho
   };
   const VectorXd w0 = to_vector(u.eb["wy"]);
   const json f = bayesid::Pipeline::build(base + "stabilize(method=lmi, scope=factor, threshold=0.9)", Registry::instance())
-                     .run(train, {});
+                     .run(train, {}).to_json();
   const json& fd = f["diagnostics"]["stabilize"];
   CHECK(fd["scope"] == "factor");
   const auto k = fd["factor_degree"].get<Index>();
@@ -388,7 +388,7 @@ TEST_CASE("stabilize(method=lmi): scope=factor keeps the roots below the thresho
   CHECK(kept == 30 - k);
   // scope=full: the thesis' (5.13) on all 30 coefficients (495 variables), also stable, and
   // the region |z| ≤ radius holds for every root.
-  const json full = bayesid::Pipeline::build(base + "stabilize(method=lmi, scope=full)", Registry::instance()).run(train, {});
+  const json full = bayesid::Pipeline::build(base + "stabilize(method=lmi, scope=full)", Registry::instance()).run(train, {}).to_json();
   CHECK_FALSE(full["diagnostics"]["stabilize"].contains("scope"));
   CHECK(full["diagnostics"]["stabilize"]["variables"].get<int>() == 30 + 30 * 31 / 2);
   CHECK(fd["variables"].get<Index>() == k + k * (k + 1) / 2);
@@ -418,7 +418,7 @@ TEST_CASE("stabilize: a solver that stops short is a numerical error naming it a
   // of Remark 5.4.2 still gives a stable ML+PF model, never an unstable one.
   const json p = bayesid::Pipeline::build(base + "stabilize(method=penalty, max_rounds=1, optimizer=ipopt(max_iterations=1))",
                                           Registry::instance())
-                     .run(train, {});
+                     .run(train, {}).to_json();
   CHECK(p["stabilize"]["dominant_pole"].get<double>() < 1.0 - 1e-9);
   CHECK(p["forward_stable"] == true);
 }
@@ -433,7 +433,7 @@ TEST_CASE("stabilize on the fixed-seed unstable case: the relations of Figs 5.2-
   const auto cod = reg.create<bayesid::Metric>(*reg.bind_text("cod", Kind::metric));
   std::map<std::string, double> rho, c;
   for (const std::string m : {"lmi", "penalty", "mcmc, estimate=mean", "mcmc, estimate=map"}) {
-    const json r = bayesid::Pipeline::build(base + "stabilize(method=" + m + ")", reg).run(full, options);
+    const json r = bayesid::Pipeline::build(base + "stabilize(method=" + m + ")", reg).run(full, options).to_json();
     rho[m] = r["stabilize"]["dominant_pole"].get<double>();
     c[m] = cod->score(bayesid::MetricInput{r, full, u.record.truth, 400});
     // The metric reads the stabilize block; the pipeline's own validation COD agrees for θ-based methods.

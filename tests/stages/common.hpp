@@ -56,7 +56,7 @@ inline bayesid::Pipeline build(const std::string& spec) {
 }
 
 inline nlohmann::json run(const std::string& spec, const bayesid::Dataset& data, const bayesid::RunOptions& options = {}) {
-  return build(spec).run(data, options);
+  return build(spec).run(data, options).to_json();
 }
 
 inline std::shared_ptr<bayesid::Model> model(const std::string& spec) {

@@ -92,5 +92,5 @@ TEST_CASE("a separate validation record is checked like the estimation record") 
   bayesid::Dataset v = fir_record(damped(10), 100, 0.1, 6);
   v.y(3, 0) = std::numeric_limits<double>::quiet_NaN();
   options.validation = v;
-  CHECK_THROWS_AS((void)p.run(good, options), bayesid::DataError);
+  CHECK_THROWS_AS((void)p.run(good, options).to_json(), bayesid::DataError);
 }

@@ -17,10 +17,10 @@ TEST_CASE("one pipeline on four threads gives the sequential results, bit for bi
     CAPTURE(spec);
     const bayesid::Pipeline pipeline = build(spec);
     std::vector<nlohmann::json> sequential, parallel(records.size());
-    for (const auto& d : records) sequential.push_back(pipeline.run(d));
+    for (const auto& d : records) sequential.push_back(pipeline.run(d).to_json());
     std::vector<std::thread> threads;
     for (std::size_t i = 0; i < records.size(); ++i)
-      threads.emplace_back([&, i] { parallel[i] = pipeline.run(records[i]); });
+      threads.emplace_back([&, i] { parallel[i] = pipeline.run(records[i]).to_json(); });
     for (auto& t : threads) t.join();
     for (std::size_t i = 0; i < records.size(); ++i) {
       CHECK(parallel[i]["g"] == sequential[i]["g"]);
@@ -33,7 +33,7 @@ TEST_CASE("one pipeline on four threads gives the sequential results, bit for bi
   const auto stream = [&](const bayesid::Dataset& d) {
     bayesid::PipelineStream s(online, d.slice(0, 0));
     (void)s.push(d);
-    return s.finish();
+    return s.finish().to_json();
   };
   std::vector<nlohmann::json> sequential, parallel(records.size());
   for (const auto& d : records) sequential.push_back(stream(d));

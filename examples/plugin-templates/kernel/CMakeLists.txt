@@ -8,7 +8,7 @@
 cmake_minimum_required(VERSION 3.22)
 project(bayesid_kernel_template VERSION 0.1.0 LANGUAGES CXX)
 
-# The SDK: the target bayesid::bayesid, the function bayesid_add_plugin(), the CLI as
+# The SDK: the target bayesid::sdk (what a plugin links), bayesid_add_plugin(), the CLI as
 # bayesid::cli, and Release as the default build type.
 find_package(bayesid 0.1 REQUIRED)
 
@@ -40,7 +40,7 @@ if(BUILD_TESTING AND TARGET bayesid::cli)
   find_package(doctest QUIET)
   if(doctest_FOUND)
     add_executable(test_template_exp test_template_exp.cpp)
-    target_link_libraries(test_template_exp PRIVATE bayesid::bayesid doctest::doctest)
+    target_link_libraries(test_template_exp PRIVATE bayesid::sdk doctest::doctest)
     target_compile_definitions(test_template_exp PRIVATE
       PLUGIN_FILE="$<TARGET_FILE:kernel_template_exp>")
     add_dependencies(test_template_exp kernel_template_exp)

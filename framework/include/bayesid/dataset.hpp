@@ -4,6 +4,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -20,6 +21,18 @@ struct Dataset {
   Eigen::MatrixXd y;  ///< N × ny
   double ts = 1.0;    ///< sampling period (informational)
 
+  /// A record from matrices in memory: u is N × nu, y N × ny (any Eigen expression or
+  /// mapped storage; copied). Unnamed columns are named as name_columns() does; the record
+  /// is checked as validate() does, so a mismatch, a name count or a NaN/Inf is a DataError
+  /// naming the row and column. `source` names the record in messages and results.
+  [[nodiscard]] static Dataset from(const Eigen::Ref<const Eigen::MatrixXd>& u_columns,
+                                    const Eigen::Ref<const Eigen::MatrixXd>& y_columns,
+                                    std::vector<std::string> inputs_named = {},
+                                    std::vector<std::string> outputs_named = {}, std::string record_source = "memory");
+  /// One input and one output, as two sequences of equal length.
+  [[nodiscard]] static Dataset from(std::span<const double> u_values, std::span<const double> y_values,
+                                    std::string record_source = "memory");
+
   [[nodiscard]] Eigen::Index samples() const noexcept { return u.rows(); }
   [[nodiscard]] Eigen::Index inputs() const noexcept { return u.cols(); }
   [[nodiscard]] Eigen::Index outputs() const noexcept { return y.cols(); }
@@ -34,6 +47,13 @@ struct Dataset {
   /// least one output column, one name per column (distinct), every cell finite (the
   /// error names the row, 1-based, and the column, like the CSV reader's).
   void validate() const;
+};
+
+/// One regime of a time-varying truth (a truth file with columns g@K): the impulse response
+/// valid from the 1-based sample `from` on.
+struct TimedTruth {
+  Eigen::Index from = 1;
+  Eigen::MatrixXd g;  ///< length × nu
 };
 
 /// A numeric table read from a file: named columns, every cell finite.

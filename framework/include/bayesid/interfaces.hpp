@@ -371,10 +371,7 @@ class Workspace {
   /// A time-varying truth (a truth file with columns g@K): each impulse response is valid
   /// from its 1-based sample `from` on, in increasing order; empty when not time-varying.
   /// In the user's units (a stage converts with `scaling`).
-  struct TimedTruth {
-    Eigen::Index from = 1;
-    Eigen::MatrixXd g;  ///< length × nu
-  };
+  using TimedTruth = bayesid::TimedTruth;  // bayesid/dataset.hpp
   std::vector<TimedTruth> truths;
   /// The truth in force at sample k (1-based): the last of `truths` with from ≤ k, else
   /// `truth`; nullptr when neither is known.

@@ -1,24 +1,29 @@
 // bayesid — pipelines: an ordered chain of models and stages built from a spec.
 #pragma once
 
+//
+// A host's header (bayesid/bayesid.hpp includes it): Eigen/Core and nlohmann/json_fwd.hpp
+// only — the SDK's component interfaces (bayesid/interfaces.hpp) stay out of a host's build.
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
 #include <memory>
-#include <nlohmann/json.hpp>
+#include <nlohmann/json_fwd.hpp>
 #include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
-#include "bayesid/config.hpp"
 #include "bayesid/dataset.hpp"
-#include "bayesid/interfaces.hpp"
 #include "bayesid/io.hpp"
+#include "bayesid/result.hpp"
 
 namespace bayesid {
 
 class Registry;
+struct Config;
+class Model;
+class Stage;
 
 /// Options of one run.
 struct RunOptions {
@@ -30,7 +35,7 @@ struct RunOptions {
   /// A time-varying truth (columns g@K of a truth file, read_timed_truth): each valid from
   /// its 1-based sample on; the final fit uses the one in force at the last sample, a
   /// streaming stage's updates the one in force at each k. Empty: not time-varying.
-  std::vector<Workspace::TimedTruth> truths;
+  std::vector<TimedTruth> truths;
   /// Validation: rows [validate_from, N) of the record are held out — the chain sees
   /// only rows [0, validate_from) — and scored with the estimate, predicting and
   /// simulating over the whole record so the held-out part has its true past.
@@ -60,6 +65,10 @@ class Pipeline {
   /// names and no rows. Every check that needs no data is here. Throws SpecError.
   [[nodiscard]] static Pipeline build(std::string_view spec, Registry& registry);
   [[nodiscard]] static Pipeline build(std::string_view spec, Registry& registry, const Dataset& shape);
+  /// The same with a registry the host owns (make_registry): the pipeline keeps it alive.
+  [[nodiscard]] static Pipeline build(std::string_view spec, const std::shared_ptr<Registry>& registry);
+  [[nodiscard]] static Pipeline build(std::string_view spec, const std::shared_ptr<Registry>& registry,
+                                      const Dataset& shape);
   /// The default shape: one input "u", one output "y".
   [[nodiscard]] static Dataset shape(const std::vector<std::string>& inputs = {"u"},
                                      const std::vector<std::string>& outputs = {"y"});
@@ -79,13 +88,16 @@ class Pipeline {
   /// The stages see the record normalised to unit RMS per signal when the model allows
   /// it (Model::theta_scale); the estimate, η, σ² and the evidence are converted back,
   /// so results do not depend on the units of u and y (docs/algorithms.md).
-  [[nodiscard]] nlohmann::json run(const Dataset& data, const RunOptions& options = {}) const;
+  /// Result::to_json() is the document (`bayesid fit` prints it).
+  [[nodiscard]] Result run(const Dataset& data, const RunOptions& options = {}) const;
 
  private:
+  nlohmann::json run_document(const Dataset& data, const RunOptions& options) const;
   nlohmann::json run_shared(const Dataset& data, const Dataset& full, Eigen::Index from,
                             const std::optional<Dataset>& separate, const RunOptions& options, nlohmann::json result,
                             std::chrono::steady_clock::time_point start) const;
   std::vector<Element> elements_;
+  std::shared_ptr<const void> registry_;  ///< a host-owned registry the configs point into
 };
 
 /// A pipeline run over a stream (docs/architecture.md, "Streaming"): `MODEL | STAGE` where
@@ -104,7 +116,7 @@ class PipelineStream {
   /// The next rows (same columns as the shape); returns the updates made.
   std::vector<nlohmann::json> push(const Dataset& rows);
   /// End of the stream: a last update on a partial chunk, then the result.
-  nlohmann::json finish();
+  Result finish();
   /// Samples pushed so far.
   [[nodiscard]] Eigen::Index samples() const noexcept { return samples_; }
 
@@ -117,7 +129,7 @@ class PipelineStream {
 /// A truth file whose columns are g@K (one per regime, K the 1-based sample it is valid
 /// from; several inputs: g@K.INPUT is not supported) — or an ordinary truth file, returned
 /// as one entry valid from sample 1. Throws DataError for a malformed header.
-[[nodiscard]] std::vector<Workspace::TimedTruth> read_timed_truth(const std::filesystem::path& file);
+[[nodiscard]] std::vector<TimedTruth> read_timed_truth(const std::filesystem::path& file);
 
 // write_json_atomically and write_file_atomically: bayesid/io.hpp (included above).
 

@@ -29,7 +29,7 @@ struct Call;
 
 /// The plugin API this build of bayesid speaks. A plugin built for another
 /// version is refused. Bump on any change to the SDK headers' ABI.
-inline constexpr std::uint32_t plugin_api_version = 5;
+inline constexpr std::uint32_t plugin_api_version = 6;
 
 /// A component factory: builds the component from its bound configuration.
 template <class T>
@@ -94,10 +94,16 @@ class Registry {
   /// in order. Throws PluginError naming a BAYESID_PLUGIN_PATH entry that does not
   /// exist or is not a folder.
   [[nodiscard]] static std::vector<std::filesystem::path> default_search_path();
+  /// The plugin folder beside libbayesid.so (the first entry of the default search path).
+  [[nodiscard]] static std::filesystem::path builtin_plugin_folder();
   /// Load every plugin file (suffix .so) in the folders, in order; a folder that does
   /// not exist is skipped, a `.so` that is not a plugin too (see skipped()). Throws
   /// PluginError at the first bad plugin.
   void load_path(const std::vector<std::filesystem::path>& folders);
+  /// The same, for a host that wants every plugin that can load: a file that fails
+  /// (a broken or foreign plugin, another plugin API version, a duplicate component) is
+  /// returned with the reason instead of thrown, and the files after it still load.
+  [[nodiscard]] std::vector<SkippedFile> load_path_reporting(const std::vector<std::filesystem::path>& folders);
   /// The same, lazily, through the registry cache `cache` (what each plugin file
   /// provides, keyed by path, size, mtime and inode): a file with a current record is
   /// not opened until one of its components is looked up (find) or every component
@@ -174,6 +180,18 @@ class Registry {
   struct Lazy;  // what the registry cache says about files not loaded yet, the skipped files
   std::unique_ptr<Lazy> lazy_;
 };
+
+// --- the catalog (what `bayesid plugins` lists; framework/src/catalog.cpp) ------------
+
+/// A kernel's hyperparameters with its default configuration (empty when it needs
+/// parameters to be built).
+[[nodiscard]] std::vector<Hyper> default_hyperparameters(Registry& registry, const Registry::Entry& entry);
+/// "[lo, hi]", "(0, inf)", … for a hyperparameter's box.
+[[nodiscard]] std::string range_text(double lo, double hi);
+/// The entries as `bayesid plugins --json` lists them: kind, name, summary, doc, file,
+/// params (name, type, doc, default, range, required, choices), open_reals, needs,
+/// provides, and a kernel's hyperparameters (name, range, initial, log, magnitude, doc).
+[[nodiscard]] nlohmann::json components_json(Registry& registry, const std::vector<const Registry::Entry*>& entries);
 
 template <class T>
 std::shared_ptr<T> Config::make(std::string_view param) const {
