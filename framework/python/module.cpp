@@ -287,7 +287,7 @@ py::dict plugin_report() {
 
 py::dict study(const std::vector<std::string>& data, const std::vector<std::pair<std::string, std::string>>& estimators,
                const std::string& out, const std::vector<std::string>& metrics, int jobs, std::uint64_t seed,
-               double split, bool detrend, const std::string& plot) {
+               double split, bool detrend, const std::string& plot, const std::string& workers) {
   bayesid::Study s;
   for (const auto& d : data) {
     auto [label, rest] = bayesid::split_label(d);
@@ -307,7 +307,11 @@ py::dict study(const std::vector<std::string>& data, const std::vector<std::pair
   bayesid::StudyOptions options;
   options.out = out;
   options.jobs = jobs;
-  options.workers = "threads";  // a forked worker would copy the Python interpreter
+  // Threads by default (a forked worker copies the interpreter); "processes" for
+  // components that serialise across threads (Ipopt's MUMPS: docs/embedding.md).
+  if (workers != "threads" && workers != "processes")
+    throw bayesid::UsageError("workers must be 'threads' or 'processes', got '" + workers + "'");
+  options.workers = workers;
   options.plot = plot;
   bayesid::StudyOutcome outcome;
   {
@@ -394,5 +398,5 @@ PYBIND11_MODULE(_bayesid, m) {
   m.def("plugins", &plugins, py::arg("kind") = py::none());
   m.def("plugin_report", &plugin_report);
   m.def("study", &study, py::arg("data"), py::arg("estimators"), py::arg("out"), py::arg("metrics"), py::arg("jobs"),
-        py::arg("seed"), py::arg("split"), py::arg("detrend"), py::arg("plot"));
+        py::arg("seed"), py::arg("split"), py::arg("detrend"), py::arg("plot"), py::arg("workers"));
 }

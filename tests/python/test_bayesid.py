@@ -182,7 +182,17 @@ def test_online_iterates_the_updates():
 def test_study_runs_and_summarises(tmp_path):
     out = bayesid.study("bank(systems=2, N=200)", {"eb": EB}, tmp_path / "s", jobs=1)
     assert out["total"] == 2 and out["done"] == 2 and out["failed"] == 0
-    assert (tmp_path / "s" / "runs.jsonl").exists() and "groups" in out["summary"] or out["summary"]
+    assert (tmp_path / "s" / "runs.jsonl").exists() and out["summary"]
+    # forked workers give the same runs
+    two = bayesid.study("bank(systems=2, N=200)", {"eb": EB}, tmp_path / "p", jobs=2, workers="processes")
+    assert two["done"] == 2
+
+    def scores(summary):  # every metric but the timings
+        return {k: v for g in summary["groups"] for k, v in g["metrics"].items() if "tim" not in k}
+
+    assert scores(two["summary"]) == scores(out["summary"]) and "fit" in scores(out["summary"])
+    with pytest.raises(bayesid.UsageError):
+        bayesid.study("bank(systems=1, N=200)", {"eb": EB}, tmp_path / "q", workers="fibres")
 
 
 def test_version():

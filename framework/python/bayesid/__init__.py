@@ -190,13 +190,16 @@ def plugin_report() -> dict:
 
 
 def study(data, estimators, out, *, metrics=(), jobs: int = 1, seed: int = 0, split: float = 0.0,
-          detrend: bool = False, plot: str = "none") -> dict:
+          detrend: bool = False, plot: str = "none", workers: str = "threads") -> dict:
     """A Monte Carlo study (``bayesid study``): every record of every data source
     ("[LABEL=]GENERATOR" or a folder of records) by every estimator ({name: spec}), into
-    the folder ``out`` (rerunning it resumes). Returns the counts and the summary."""
+    the folder ``out`` (rerunning it resumes). ``workers``: "threads" (default) or
+    "processes" (forked workers: components that serialise across threads, such as
+    ml(optimizer=ipopt), then run in parallel). Returns the counts and the summary."""
     if isinstance(data, str):
         data = [data]
     if isinstance(estimators, dict):
         estimators = list(estimators.items())
     return _bayesid.study([str(d) for d in data], [(str(k), str(v)) for k, v in estimators], str(out),
-                          [str(m) for m in metrics], int(jobs), int(seed), float(split), bool(detrend), str(plot))
+                          [str(m) for m in metrics], int(jobs), int(seed), float(split), bool(detrend), str(plot),
+                          str(workers))
