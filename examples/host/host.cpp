@@ -55,8 +55,8 @@ int main(int argc, char** argv) {
     std::cerr << "seconds " << result.seconds << "\n";
     std::cout << result.dump() << "\n";  // the JSON of `bayesid fit`
     return 0;
-  } catch (const bayesid::SpecError& e) {  // report(): the message, the spec and a caret line
-    std::cerr << "spec error: " << e.report() << "\n";
+  } catch (const bayesid::SpecError& e) {  // report(): "spec error: …", the spec, a caret line
+    std::cerr << e.report() << "\n";
     return 2;
   } catch (const bayesid::Error& e) {  // data, plugin, numerical, output errors
     std::cerr << "error: " << e.what() << "\n";

@@ -3,7 +3,6 @@
 #include <fmt/format.h>
 
 #include <nlohmann/json.hpp>
-#include <stdexcept>
 
 #include "bayesid/error.hpp"
 
@@ -116,7 +115,7 @@ double OutputResult::hyperparameter(std::string_view wanted) const {
     if (h.name == wanted) return h.value;
     names += (names.empty() ? "" : ", ") + h.name;
   }
-  throw std::out_of_range(fmt::format("output '{}' has no hyperparameter '{}' (it has: {})", this->name, wanted,
+  throw UsageError(fmt::format("output '{}' has no hyperparameter '{}' (it has: {})", this->name, wanted,
                                       names.empty() ? "none" : names));
 }
 
@@ -166,7 +165,7 @@ Result Result::parse(std::string_view text, const std::string& source) {
 
 const OutputResult& Result::output() const {
   if (outputs.size() != 1)
-    throw std::logic_error(fmt::format("bayesid::Result::output(): the result has {} outputs: name one",
+    throw UsageError(fmt::format("Result::output(): the result has {} outputs: name one",
                                        outputs.size()));
   return outputs.front();
 }
@@ -177,7 +176,7 @@ const OutputResult& Result::output(std::string_view wanted) const {
     if (o.name == wanted) return o;
     names += (names.empty() ? "" : ", ") + o.name;
   }
-  throw std::out_of_range(fmt::format("the result has no output '{}' (it has: {})", wanted, names));
+  throw UsageError(fmt::format("the result has no output '{}' (it has: {})", wanted, names));
 }
 
 const json& Result::to_json() const {
@@ -190,7 +189,7 @@ std::string Result::dump(int indent) const { return to_json().dump(indent); }
 std::string Result::diagnostics(std::size_t k) const {
   const json& d = to_json();
   if (k >= outputs.size())
-    throw std::out_of_range(fmt::format("the result has {} output(s), not {}", outputs.size(), k + 1));
+    throw UsageError(fmt::format("the result has {} output(s), not {}", outputs.size(), k + 1));
   if (d.contains("outputs") && d["outputs"][k].contains("diagnostics")) return d["outputs"][k]["diagnostics"].dump();
   return d.contains("diagnostics") ? d["diagnostics"].dump() : "{}";
 }

@@ -65,7 +65,7 @@ TEST_CASE("the typed Result holds the document's figures: one output, several in
   CHECK(o.validation->simulation_fit == j.at("validation").at("simulation_fit").get<double>());
   CHECK(r.seconds == j.at("timing").at("total").get<double>());
   CHECK(r.seconds > 0);
-  CHECK_THROWS_AS((void)o.hyperparameter("gamma"), std::out_of_range);
+  CHECK_THROWS_AS((void)o.hyperparameter("gamma"), bayesid::UsageError);
   CHECK(nlohmann::json::parse(r.diagnostics()).contains("ml"));
   // The text round trip.
   const bayesid::Result back = bayesid::Result::parse(r.dump());
@@ -93,8 +93,8 @@ TEST_CASE("the typed Result holds the document's figures: one output, several in
   CHECK(m.output("q").name == "q");
   CHECK(m.output("q").g(0, 0) == doctest::Approx(-0.3).epsilon(0.2));  // lag 1
   CHECK(m.output("q").hyperparameters[0].name == "u1.lambda");  // kernels are named by input position
-  CHECK_THROWS_AS((void)m.output(), std::logic_error);
-  CHECK_THROWS_AS((void)m.output("y"), std::out_of_range);
+  CHECK_THROWS_AS((void)m.output(), bayesid::UsageError);
+  CHECK_THROWS_AS((void)m.output("y"), bayesid::UsageError);
   CHECK(bayesid::Result::parse(m.dump()).to_json() == m.to_json());
 
   // A stream's result is a Result too.

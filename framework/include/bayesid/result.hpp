@@ -54,7 +54,7 @@ struct OutputResult {
   /// The warnings the stages raised (diagnostics.warnings).
   std::vector<std::string> warnings;
 
-  /// The hyperparameter called `name`; throws std::out_of_range naming those there are.
+  /// The hyperparameter called `wanted`; throws UsageError naming those there are.
   [[nodiscard]] double hyperparameter(std::string_view wanted) const;
 };
 
@@ -83,9 +83,9 @@ class Result {
   std::optional<double> evidence;
   double seconds = 0.0;             ///< the run's wall time (timing.total)
 
-  /// The only output's estimate; throws std::logic_error when there are several.
+  /// The only output's estimate; throws UsageError when there are several.
   [[nodiscard]] const OutputResult& output() const;
-  /// Output `name`'s; throws std::out_of_range naming the outputs there are.
+  /// Output `wanted`'s; throws UsageError naming the outputs there are.
   [[nodiscard]] const OutputResult& output(std::string_view wanted) const;
 
   /// The whole result document: exactly the JSON `bayesid fit` prints for this run
