@@ -2,6 +2,7 @@
 #include <fmt/format.h>
 
 #include <bayesid/error.hpp>
+#include <bayesid/host.hpp>  // split_rows
 #include <bayesid/io.hpp>
 #include <bayesid/pipeline.hpp>
 #include <bayesid/registry.hpp>
@@ -153,11 +154,7 @@ int fit_main(const po::variables_map& vm) {
   const Table table = read_table(file, read);
   const Dataset data = select(table, inputs, outputs);
   if (vm.count("split")) {
-    const double f = vm["split"].as<double>();
-    options.validate_from = static_cast<Eigen::Index>(std::floor(f * static_cast<double>(data.samples())));
-    if (options.validate_from < 1 || options.validate_from >= data.samples())
-      throw DataError(fmt::format("--split {} leaves no rows on one side of a {}-row record", f, data.samples()),
-                      data.source);
+    options.validate_from = split_rows(vm["split"].as<double>(), data.samples(), data.source);
   }
   if (vm.count("validate")) options.validation = select(read_table(vm["validate"].as<std::string>(), read), inputs, outputs);
   if (vm.count("truth")) {
@@ -179,7 +176,8 @@ int fit_main(const po::variables_map& vm) {
   }
   // Now that the inputs are known: the result must not replace any of them.
   if (to_file) check_output_file(vm["out"].as<std::string>());
-  const nlohmann::json result = pipeline.run(data, options).to_json();
+  const Result run = pipeline.run(data, options);
+  const nlohmann::json& result = run.to_json();
   if (to_file) {
     write_json_atomically(vm["out"].as<std::string>(), result);
     std::cerr << fmt::format("wrote {}\n", escape_control(vm["out"].as<std::string>()));

@@ -129,15 +129,7 @@ bayesid::RunOptions run_options(Eigen::Index rows, const std::optional<Matrix>& 
   options.seed = seed;
   options.detrend = detrend;
   if (truth) options.truth = *truth;
-  if (split) {
-    if (!(*split > 0.0 && *split < 1.0))
-      throw bayesid::UsageError("split must be a fraction in (0, 1), got " + std::to_string(*split));
-    options.validate_from = static_cast<Eigen::Index>(std::floor(*split * static_cast<double>(rows)));
-    if (options.validate_from < 1 || options.validate_from >= rows)
-      throw bayesid::DataError("split " + std::to_string(*split) + " leaves no rows on one side of a " +
-                                   std::to_string(rows) + "-row record",
-                               source);
-  }
+  if (split) options.validate_from = bayesid::split_rows(*split, rows, source);
   if (validation) options.validation = *validation;
   return options;
 }

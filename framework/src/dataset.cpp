@@ -57,13 +57,10 @@ Dataset Dataset::from(const Eigen::Ref<const Eigen::MatrixXd>& u_columns, const 
 }
 
 Dataset Dataset::from(std::span<const double> u_values, std::span<const double> y_values, std::string record_source) {
-  if (u_values.size() != y_values.size())
-    throw DataError(fmt::format("the input has {} sample{} and the output {}: every sample needs both", u_values.size(),
-                                u_values.size() == 1 ? "" : "s", y_values.size()),
-                    record_source);
-  const auto n = static_cast<Eigen::Index>(u_values.size());
-  return from(Eigen::Map<const Eigen::MatrixXd>(u_values.data(), n, 1), Eigen::Map<const Eigen::MatrixXd>(y_values.data(), n, 1),
-              {}, {}, std::move(record_source));
+  // (validate() refuses sequences of different lengths, as it refuses matrices)
+  return from(Eigen::Map<const Eigen::MatrixXd>(u_values.data(), static_cast<Eigen::Index>(u_values.size()), 1),
+              Eigen::Map<const Eigen::MatrixXd>(y_values.data(), static_cast<Eigen::Index>(y_values.size()), 1), {}, {},
+              std::move(record_source));
 }
 
 void Dataset::validate() const {

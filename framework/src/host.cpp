@@ -3,9 +3,11 @@
 #include <fmt/format.h>
 
 #include <Eigen/Core>
+#include <cmath>
 
 #include "bayesid/error.hpp"
 #include "bayesid/registry.hpp"
+#include "search_path.hpp"
 
 namespace bayesid {
 
@@ -37,34 +39,24 @@ std::shared_ptr<Registry> load(std::vector<std::filesystem::path> folders, Plugi
 }  // namespace
 
 std::shared_ptr<Registry> make_registry(PluginReport* report) {
+  // A BAYESID_PLUGIN_PATH entry that names nothing is reported; the folder beside the
+  // library and the good entries still load.
   std::vector<PluginProblem> problems;
-  std::vector<std::filesystem::path> folders;
-  try {
-    folders = Registry::default_search_path();
-  } catch (const Error& e) {
-    // A BAYESID_PLUGIN_PATH entry that names nothing: reported; the folder beside the
-    // library and the good entries still load.
-    problems.push_back({"BAYESID_PLUGIN_PATH", e.what()});
-    folders = {Registry::builtin_plugin_folder()};
-    if (const char* env = std::getenv("BAYESID_PLUGIN_PATH")) {
-      std::string item;
-      for (const char* c = env;; ++c) {
-        if (*c == ':' || *c == '\0') {
-          std::error_code ec;
-          if (!item.empty() && std::filesystem::is_directory(item, ec)) folders.emplace_back(item);
-          item.clear();
-          if (*c == '\0') break;
-        } else {
-          item += *c;
-        }
-      }
-    }
-  }
+  std::vector<std::filesystem::path> folders = detail::search_path(&problems);
   return load(std::move(folders), report, std::move(problems));
 }
 
 std::shared_ptr<Registry> make_registry(const std::vector<std::filesystem::path>& folders, PluginReport* report) {
   return load(folders, report, {});
+}
+
+std::int64_t split_rows(double fraction, std::int64_t samples, const std::string& source) {
+  if (!(fraction > 0.0 && fraction < 1.0))
+    throw UsageError(fmt::format("--split must be a fraction in (0, 1), got {}", fraction));
+  const auto rows = static_cast<std::int64_t>(std::floor(fraction * static_cast<double>(samples)));
+  if (rows < 1 || rows >= samples)
+    throw DataError(fmt::format("--split {} leaves no rows on one side of a {}-row record", fraction, samples), source);
+  return rows;
 }
 
 }  // namespace bayesid

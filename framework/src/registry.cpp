@@ -22,6 +22,7 @@
 
 #include "bayesid/error.hpp"
 #include "bayesid/plugin.hpp"
+#include "search_path.hpp"
 #include "text.hpp"
 
 namespace bayesid {
@@ -247,27 +248,31 @@ fs::path Registry::builtin_plugin_folder() {
   return self.parent_path() / "bayesid" / "plugins";
 }
 
-std::vector<fs::path> Registry::default_search_path() {
+std::vector<fs::path> detail::search_path(std::vector<PluginProblem>* problems) {
   std::vector<fs::path> path;
-  path.push_back(builtin_plugin_folder());
+  path.push_back(Registry::builtin_plugin_folder());
   // Loading is strict: an entry that names nothing is a mistake the user must hear about.
   if (const char* env = std::getenv("BAYESID_PLUGIN_PATH")) {
     for (const auto& item : text::split(env, ':')) {
       if (item.empty()) continue;
       std::error_code ec;
       const auto status = fs::status(item, ec);
+      std::string problem;
       if (!fs::exists(status))
-        throw PluginError(fmt::format("BAYESID_PLUGIN_PATH entry '{}' does not exist", one_line(item)), item);
-      if (!fs::is_directory(status))
-        throw PluginError(fmt::format("BAYESID_PLUGIN_PATH entry '{}' is not a folder (list folders that hold "
-                                      "plugins, not plugin files)",
-                                      one_line(item)),
-                          item);
-      path.emplace_back(item);
+        problem = fmt::format("BAYESID_PLUGIN_PATH entry '{}' does not exist", one_line(item));
+      else if (!fs::is_directory(status))
+        problem = fmt::format("BAYESID_PLUGIN_PATH entry '{}' is not a folder (list folders that hold "
+                              "plugins, not plugin files)",
+                              one_line(item));
+      if (problem.empty()) path.emplace_back(item);
+      else if (problems) problems->push_back({item, std::move(problem)});
+      else throw PluginError(problem, item);
     }
   }
   return path;
 }
+
+std::vector<fs::path> Registry::default_search_path() { return detail::search_path(nullptr); }
 
 std::optional<fs::path> Registry::default_cache_file() {
   if (const char* env = std::getenv("BAYESID_REGISTRY_CACHE")) {

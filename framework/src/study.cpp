@@ -14,6 +14,7 @@
 #include <set>
 
 #include "bayesid/error.hpp"
+#include "bayesid/host.hpp"  // split_rows
 #include "bayesid/pipeline.hpp"
 #include "bayesid/registry.hpp"
 #include "bayesid/spec.hpp"
@@ -460,11 +461,7 @@ json StudyKit::run(const StudyPlan::RunKey& key, const StudyRecord& record, json
     options.truth = record.truth;
     options.detrend = s.detrend;
     if (s.split > 0) {
-      options.validate_from = static_cast<Eigen::Index>(std::floor(s.split * static_cast<double>(record.data.samples())));
-      if (options.validate_from < 1 || options.validate_from >= record.data.samples())
-        throw DataError(fmt::format("split {} leaves no rows on one side of a {}-row record", s.split,
-                                    record.data.samples()),
-                        record.source);
+      options.validate_from = split_rows(s.split, record.data.samples(), record.source);
     }
     const json result = impl_->pipelines[key.estimator].run(record.data, options).to_json();
     const MetricInput input{result, record.data, record.truth, options.validate_from};

@@ -5,6 +5,7 @@
 // instead: make_registry loads every plugin it can and reports the rest.
 #pragma once
 
+#include <cstdint>
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -37,5 +38,11 @@ struct PluginReport {
 /// The same, with the plugins of `folders` only (the environment is not read).
 [[nodiscard]] std::shared_ptr<Registry> make_registry(const std::vector<std::filesystem::path>& folders,
                                                       PluginReport* report = nullptr);
+
+/// The first held-out row of a validation split (RunOptions::validate_from): floor(fraction ·
+/// samples), for `bayesid fit --split`, a study's split and the Python package alike. Throws
+/// UsageError unless 0 < fraction < 1, DataError naming `source` when the split leaves no
+/// row on one side.
+[[nodiscard]] std::int64_t split_rows(double fraction, std::int64_t samples, const std::string& source);
 
 }  // namespace bayesid
