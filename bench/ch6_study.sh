@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Thesis §6.5 (Figs 6.4–6.5), generated (never typed): online inverse-dynamics learning on the
-# iCub-like arm. For each model of §6.3.2 that rls can update (P, NP-ML, NP-VS; see below):
+# iCub-like arm. For each model of §6.3.2 that rls can update (P, NP-ML, NP-VS; see below) and the
+# derivative-free models of §6.4 (NP-ML-FVA, NP-ML-FSF with k = 2, 3, 4 features):
 #   initialisation  η (ml or vs) and θ̂_0 on the first 1000 XY samples  (ml(samples=1000))
 #   stage 1         rls over the other 9000 XY samples                   (rls over the record)
 #   stage 2         5 XZ subsets of 2000 samples, each from θ̂¹           (one run per subset on
@@ -8,7 +9,8 @@
 # with the horizon index ε_t (6.61), T = 25 (one circle), per output; ε^F and ε^T average the
 # forces and the moments. Written to docs/results/ch6/: summary.md (steady-state medians after
 # 30 s, the first-60-s means, the thesis's relations), epsilon.csv (stage 2, averaged over the
-# subsets), epsilon.svg (Fig. 6.4), steady.svg (Fig. 6.5).
+# subsets), epsilon.svg (Figs 6.4, 6.6, 6.8), steady.svg (Figs 6.5, 6.7, 6.9). CH6_MODELS=A,B runs a
+# subset of the labels.
 #
 #   bench/ch6_study.sh [BAYESID] [D] [JOBS]    (default: build/bin/bayesid, 200 features, 2)
 set -euo pipefail
@@ -32,37 +34,69 @@ for i in range(5):
         f.write("\n".join(xy + xz[1 + 2000 * i:1 + 2000 * (i + 1)]) + "\n")
 PY
 robot="robot='icub-right-arm'"
+state="q1,q2,q3,q4,dq1,dq2,dq3,dq4,ddq1,ddq2,ddq3,ddq4"
+positions="q1,q2,q3,q4"
 # SP-ML, SP2-ML, SP2-VS (a prior mean Ψβ) and SPK-ML (per-output regressors that move with τ)
-# are not run: rls cannot update them yet (it refuses them; plugin API 5 has no η-aware rows
-# of Ψ). Their batch fits are `… | ml | eb` (bench_robot).
+# are not run: rls cannot update them yet (it refuses them; the SDK has no η-aware rows of Ψ).
+# Their batch fits are `… | ml | eb` (bench_robot). The derivative-free models (§6.4) read the
+# positions only; M = 10 lags and k = 3 features as the thesis, k = 2 and 4 for Fig. 6.8.
+fd="ts=0.05, lags=10"
 cat > "$work/models" <<EOS
-P	rbd($robot) | ml(samples=1000) | rls(horizon=25)
-NP-ML	rff(d=$d, tau=3) | ml(samples=1000) | rls(horizon=25)
-NP-VS	rff(d=$d, tau=3) | vs(samples=1000) | rls(horizon=25)
+P	$state	rbd($robot) | ml(samples=1000) | rls(horizon=25)
+NP-ML	$state	rff(d=$d, tau=3) | ml(samples=1000) | rls(horizon=25)
+NP-VS	$state	rff(d=$d, tau=3) | vs(samples=1000) | rls(horizon=25)
+NP-ML-FVA	$positions	rff(d=$d, tau=3, locations=fva, $fd) | ml(samples=1000) | rls(horizon=25)
+NP-ML-FSF	$positions	rff(d=$d, tau=3, locations=fsf, features=3, $fd) | ml(samples=1000) | rls(horizon=25)
+NP-ML-FSF-k2	$positions	rff(d=$d, tau=3, locations=fsf, features=2, $fd) | ml(samples=1000) | rls(horizon=25)
+NP-ML-FSF-k4	$positions	rff(d=$d, tau=3, locations=fsf, features=4, $fd) | ml(samples=1000) | rls(horizon=25)
 EOS
-: > "$work/jobs"
-while IFS=$'\t' read -r name spec; do
-  for i in 1 2 3 4 5; do printf '%s\t%s\t%s\n' "$name" "$i" "$spec" >> "$work/jobs"; done
-done < "$work/models"
+if [ -n "${CH6_MODELS:-}" ]; then  # a comma-separated subset, e.g. CH6_MODELS=P,NP-ML
+  awk -F'\t' -v keep="$CH6_MODELS" 'BEGIN { n = split(keep, k, ","); for (i = 1; i <= n; i++) want[k[i]] = 1 } want[$1]' \
+    "$work/models" > "$work/models.keep" && mv "$work/models.keep" "$work/models"
+fi
 export cli work
 run_one() {
-  IFS=$'\t' read -r name i spec <<< "$1"
+  IFS=$'\t' read -r name i inputs spec <<< "$1"
   local start end
   start=$(date +%s.%N)
   nice -n 10 "$cli" fit --spec "$spec" --data "$work/run$i.csv" \
-    --input q1,q2,q3,q4,dq1,dq2,dq3,dq4,ddq1,ddq2,ddq3,ddq4 --output fx,fy,fz,mx,my,mz \
+    --input "$inputs" --output fx,fy,fz,mx,my,mz \
     --out "$work/$name.$i.json" 2>"$work/$name.$i.err" || echo "failed" > "$work/$name.$i.failed"
   end=$(date +%s.%N)
   awk -v a="$start" -v b="$end" 'BEGIN { printf "%.3f\n", b - a }' > "$work/$name.$i.seconds"
 }
 export -f run_one
+# Run 1 of every model first. The five records share their first 1000 samples, so
+# ml(samples=1000) finds the same η and σ² on each: runs 2–5 of a shared-output model take
+# them from run 1 through fixed(...) (the same bits of θ̂, 5× less tuning); P (one η per
+# output channel) tunes on every run.
+: > "$work/jobs"
+while IFS=$'\t' read -r name inputs spec; do printf '%s\t1\t%s\t%s\n' "$name" "$inputs" "$spec" >> "$work/jobs"; done < "$work/models"
+tr '\n' '\0' < "$work/jobs" | xargs -0 -P "$jobs" -I{} bash -c 'run_one "$1"' _ {}
+python3 - "$work" <<'PY'
+import json, os, sys
+work = sys.argv[1]
+with open(f"{work}/jobs", "w") as out:
+    for line in open(f"{work}/models").read().splitlines():
+        name, inputs, spec = line.split("\t")
+        first = f"{work}/{name}.1.json"
+        later = spec
+        if "ml(samples=1000)" in spec and os.path.exists(first):
+            r = json.load(open(first))
+            if r.get("shared_outputs"):
+                o = r["outputs"][0]
+                fixed = ", ".join(f"{k}={o['hyperparameters'][k]:.17g}" for k in o["hyperparameter_order"])
+                later = spec.replace("ml(samples=1000)", f"fixed({fixed}, sigma2={o['sigma2']:.17g})")
+        for i in range(2, 6):
+            out.write(f"{name}\t{i}\t{inputs}\t{later}\n")
+PY
 tr '\n' '\0' < "$work/jobs" | xargs -0 -P "$jobs" -I{} bash -c 'run_one "$1"' _ {}
 mkdir -p "$out"
 python3 - "$work" "$out" "$d" <<'PY'
 import json, os, statistics, sys
 work, out, d = sys.argv[1], sys.argv[2], sys.argv[3]
 models = [l.split("\t")[0] for l in open(f"{work}/models").read().splitlines()]
-specs = dict(l.split("\t", 1) for l in open(f"{work}/models").read().splitlines())
+specs = {l.split("\t")[0]: l.split("\t")[2] for l in open(f"{work}/models").read().splitlines()}
 XY, T, RATE = 10000, 25, 20.0
 def epsilon(r):
     """ε_t per output: rows t = 1..N−T (one column per output)."""
@@ -90,7 +124,8 @@ for m in models:
     L = min(len(r[0]) for r in runs)
     series[m] = ([statistics.fmean(r[0][s] for r in runs) for s in range(L)],
                  [statistics.fmean(r[1][s] for r in runs) for s in range(L)])
-    seconds[m] = statistics.median(secs)
+    # Run 1 tunes (ml or vs) and runs rls; runs 2–5 of a shared-output model only run rls.
+    seconds[m] = (secs[0], statistics.median(secs[1:]) if len(secs) > 1 else float("nan"))
 steady = int(30 * RATE)
 first60 = int(60 * RATE)
 def med(x): return statistics.median(x) if x else float("nan")
@@ -102,7 +137,7 @@ for m, (f, q) in series.items():
                 "steady_T_q25": statistics.quantiles(q[steady:], n=4)[0], "steady_T_q75": statistics.quantiles(q[steady:], n=4)[2],
                 "first60_F_mean": mean(f[:first60]), "first60_T_mean": mean(q[:first60]),
                 "stage1_F_median": med(stage1.get(m, ([], []))[0]), "stage1_T_median": med(stage1.get(m, ([], []))[1]),
-                "seconds_per_run_median": seconds[m], "spec": specs[m]}
+                "seconds_run1": seconds[m][0], "seconds_later_median": seconds[m][1], "spec": specs[m]}
 with open(f"{out}/epsilon.csv", "w") as fh:
     fh.write("t_s," + ",".join(f"{m}_F,{m}_T" for m in series) + "\n")
     L = min(len(v[0]) for v in series.values())
@@ -124,6 +159,18 @@ rest = [m for m in t if m not in best]
 if best and rest:
     rel.append(("SP-ML and SPK-ML are the best of §6.3's models (steady-state medians)",
                 all(t[b][k] <= min(t[m][k] for m in rest) for b in best for k in ("steady_F_median", "steady_T_median"))))
+if all(m in t for m in ("NP-ML", "NP-ML-FVA", "NP-ML-FSF")):
+    rel.append(("NP-ML-FSF ≤ NP-ML-FVA < NP-ML (steady-state medians of ε^F and ε^T; ≤ within 10%)",
+                all(t["NP-ML-FSF"][k] <= 1.1 * t["NP-ML-FVA"][k] and t["NP-ML-FVA"][k] < t["NP-ML"][k]
+                    for k in ("steady_F_median", "steady_T_median"))))
+    rel.append(("NP-ML far worse than both derivative-free models right after the switch to XZ (first-60-s means)",
+                all(t["NP-ML"][k] > 1.5 * max(t["NP-ML-FVA"][k], t["NP-ML-FSF"][k])
+                    for k in ("first60_F_mean", "first60_T_mean"))))
+if all(m in t for m in ("NP-ML-FSF", "NP-ML-FSF-k2", "NP-ML-FSF-k4")):
+    k2, k3, k4 = t["NP-ML-FSF-k2"], t["NP-ML-FSF"], t["NP-ML-FSF-k4"]
+    rel.append(("FSF: k = 3 ≈ k = 4 < k = 2 (steady-state medians; ≈ within a factor 1.5)",
+                all(max(k3[k], k4[k]) < k2[k] and max(k3[k], k4[k]) <= 1.5 * min(k3[k], k4[k])
+                    for k in ("steady_F_median", "steady_T_median"))))
 if "SP2-ML" in t and best:
     rel.append(("SP2-ML slightly worse than SP-ML / SPK-ML on the torques (steady ε^T)",
                 t["SP2-ML"]["steady_T_median"] > min(t[b]["steady_T_median"] for b in best)))
@@ -132,21 +179,25 @@ lines = [f"# Thesis §6.5 on the simulated iCub right arm, d = {d} features (gen
          "2000 samples each from θ̂¹ (stage 2); ε_t of (6.61) with T = 25 (one circle), ε^F over the forces, ε^T over "
          "the moments, averaged over the 5 subsets. Steady state: after 30 s of the subset.", "",
          "| model | ε^F steady median [q25, q75] | ε^T steady median [q25, q75] | ε^F first 60 s | ε^T first 60 s | "
-         "ε^F stage 1 | ε^T stage 1 | s per run |", "|---|---|---|---|---|---|---|---|"]
+         "ε^F stage 1 | ε^T stage 1 | s, run 1 | s, runs 2–5 |", "|---|---|---|---|---|---|---|---|---|"]
 for m, r in t.items():
     lines.append(f"| {m} | {r['steady_F_median']:.4f} [{r['steady_F_q25']:.4f}, {r['steady_F_q75']:.4f}] | "
                  f"{r['steady_T_median']:.4f} [{r['steady_T_q25']:.4f}, {r['steady_T_q75']:.4f}] | "
                  f"{r['first60_F_mean']:.4f} | {r['first60_T_mean']:.4f} | {r['stage1_F_median']:.4f} | "
-                 f"{r['stage1_T_median']:.4f} | {r['seconds_per_run_median']:.1f} |")
-lines += ["", "Spec strings (one per thesis label):", ""] + [f"- {m}: `{s}`" for m, s in specs.items()]
+                 f"{r['stage1_T_median']:.4f} | {r['seconds_run1']:.1f} | {r['seconds_later_median']:.1f} |")
+lines += ["", "Run 1 of a model tunes η on its first 1000 samples (ml or vs) and runs rls; the five records "
+          "share those samples, so runs 2–5 of a shared-output model take run 1's η and σ² through "
+          "fixed(...) and only run rls (P tunes one η per output channel on every run). The derivative-free "
+          "models (§6.4) read the positions q1..q4 only.", "",
+          "Spec strings (one per thesis label; FSF-k2/k4: FSF with k = 2, 4 features, Fig. 6.8):", ""]
+lines += [f"- {m}: `{s}`" for m, s in specs.items()]
 if failed:
     lines += ["", "Failed runs:", ""] + [f"- {m}: {len(v)} of 5 ({v[0][:200]})" for m, v in failed.items()]
 lines += ["", "## The thesis' relations on this run", ""]
 lines += [f"- {'holds' if okk else 'does not hold'}: {text}" for text, okk in rel]
 lines += ["", "Not reproduced here: SP-ML, SP2-ML, SP2-VS and SPK-ML online (rls cannot subtract a prior mean "
           "Ψβ sample by sample, nor take per-output regressors that move with τ: plugin API 5 gives it no η-aware "
-          "rows of Ψ; it refuses them with a plugin error), so the relations among §6.3's semiparametric models; "
-          "NP-ML-FVA and NP-ML-FSF (§6.4, derivative-free input locations) and theirs."]
+          "rows of Ψ; it refuses them with a plugin error), so the relations among §6.3's semiparametric models."]
 open(f"{out}/summary.md", "w").write("\n".join(lines) + "\n")
 json.dump({"d": int(d), "models": t, "relations": [{"relation": a, "holds": bool(b)} for a, b in rel]},
           open(f"{out}/summary.json", "w"), indent=2)

@@ -14,15 +14,22 @@ class RandomFeatures {
  public:
   RandomFeatures(Eigen::Index d, std::uint64_t seed, bool bias) : d_(d), seed_(seed), bias_(bias) {}
 
+  /// d, the number of frequencies.
+  [[nodiscard]] Eigen::Index frequencies_count() const noexcept { return d_; }
+
   /// c = 2d (+1 with the bias).
   [[nodiscard]] Eigen::Index dim() const noexcept { return 2 * d_ + (bias_ ? 1 : 0); }
 
   /// Φ(τ) (N × c) of the rows of x (N × n_x) and, when `dphi` is non-null, ∂Φ/∂τ.
   [[nodiscard]] Eigen::MatrixXd operator()(const Eigen::MatrixXd& x, double tau, Eigen::MatrixXd* dphi) const {
-    const Eigen::MatrixXd omega = frequencies(x.cols());
-    const Eigen::MatrixXd a = x * omega.transpose();  // N × d: a_j = ω_jᵀx
-    const double s = 1.0 / std::sqrt(static_cast<double>(d_));
-    const Eigen::Index N = x.rows(), c = dim();
+    return of_angles(x * frequencies(x.cols()).transpose(), tau, dphi);
+  }
+
+  /// Φ(τ) from the angles a_j = ω_jᵀx of every row (N × d) and, when `dphi` is non-null,
+  /// ∂Φ/∂τ.
+  [[nodiscard]] Eigen::MatrixXd of_angles(const Eigen::MatrixXd& a, double tau, Eigen::MatrixXd* dphi) const {
+    const double s = scale();
+    const Eigen::Index N = a.rows(), c = dim();
     // One pass over the angles, straight into Φ and ∂Φ/∂τ (no N × d temporaries: at
     // N = 1000, d = 200 each would be a fresh 1.6 MB allocation per evaluation).
     Eigen::MatrixXd phi(N, c);
@@ -49,6 +56,17 @@ class RandomFeatures {
     return phi;
   }
 
+  /// ∂Φ along a direction of the angles: Φ = of_angles(a, τ) and `da` = ∂a/∂h (N × d) give
+  /// ∂Φ/∂h = [−sin(a/τ) ∘ da/τ, cos(a/τ) ∘ da/τ]·d^{-1/2} (the bias column does not move).
+  [[nodiscard]] Eigen::MatrixXd along(const Eigen::MatrixXd& phi, const Eigen::MatrixXd& da, double tau) const {
+    const Eigen::Index N = phi.rows();
+    Eigen::MatrixXd dphi(N, dim());
+    dphi.leftCols(d_).array() = -phi.middleCols(d_, d_).array() * da.array() / tau;
+    dphi.middleCols(d_, d_).array() = phi.leftCols(d_).array() * da.array() / tau;
+    if (bias_) dphi.col(2 * d_).setZero();
+    return dphi;
+  }
+
   /// ω_1..ω_d ~ N(0, I_nx) (rows), a function of (seed, nx) only.
   [[nodiscard]] Eigen::MatrixXd frequencies(Eigen::Index nx) const {
     std::mt19937_64 rng(seed_);
@@ -60,6 +78,8 @@ class RandomFeatures {
   }
 
  private:
+  [[nodiscard]] double scale() const noexcept { return 1.0 / std::sqrt(static_cast<double>(d_)); }
+
   Eigen::Index d_;
   std::uint64_t seed_;
   bool bias_;

@@ -50,13 +50,16 @@
 #include <bayesid/plugin.hpp>
 #include <cmath>
 #include <memory>
+#include <optional>
 
 #include "features.hpp"
+#include "locations.hpp"
 #include "rbd.hpp"
 
 namespace {
 
 using bayesid::Dataset;
+using bayesid::rff::Locations;
 using bayesid::rff::RandomFeatures;
 using bayesid::rff::RbdRegressor;
 using Eigen::Index;
@@ -88,13 +91,15 @@ bayesid::Stats direction(const MatrixXd& phi, const MatrixXd& dphi, const Matrix
 class RffModel final : public bayesid::Model {
  public:
   RffModel(RandomFeatures features, double tau, std::shared_ptr<const bayesid::Kernel> kernel, Rbd rbd,
-           std::shared_ptr<const RbdRegressor> regressor, std::shared_ptr<const bayesid::Kernel> rbd_prior)
+           std::shared_ptr<const RbdRegressor> regressor, std::shared_ptr<const bayesid::Kernel> rbd_prior,
+           std::optional<Locations> locations)
       : features_(std::move(features)),
         tau_(tau),
         kernel_(std::move(kernel)),
         rbd_(rbd),
         regressor_(std::move(regressor)),
-        rbd_prior_(std::move(rbd_prior)) {}
+        rbd_prior_(std::move(rbd_prior)),
+        locations_(std::move(locations)) {}
 
   Index dim(const Dataset& data) const override {
     return features_.dim() + (rbd_ == Rbd::kernel ? regressor_->dim(layout(data)) : 0);
@@ -106,11 +111,12 @@ class RffModel final : public bayesid::Model {
     if (regressor_) (void)layout(data);
     return 1;
   }
-  Index history(const Dataset&) const override { return 0; }  // a static map: row t needs sample t only
+  // A static map: row t needs sample t only — or, with derivative-free locations, the M before it.
+  Index history(const Dataset&) const override { return locations_ ? locations_->lags() : 0; }
 
   bayesid::Regression regression(const Dataset& data, Index output) const override {
     check(data);
-    if (rbd_ == Rbd::none) return {features_(data.u, tau_, nullptr), data.y.col(output), {}};
+    if (rbd_ == Rbd::none) return {phi_at(data, prior(data).initial(), nullptr, nullptr), data.y.col(output), {}};
     const auto psi = rbd_psi(data, output);
     if (rbd_ == Rbd::kernel) return {joined(psi.front(), features_(data.u, tau_, nullptr)), data.y.col(output), {}};
     return {features_(data.u, tau_, nullptr), data.y.col(output), psi.front()};
@@ -132,7 +138,8 @@ class RffModel final : public bayesid::Model {
     if (rbd_ == Rbd::kernel && output == all_outputs)
       throw std::logic_error("rff(rbd=kernel) does not share its outputs");
     MatrixXd dphi;
-    MatrixXd phi = features_(data.u, tau, derivatives ? &dphi : nullptr);
+    std::vector<MatrixXd> dlocations;
+    MatrixXd phi = phi_at(data, eta, derivatives ? &dphi : nullptr, derivatives ? &dlocations : nullptr);
     const MatrixXd Y = output == all_outputs ? data.y : MatrixXd(data.y.col(output));
     std::vector<MatrixXd> psi;
     if (rbd_ != Rbd::none) psi = rbd_psi(data, output);
@@ -146,6 +153,8 @@ class RffModel final : public bayesid::Model {
     if (derivatives) {
       derivatives->assign(static_cast<std::size_t>(eta.size()), bayesid::Stats());
       (*derivatives)[static_cast<std::size_t>(t)] = direction(phi, dphi, Y, psi);
+      for (std::size_t i = 0; i < dlocations.size(); ++i)
+        (*derivatives)[static_cast<std::size_t>(t + 1) + i] = direction(phi, dlocations[i], Y, psi);
     }
     return s;
   }
@@ -162,6 +171,7 @@ class RffModel final : public bayesid::Model {
                                           .magnitude = false,
                                           .doc = "width (length scale) of the Gaussian kernel the features approximate",
                                           .grid = {tau_ / 4, tau_, tau_ * 4}}});
+    if (locations_) p.add_hyperparameters(locations_->hyperparameters());
     if (rbd_ == Rbd::mean || rbd_ == Rbd::ls) {
       const VectorXd pi = least_squares(data);
       if (rbd_ == Rbd::ls) {
@@ -202,6 +212,28 @@ class RffModel final : public bayesid::Model {
   VectorXd least_squares(const Dataset& data) const { return RbdRegressor::least_squares(rbd_psi(data, all_outputs), data.y); }
 
  private:
+  /// Φ at η's τ (and, with derivative-free locations, η's filter coefficients, which follow τ
+  /// in η) and, when the pointers are non-null, ∂Φ/∂τ and ∂Φ/∂h of every location
+  /// hyperparameter h.
+  MatrixXd phi_at(const Dataset& data, const VectorXd& eta, MatrixXd* dtau, std::vector<MatrixXd>* dloc) const {
+    const Index t = tau_index();
+    const double tau = eta(t);
+    if (!locations_) return features_(data.u, tau, dtau);
+    const VectorXd h = eta.segment(t + 1, locations_->count());
+    std::vector<MatrixXd> dc;
+    const MatrixXd C = locations_->coefficients(h, dloc ? &dc : nullptr);
+    const MatrixXd omega = features_.frequencies(locations_->features() * data.u.cols());
+    const MatrixXd a = locations_->map(data.u, C) * omega.transpose();
+    MatrixXd phi = features_.of_angles(a, tau, dtau);
+    if (!phi.allFinite())
+      throw bayesid::NumericalError("rff: the derivative-free features are not finite at these filter coefficients",
+                                    "rff");
+    if (dloc) {
+      dloc->clear();
+      for (const MatrixXd& d : dc) dloc->push_back(features_.along(phi, locations_->map(data.u, d) * omega.transpose(), tau));
+    }
+    return phi;
+  }
   Index tau_index() const {
     Index h = static_cast<Index>(kernel_->hyperparameters().size());
     if (rbd_ == Rbd::kernel) h += static_cast<Index>(rbd_prior_->hyperparameters().size());
@@ -228,6 +260,20 @@ class RffModel final : public bayesid::Model {
       throw bayesid::DataError("rff needs at least one input column (the input locations x)", data.source);
     if (data.samples() < 1) throw bayesid::DataError("rff needs at least one sample; the record has none", data.source);
     if (regressor_) (void)layout(data);
+    if (locations_)
+      for (const std::string& name : data.input_names)
+        if (is_derivative_name(name))
+          throw bayesid::DataError(
+              fmt::format("rff(locations={}) builds its features from joint positions alone; the record's input '{}' "
+                          "looks like a numerical derivative (give the positions only, e.g. --input q1,q2,...)",
+                          locations_->kind() == Locations::Kind::fva ? "fva" : "fsf", name),
+              data.source);
+  }
+  /// dq<digits> or ddq<digits>: the arm datasets' velocity and acceleration columns.
+  static bool is_derivative_name(const std::string& name) {
+    const std::size_t skip = name.rfind("ddq", 0) == 0 ? 3 : name.rfind("dq", 0) == 0 ? 2 : 0;
+    if (skip == 0 || name.size() == skip) return false;
+    return name.find_first_not_of("0123456789", skip) == std::string::npos;
   }
 
   RandomFeatures features_;
@@ -236,6 +282,7 @@ class RffModel final : public bayesid::Model {
   Rbd rbd_;
   std::shared_ptr<const RbdRegressor> regressor_;
   std::shared_ptr<const bayesid::Kernel> rbd_prior_;
+  std::optional<Locations> locations_;
 };
 
 /// P (thesis eq. 6.6, 6.22–6.24): y_k = Ψ_kπ + e_k, π ~ N(0, K(η)) (diag: γ²I), per output.
@@ -305,7 +352,13 @@ void register_components(bayesid::Registry& registry) {
       "ψ(x)ᵀπ with the base parameters π as hyperparameters pi1..pip (start: least squares); rbd=ls (SP2): π by "
       "least squares first, the features on the residuals; rbd=kernel (SPK): θ = [π; α] with the prior rbd_prior "
       "on π (diag: γ² = rbd.lambda), one π per output. The RBD models read inputs q1..qn, dq1..dqn, ddq1..ddqn and "
-      "outputs tau1..taun or fx, fy, fz, mx, my, mz (the arm dataset's names).");
+      "outputs tau1..taun or fx, fy, fz, mx, my, mz (the arm dataset's names). Derivative-free locations (§6.4, "
+      "NP only): every input is a joint position q_j and x̃(s) = (C ⊗ I)[q(s); …; q(s − M)], k causal filters of "
+      "the last M positions per joint, the first the position itself. locations=fva: the filters α1(z − 1)/(z − β1) "
+      "and α2(z − 2 + z⁻¹)/(z − β2) (eq. 6.58–6.59), hyperparameters alpha1, beta1, alpha2, beta2; locations=fsf: "
+      "free coefficients r2_0..rk_M (eq. 6.60). Both start at the low-passed differences (β0 = 0.5) scaled to q̇, "
+      "q̈, … in units of ts, and ml tunes them with ρ², τ through the exact ∂Φ/∂h. Before the record's first "
+      "sample q is held at its first value. NP-ML-FVA is 'rff(d=200, locations=fva, lags=10, ts=0.05) | ml | eb'.");
   schema.add(param::integer("d", "number of random frequencies (c = 2d features, +1 with bias)").def(100).in(
       Range::closed(1, 20000)));
   schema.add(param::integer("seed", "seed of the frequencies ω_1..ω_d ~ N(0, I)").def(1).in(Range::at_least(0)));
@@ -321,18 +374,50 @@ void register_components(bayesid::Registry& registry) {
                  .def_spec("none"));
   add_robot_params(schema);
   schema.add(param::component("rbd_prior", Kind::kernel, "rbd=kernel: prior covariance of π (diag: γ²I)").def_spec("diag"));
+  schema.add(param::enumeration("locations", {"x", "fva", "fsf"},
+                                "input locations: x (the record's inputs as they are), or derivative-free features of "
+                                "the joint positions (thesis §6.4): fva (velocity/acceleration-like filters, η = α1, "
+                                "β1, α2, β2) or fsf (structure-free filters, (k − 1)(M + 1) coefficients)")
+                 .def_spec("x"));
+  schema.add(param::integer("lags", "locations=fva|fsf: M, the past positions each feature filters (default 10)")
+                 .in(Range::closed(1, 200))
+                 .opt());
+  schema.add(param::integer("features", "locations=fsf: k, features per joint, the first the position (default 3)")
+                 .in(Range::closed(2, 10))
+                 .opt());
+  schema.add(param::real("ts", "locations=fva|fsf: sampling time of the record; the filters start as q̇, q̈ in its units "
+                               "(default 1)")
+                 .in(Range::above(0.0))
+                 .opt());
   schema.provide("model");
   registry.add<Model>(schema, [](const Config& c) -> std::unique_ptr<Model> {
     const double tau = c.real("tau");
     if (!std::isfinite(tau) || !(tau > 0)) c.fail("tau", fmt::format("tau={} must be positive and finite", tau));
     const std::string mode = c.string("rbd");
     const Rbd rbd = mode == "mean" ? Rbd::mean : mode == "ls" ? Rbd::ls : mode == "kernel" ? Rbd::kernel : Rbd::none;
+    const std::string where = c.string("locations");
+    std::optional<Locations> locations;
+    if (where == "x") {
+      for (const char* name : {"lags", "features", "ts"})
+        if (c.has(name)) c.fail(name, fmt::format("{}= applies to locations=fva or locations=fsf", name));
+    } else {
+      if (rbd != Rbd::none)
+        c.fail("locations", "derivative-free locations are for the nonparametric model (rbd=none): the RBD part needs "
+                            "the physical q, q̇, q̈ (thesis §6.4, footnote 2)");
+      if (where == "fva" && c.has("features"))
+        c.fail("features", "locations=fva has k = 3 features by definition (q, q̇-like, q̈-like); features= is for fsf");
+      const double ts = c.has("ts") ? c.real("ts") : 1.0;
+      if (!std::isfinite(ts)) c.fail("ts", "ts must be finite");
+      locations.emplace(where == "fva" ? Locations::Kind::fva : Locations::Kind::fsf,
+                        c.has("lags") ? static_cast<Index>(c.integer("lags")) : 10,
+                        c.has("features") ? static_cast<Index>(c.integer("features")) : 3, ts);
+    }
     std::shared_ptr<const RbdRegressor> regressor;
     if (rbd != Rbd::none) regressor = make_regressor(c);
     return std::make_unique<RffModel>(
         RandomFeatures(static_cast<Index>(c.integer("d")), static_cast<std::uint64_t>(c.integer("seed")),
                        c.boolean("bias")),
-        tau, c.make<Kernel>("kernel"), rbd, std::move(regressor), c.make<Kernel>("rbd_prior"));
+        tau, c.make<Kernel>("kernel"), rbd, std::move(regressor), c.make<Kernel>("rbd_prior"), std::move(locations));
   });
 
   Schema p(Kind::model, "rbd",
