@@ -225,6 +225,8 @@ TEST_CASE("NP-ML from one spec string through the CLI: ml tunes ρ², τ on the 
 TEST_CASE("bayesid check: rff and rls pass the conformance checks of their kinds") {
   for (const auto& args : {std::vector<std::string>{"check", "model", "rff(d=20)"},
                            std::vector<std::string>{"check", "model", "rff(d=5, bias=true, tau=0.3)"},
+                           std::vector<std::string>{"check", "model", "rff(d=5, locations=fva, lags=3)"},
+                           std::vector<std::string>{"check", "model", "rff(d=5, locations=fsf, lags=2, features=4)"},
                            std::vector<std::string>{"check", "stage", "rls(forget=0.99, horizon=5)"}}) {
     const auto res = bayesid::test::run_cli(args);
     CAPTURE(args[2]);
