@@ -14,6 +14,7 @@
 #include <doctest/doctest.h>
 #include <nlohmann/json.hpp>
 #include <random>
+#include <tuple>
 
 #include "pipeline_support.hpp"
 #include "support.hpp"
@@ -54,6 +55,15 @@ Dataset joints(Index N, std::uint64_t seed) {
     d.y(s, 1) = q1 * q2 + 0.3 * ddq2 + 0.02 * normal(rng);
   }
   return d;
+}
+
+// η ± h e_j for a central difference in coordinate j, and h.
+std::tuple<VectorXd, VectorXd, double> step(const VectorXd& eta, Index j) {
+  const double h = 1e-6 * std::max(1.0, std::abs(eta(j)));
+  VectorXd up = eta, down = eta;
+  up(j) += h;
+  down(j) -= h;
+  return {up, down, h};
 }
 
 double rel(double a, double b) { return std::abs(a - b) / std::max({std::abs(a), std::abs(b), 1e-300}); }
@@ -159,10 +169,7 @@ TEST_CASE("∂Stats/∂h of every location hyperparameter and the evidence's gra
     CHECK(dirs[0].dim() == 0);
     for (Index j = 1; j < eta.size(); ++j) {
       CAPTURE(j);
-      const double h = 1e-6 * std::max(1.0, std::abs(eta(j)));
-      VectorXd up = eta, down = eta;
-      up(j) += h;
-      down(j) -= h;
+      const auto [up, down, h] = step(eta, j);
       const Stats su = m->statistics_at(data, Model::all_outputs, up, nullptr);
       const Stats sd = m->statistics_at(data, Model::all_outputs, down, nullptr);
       const MatrixXd dR = (su.R - sd.R) / (2 * h);
@@ -183,10 +190,7 @@ TEST_CASE("∂Stats/∂h of every location hyperparameter and the evidence's gra
     };
     for (Index j = 0; j < eta.size(); ++j) {
       CAPTURE(j);
-      const double h = 1e-6 * std::max(1.0, std::abs(eta(j)));
-      VectorXd up = eta, down = eta;
-      up(j) += h;
-      down(j) -= h;
+      const auto [up, down, h] = step(eta, j);
       const double fd = (value(up) - value(down)) / (2 * h);
       CHECK(std::abs(ev.d_eta(j) - fd) <= 1e-5 * std::max(1.0, std::abs(fd)));
     }
