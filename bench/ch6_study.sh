@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Thesis §6.5 (Figs 6.4–6.5), generated (never typed): online inverse-dynamics learning on the
-# iCub-like arm. For each model of §6.3.2 that rls can update (P, NP-ML, NP-VS; see below) and the
+# iCub-like arm. For each model of §6.3.2 (P, NP-ML, NP-VS, SP-ML, SP2-ML, SP2-VS, SPK-ML) and the
 # derivative-free models of §6.4 (NP-ML-FVA, NP-ML-FSF with k = 2, 3, 4 features):
 #   initialisation  η (ml or vs) and θ̂_0 on the first 1000 XY samples  (ml(samples=1000))
 #   stage 1         rls over the other 9000 XY samples                   (rls over the record)
@@ -36,15 +36,18 @@ PY
 robot="robot='icub-right-arm'"
 state="q1,q2,q3,q4,dq1,dq2,dq3,dq4,ddq1,ddq2,ddq3,ddq4"
 positions="q1,q2,q3,q4"
-# SP-ML, SP2-ML, SP2-VS (a prior mean Ψβ) and SPK-ML (per-output regressors that move with τ)
-# are not run: rls cannot update them yet (it refuses them; the SDK has no η-aware rows of Ψ).
-# Their batch fits are `… | ml | eb` (bench_robot). The derivative-free models (§6.4) read the
-# positions only; M = 10 lags and k = 3 features as the thesis, k = 2 and 4 for Fig. 6.8.
+# SP2's π̂ (least squares) comes from the same first 1000 samples (rls(mean_samples=1000)); SPK
+# runs one channel per output. The derivative-free models (§6.4) read the positions only; M = 10
+# lags and k = 3 features as the thesis, k = 2 and 4 for Fig. 6.8.
 fd="ts=0.05, lags=10"
 cat > "$work/models" <<EOS
 P	$state	rbd($robot) | ml(samples=1000) | rls(horizon=25)
 NP-ML	$state	rff(d=$d, tau=3) | ml(samples=1000) | rls(horizon=25)
 NP-VS	$state	rff(d=$d, tau=3) | vs(samples=1000) | rls(horizon=25)
+SP-ML	$state	rff(d=$d, tau=3, rbd=mean, $robot) | ml(samples=1000) | rls(horizon=25)
+SP2-ML	$state	rff(d=$d, tau=3, rbd=ls, $robot) | ml(samples=1000) | rls(horizon=25, mean_samples=1000)
+SP2-VS	$state	rff(d=$d, tau=3, rbd=ls, $robot) | vs(samples=1000) | rls(horizon=25, mean_samples=1000)
+SPK-ML	$state	rff(d=$d, tau=3, rbd=kernel, $robot) | ml(samples=1000) | rls(horizon=25)
 NP-ML-FVA	$positions	rff(d=$d, tau=3, locations=fva, $fd) | ml(samples=1000) | rls(horizon=25)
 NP-ML-FSF	$positions	rff(d=$d, tau=3, locations=fsf, features=3, $fd) | ml(samples=1000) | rls(horizon=25)
 NP-ML-FSF-k2	$positions	rff(d=$d, tau=3, locations=fsf, features=2, $fd) | ml(samples=1000) | rls(horizon=25)
@@ -195,9 +198,6 @@ if failed:
     lines += ["", "Failed runs:", ""] + [f"- {m}: {len(v)} of 5 ({v[0][:200]})" for m, v in failed.items()]
 lines += ["", "## The thesis' relations on this run", ""]
 lines += [f"- {'holds' if okk else 'does not hold'}: {text}" for text, okk in rel]
-lines += ["", "Not reproduced here: SP-ML, SP2-ML, SP2-VS and SPK-ML online (rls cannot subtract a prior mean "
-          "Ψβ sample by sample, nor take per-output regressors that move with τ: plugin API 5 gives it no η-aware "
-          "rows of Ψ; it refuses them with a plugin error), so the relations among §6.3's semiparametric models."]
 open(f"{out}/summary.md", "w").write("\n".join(lines) + "\n")
 json.dump({"d": int(d), "models": t, "relations": [{"relation": a, "holds": bool(b)} for a, b in rel]},
           open(f"{out}/summary.json", "w"), indent=2)

@@ -38,6 +38,10 @@ ImpulseUncertainty::~ImpulseUncertainty() = default;
 DatasetGenerator::~DatasetGenerator() = default;
 Metric::~Metric() = default;
 
+Regression Model::regression_at(const Dataset& data, Eigen::Index output, const Eigen::VectorXd&) const {
+  return regression(data, output);
+}
+
 Stats Model::statistics(const Dataset& data, Eigen::Index output) const {
   if (output != all_outputs) return Stats::from_regression(regression(data, output));
   // Every output at once (a model that shares_outputs): Φ of output 0, each output's y and Ψ.

@@ -116,13 +116,29 @@ double to_user_units(double x, std::initializer_list<double> parts, const std::s
 }
 
 // Score the estimate on held-out rows [from, N) of `record` (predicting and simulating
-// over the whole record, so that the held-out rows have their true past).
+// over the whole record, so that the held-out rows have their true past). `estimate` is
+// the channel in the user's units: a model whose regressors depend on η predicts with
+// its rows at η̂ and the prior mean, Φ(η̂)θ̂ + Ψβ(η̂) (Model::regression_at: such a model
+// has no output feedback, so that is its simulation too).
 nlohmann::json validate(const Model& model, const Eigen::VectorXd& theta, const Dataset& record, Eigen::Index from,
-                        Eigen::Index output) {
+                        Eigen::Index output, Workspace& estimate) {
   const Eigen::Index rows = record.samples() - from;
   const Eigen::VectorXd y = record.y.col(output).tail(rows);
-  const Eigen::VectorXd pred = model.predict(theta, record, output).tail(rows);
-  const Eigen::VectorXd sim = model.simulate(theta, record, output).tail(rows);
+  Eigen::VectorXd pred, sim;
+  if (model.regressors_depend_on_hyperparameters() && estimate.eta) {
+    const Regression reg = model.regression_at(record, output, *estimate.eta);
+    pred = (reg.phi * theta).tail(rows);
+    const Prior& prior = estimate.prior();
+    if (reg.psi.cols() > 0 && prior.mean_dim() == reg.psi.cols()) {
+      Eigen::VectorXd beta;
+      prior.mean(*estimate.eta, beta, nullptr);
+      pred += (reg.psi * beta).tail(rows);
+    }
+    sim = pred;
+  } else {
+    pred = model.predict(theta, record, output).tail(rows);
+    sim = model.simulate(theta, record, output).tail(rows);
+  }
   try {
     return {{"rows", rows},
             {"source", record.source},
@@ -555,8 +571,8 @@ nlohmann::json Pipeline::run_document(const Dataset& record, const RunOptions& o
                      has_evidence ? std::optional<double>(evidence_rows(channel, ws.stats().n)) : std::nullopt);
     if (out.theta) {
       publish_estimate(out, channel, theta_std);
-      if (from > 0) channel["validation"] = validate(*model, *out.theta, full, from, k);
-      else if (separate) channel["validation"] = validate(*model, *out.theta, *separate, 0, k);
+      if (from > 0) channel["validation"] = validate(*model, *out.theta, full, from, k, out);
+      else if (separate) channel["validation"] = validate(*model, *out.theta, *separate, 0, k, out);
     } else {
       publish_hyperparameters(out, channel);
     }
@@ -609,8 +625,8 @@ nlohmann::json Pipeline::run_shared(const Dataset& data, const Dataset& full, Ei
         theta_std = ws.covariance->diagonal().cwiseMax(0.0).cwiseSqrt();
       }
       publish_estimate(out, channel, theta_std);
-      if (from > 0) channel["validation"] = validate(*model, *out.theta, full, from, k);
-      else if (separate) channel["validation"] = validate(*model, *out.theta, *separate, 0, k);
+      if (from > 0) channel["validation"] = validate(*model, *out.theta, full, from, k, out);
+      else if (separate) channel["validation"] = validate(*model, *out.theta, *separate, 0, k, out);
     } else {
       publish_hyperparameters(out, channel);
     }

@@ -459,6 +459,18 @@ Violations check_model(const Model& model, const Dataset& data) {
     MatrixXd K;
     if (guard("prior", [&] { prior.matrix(prior.initial(), K); }) && (!K.allFinite() || K.rows() != prior.dim()))
       found.add("prior", "", 1, "K at the initial hyperparameters is not finite or mis-sized");
+    // Rows at η (plugin API 7): at the initial η they are regression()'s.
+    if (model.regressors_depend_on_hyperparameters())
+      guard("regression_at", [&] {
+        const Regression a = model.regression(data, 0), b = model.regression_at(data, 0, prior.initial());
+        const double e = a.phi.rows() == b.phi.rows() && a.phi.cols() == b.phi.cols() && a.psi.cols() == b.psi.cols()
+                             ? std::max(max_abs(a.phi - b.phi), a.psi.size() ? max_abs(a.psi - b.psi) : 0.0) /
+                                   std::max(1.0, max_abs(a.phi))
+                             : 1.0;
+        if (!(e <= 1e-12))
+          found.add("regression_at", "", e,
+                    fmt::format("regression_at(prior.initial()) differs from regression() (max relative {:.3g})", e));
+      });
   }
 
   VectorXd theta = VectorXd::Zero(dim);

@@ -23,9 +23,10 @@
 // analytic gradient). Cost per evaluation: O(N·d·nx) for the angles, O(N·c²) for R and
 // its derivative; the evidence itself is O(c³) and never touches the rows.
 //
-// What regression(), predict() and simulate() cannot know (plugin API 5): the tuned τ.
-// They use the spec's `tau` (the prior's initial value); only statistics_at sees η. See
-// docs/algorithms.md ("Random features") for what this means for validation scores.
+// regression_at(data, output, η) (plugin API 7) gives the rows at η — Φ(η), y_k and Ψ_k —
+// for rls and for the pipeline's validation; regression() is regression_at the spec's
+// starting values. predict() and simulate() take no η and use the spec's `tau` (and the
+// filters' starting coefficients); the pipeline validates through regression_at instead.
 //
 // The semiparametric models (thesis §6.3.2, all in the form y = μ(x) + φ(x)ᵀθ + e, eq. 6.21),
 // `rbd=` with the RBD regressor Ψ_k of output k (rbd.hpp; base parameters π_b, from the
@@ -114,12 +115,18 @@ class RffModel final : public bayesid::Model {
   // A static map: row t needs sample t only — or, with derivative-free locations, the M before it.
   Index history(const Dataset&) const override { return locations_ ? locations_->lags() : 0; }
 
+  // At the spec's τ (and the filters' starting coefficients): regression_at the prior's initial η.
   bayesid::Regression regression(const Dataset& data, Index output) const override {
+    return regression_at(data, output, initial_eta());
+  }
+  bayesid::Regression regression_at(const Dataset& data, Index output, const VectorXd& eta) const override {
     check(data);
-    if (rbd_ == Rbd::none) return {phi_at(data, prior(data).initial(), nullptr, nullptr), data.y.col(output), {}};
-    const auto psi = rbd_psi(data, output);
-    if (rbd_ == Rbd::kernel) return {joined(psi.front(), features_(data.u, tau_, nullptr)), data.y.col(output), {}};
-    return {features_(data.u, tau_, nullptr), data.y.col(output), psi.front()};
+    check_eta(eta);
+    MatrixXd phi = phi_at(data, eta, nullptr, nullptr);
+    if (rbd_ == Rbd::none) return {std::move(phi), data.y.col(output), {}};
+    auto psi = rbd_psi(data, output);
+    if (rbd_ == Rbd::kernel) return {joined(psi.front(), phi), data.y.col(output), {}};
+    return {std::move(phi), data.y.col(output), std::move(psi.front())};
   }
   bayesid::Stats statistics(const Dataset& data, Index output) const override {
     return statistics_at(data, output, prior(data).initial(), nullptr);
@@ -130,11 +137,8 @@ class RffModel final : public bayesid::Model {
   bayesid::Stats statistics_at(const Dataset& data, Index output, const VectorXd& eta,
                                std::vector<bayesid::Stats>* derivatives) const override {
     check(data);
+    check_eta(eta);
     const Index t = tau_index();
-    if (eta.size() <= t) throw std::logic_error("rff: η has no τ");
-    const double tau = eta(t);
-    if (!(tau > 0) || !std::isfinite(tau))
-      throw bayesid::NumericalError(fmt::format("rff: the width tau = {} is not positive and finite", tau), "rff");
     if (rbd_ == Rbd::kernel && output == all_outputs)
       throw std::logic_error("rff(rbd=kernel) does not share its outputs");
     MatrixXd dphi;
@@ -193,8 +197,8 @@ class RffModel final : public bayesid::Model {
     }
     return p;
   }
-  // predict/simulate use the spec's τ and, for SP and SP2, no mean (API 5's predict sees
-  // neither η nor the estimation record; docs/algorithms.md).
+  // predict/simulate use the spec's τ and, for SP and SP2, no mean (predict sees neither η
+  // nor the estimation record; validation uses regression_at and the prior's mean).
   VectorXd predict(const VectorXd& theta, const Dataset& data, Index output) const override {
     return regression(data, output).phi * theta;
   }
@@ -212,6 +216,26 @@ class RffModel final : public bayesid::Model {
   VectorXd least_squares(const Dataset& data) const { return RbdRegressor::least_squares(rbd_psi(data, all_outputs), data.y); }
 
  private:
+  /// η's τ is positive and finite (and η has the coordinates the model reads).
+  void check_eta(const VectorXd& eta) const {
+    const Index t = tau_index();
+    if (eta.size() <= t + (locations_ ? locations_->count() - 1 : 0)) throw std::logic_error("rff: η is too short");
+    if (!(eta(t) > 0) || !std::isfinite(eta(t)))
+      throw bayesid::NumericalError(fmt::format("rff: the width tau = {} is not positive and finite", eta(t)), "rff");
+  }
+  /// The prior's initial η without building the prior (SP's would solve least squares):
+  /// the kernels' initial values, τ, the filters' starting coefficients (and SP's π, which
+  /// Φ does not read, left 0).
+  VectorXd initial_eta() const {
+    std::vector<double> e;
+    if (rbd_ == Rbd::kernel)
+      for (const auto& h : rbd_prior_->hyperparameters()) e.push_back(h.initial);
+    for (const auto& h : kernel_->hyperparameters()) e.push_back(h.initial);
+    e.push_back(tau_);
+    if (locations_)
+      for (const auto& h : locations_->hyperparameters()) e.push_back(h.initial);
+    return Eigen::Map<const VectorXd>(e.data(), static_cast<Index>(e.size()));
+  }
   /// Φ at η's τ (and, with derivative-free locations, η's filter coefficients, which follow τ
   /// in η) and, when the pointers are non-null, ∂Φ/∂τ and ∂Φ/∂h of every location
   /// hyperparameter h.

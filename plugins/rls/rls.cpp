@@ -30,11 +30,12 @@
 // sqrt_rls.hpp: a ring of the last T estimates, O(cTm) per sample).
 //
 // Regressor rows at η. A model whose regressors depend on hyperparameters (the random
-// features' τ) gives its rows at η only through Model::statistics_at (plugin API 5 has no
-// regression_at): since r = ΦᵀY is linear in Y, the statistics of a block of b rows with
-// Y = I_b (every output column the indicator of one row) have [r, r_more] = Φᵀ — the b rows
-// at η, for O(b·c²) per block (the same order as the update itself). Other models give them
-// through stream_rows().
+// features' τ, the FVA/FSF filters) gives its rows at η through Model::regression_at
+// (plugin API 7) on the block with `history` samples of past; other models through
+// stream_rows(). A prior mean Ψ_kβ (SP: β = π from η, SP2: π̂ by least squares; eq. 6.30–6.37)
+// is subtracted sample by sample: rls updates θ of y_k − Ψ_kβ = φᵀθ_k + e_k, and ε_t's
+// denominator keeps the measured y. SP2's π̂ is least squares on data: an online learner
+// may only use the first `mean_samples` samples (§6.5: the 1000 it is initialised on).
 #include <fmt/format.h>
 
 #include <bayesid/plugin.hpp>
@@ -57,6 +58,7 @@ struct Options {
   bool errors = true;
   Index horizon = 0;
   Index block = 64;
+  Index mean_samples = 0;  ///< a fixed mean (SP2) from the first K samples (0: not given)
 };
 
 class RlsStream final : public bayesid::StageStream {
@@ -68,21 +70,11 @@ class RlsStream final : public bayesid::StageStream {
     const Dataset& data = ws.data();
     shared_ = ws.output() == Model::all_outputs;
     moving_ = model.regressors_depend_on_hyperparameters();
-    if (moving_ && !shared_)
-      throw bayesid::PluginError(
-          "rls: the model's regressors depend on hyperparameters but it does not share its outputs (SPK: "
-          "rff(rbd=kernel)); rls takes such rows from Model::statistics_at of all outputs at once");
-    // A prior mean Ψβ (SP, SP2: rff(rbd=mean|ls)) would have to be subtracted sample by
-    // sample, and plugin API 5 gives rls no η-aware rows of Ψ: refused here, plainly,
-    // instead of a wrong estimate (or an error about the rows it builds internally).
-    if (ws.prior().mean_dim() > 0)
-      throw bayesid::PluginError(
-          "rls: the model's prior has a mean Ψβ (SP, SP2: rff(rbd=mean|ls)); rls updates θ of y = φᵀθ + e only, "
-          "and cannot subtract the mean sample by sample yet: use eb for these models");
+    eta_ = *ws.eta;
+    mean_beta(ws);
     outputs_ = shared_ ? data.outputs() : 1;
     history_ = model.history(data);
     model_min_ = model.min_samples(data);
-    eta_ = *ws.eta;
     sigma2_ = *ws.sigma2;
     const bayesid::Prior& prior = ws.prior();
     MatrixXd K;
@@ -134,10 +126,12 @@ class RlsStream final : public bayesid::StageStream {
     VectorXd e(outputs_), eps(outputs_);
     for (Index s = processed_ - origin_; s < total; s += o_.block) {
       const Index n = std::min(o_.block, total - s);
-      MatrixXd phit, Yt;  // c × n' and m × n': the samples that have a regressor, one column each
-      rows_at(ws, work, origin_, s, s + n, out_col, phit, Yt);
+      // c × n' and m × n' (twice: without the mean, as measured): the samples that have a
+      // regressor, one column each
+      MatrixXd phit, Yt, Pt;
+      rows_at(ws, work, origin_, s, s + n, out_col, phit, Yt, Pt);
       for (Index i = 0; i < phit.cols(); ++i) {
-        if (horizon_ && horizon_->observe(phit.col(i), Yt.col(i), eps))
+        if (horizon_ && horizon_->observe(phit.col(i), Yt.col(i), Pt.col(i), eps))
           epsilon_.push_back(std::vector<double>(eps.data(), eps.data() + eps.size()));
         rls_->update(phit.col(i), Yt.col(i), e);
         if (horizon_) horizon_->store(rls_->theta());
@@ -211,25 +205,69 @@ class RlsStream final : public bayesid::StageStream {
     return {k < all.size() ? all[k] : std::string("y")};
   }
 
+  // β of the prior mean Ψ_kβ (none: mean_ stays false). β(η) from the tuned η when the mean
+  // moves with η (SP); a mean fixed by the data (SP2's π̂_LS, a zero Jacobian) from the prior
+  // of the first mean_samples samples only.
+  void mean_beta(Workspace& ws) {
+    const bayesid::Prior& prior = ws.prior();
+    if (prior.mean_dim() == 0) {
+      if (o_.mean_samples > 0)
+        throw bayesid::UsageError(fmt::format("rls(mean_samples={}): the model's prior has no mean to estimate", o_.mean_samples));
+      return;
+    }
+    MatrixXd jacobian;
+    prior.mean(eta_, beta_, &jacobian);
+    const bool fixed = jacobian.isZero(0.0);
+    if (fixed) {
+      if (o_.mean_samples <= 0)
+        throw bayesid::UsageError(
+            "rls: the model's prior mean is fixed by least squares on the record (SP2: rff(rbd=ls)), and an online "
+            "learner may not use samples it has not seen: give rls(mean_samples=K), the first K samples the mean "
+            "may come from (§6.5: the 1000 the hyperparameters are tuned on)");
+      const Dataset& data = ws.data();
+      if (o_.mean_samples > data.samples())
+        throw bayesid::DataError(fmt::format("rls(mean_samples={}): the record has {} samples", o_.mean_samples,
+                                             data.samples()),
+                                 data.source);
+      ws.model().prior(data.slice(0, o_.mean_samples)).mean(eta_, beta_, nullptr);
+    } else if (o_.mean_samples > 0) {
+      throw bayesid::UsageError(fmt::format("rls(mean_samples={}): the model's prior mean comes from the "
+                                            "hyperparameters (SP: rff(rbd=mean)), not from samples",
+                                            o_.mean_samples));
+    }
+    if (!beta_.allFinite())
+      throw bayesid::NumericalError("the prior mean's coefficients are not finite", "rls");
+    mean_ = true;
+  }
+
   // The regressors and outputs of samples [first, end) of `work` (buffer row j is sample
-  // origin + j of the stream), one column per sample: Φᵀ (c × n) and Yᵀ (m × n).
+  // origin + j of the stream), one column per sample: Φᵀ (c × n), Yt = (Y − Ψβ)ᵀ (m × n),
+  // the outputs rls updates with, and Pt = Yᵀ as measured (ε_t's denominators).
   void rows_at(Workspace& ws, const Dataset& work, Index origin, Index first, Index end, Index out_col, MatrixXd& phit,
-               MatrixXd& Yt) const {
+               MatrixXd& Yt, MatrixXd& Pt) const {
     const Model& model = ws.model();
-    const Index n = end - first;
-    if (moving_) {
-      // Φ at η from the statistics of the rows with Y = [0; I_n] (see the top of the file).
+    if (moving_ || mean_) {
+      // The block with `history` samples of past (the whole buffer for a model that needs it).
       const Index from = history_ < 0 ? 0 : std::max<Index>(0, first - history_);
-      Dataset d = work.slice(from, end - from);
-      d.y = MatrixXd::Zero(end - from, n);
-      d.y.bottomRows(n).setIdentity();
-      d.output_names.clear();
-      for (Index k = 0; k < n; ++k) d.output_names.push_back(fmt::format("e{}", k + 1));
-      const bayesid::Stats s = model.statistics_at(d, Model::all_outputs, eta_, nullptr);
-      phit.resize(s.dim(), n);
-      phit.col(0) = s.r;
-      if (n > 1) phit.rightCols(n - 1) = s.r_more;
+      const Dataset d = work.slice(from, end - from);
+      const Index n = end - first;
       Yt = work.y.middleRows(first, n).transpose();
+      Pt = Yt;
+      const Index outputs = shared_ ? outputs_ : 1;
+      for (Index k = 0; k < outputs; ++k) {
+        const Index col = shared_ ? k : out_col;
+        // A shared model has one Φ for every output: regression_at of output k for its Ψ_k.
+        if (k > 0 && !mean_) break;
+        const bayesid::Regression reg = moving_ ? model.regression_at(d, col, eta_) : model.regression(d, col);
+        if (reg.phi.rows() != d.samples())
+          throw std::logic_error("rls: a model whose rows depend on η gave another row count than its block");
+        if (k == 0) phit = reg.phi.bottomRows(n).transpose();
+        if (mean_) {
+          if (reg.psi.cols() != beta_.size())
+            throw std::logic_error("rls: the model's mean regressors do not match its prior mean");
+          Yt.row(k) -= (reg.psi.bottomRows(n) * beta_).transpose();
+        }
+      }
       return;
     }
     const bayesid::Regression reg = bayesid::stream_rows(model, work, origin, shared_ ? 0 : out_col, origin + first,
@@ -238,12 +276,14 @@ class RlsStream final : public bayesid::StageStream {
     // Samples without a regressor (ic=drop's first n) are the earliest ones.
     if (shared_) Yt = work.y.middleRows(end - reg.phi.rows(), reg.phi.rows()).transpose();
     else Yt = reg.y.transpose();
+    Pt = Yt;
   }
 
   Options o_;
   bool shared_ = false, moving_ = false;
   Index outputs_ = 1, columns_ = 0, history_ = 0, model_min_ = 0, origin_ = 0, processed_ = 0, samples_ = 0;
-  VectorXd eta_;
+  VectorXd eta_, beta_;
+  bool mean_ = false;
   double sigma2_ = 1.0;
   std::optional<SqrtRls> rls_;
   Dataset buffer_;
@@ -294,6 +334,10 @@ void register_components(bayesid::Registry& registry) {
                                        "of §6.5)")
                  .def(0)
                  .in(Range::closed(0, 100000)));
+  schema.add(param::integer("mean_samples", "a prior mean fixed by least squares (SP2: rff(rbd=ls)) is estimated from "
+                                            "the first K samples only (required for such a model; §6.5: 1000)")
+                 .in(Range::at_least(1))
+                 .opt());
   schema.need("model").need("hyperparameters").provide("estimate");
   registry.add<Stage>(schema, [](const Config& c) -> std::unique_ptr<Stage> {
     Options o;
@@ -301,6 +345,7 @@ void register_components(bayesid::Registry& registry) {
     if (!std::isfinite(o.forget)) c.fail("forget", "forget must be a finite number in (0, 1]");
     o.errors = c.boolean("errors");
     o.horizon = static_cast<Index>(c.integer("horizon"));
+    if (c.has("mean_samples")) o.mean_samples = static_cast<Index>(c.integer("mean_samples"));
     return std::make_unique<RlsStage>(o);
   });
 }

@@ -75,13 +75,19 @@ class HorizonIndex {
   /// Sample t' arrives (before θ̂ is updated with it). Returns true when it completes the
   /// horizon of t = t' − T, with ε_t (m values) in `epsilon`.
   bool observe(const Eigen::Ref<const VectorXd>& phi, const Eigen::Ref<const VectorXd>& y, Eigen::Ref<VectorXd> epsilon) {
+    return observe(phi, y, y, epsilon);
+  }
+  /// The same when the regression's target y = y_measured − μ is the measurement less a known
+  /// mean μ (ŷ = μ + θ̂ᵀφ): the errors are y's, the denominators the measured outputs'.
+  bool observe(const Eigen::Ref<const VectorXd>& phi, const Eigen::Ref<const VectorXd>& y,
+               const Eigen::Ref<const VectorXd>& measured, Eigen::Ref<VectorXd> epsilon) {
     pred_.noalias() = ring_.transpose() * phi;
     for (Index j = 0; j < T_; ++j) {
       if (!live_[static_cast<std::size_t>(j)]) continue;
       for (Index k = 0; k < m_; ++k) {
         const double r = y(k) - pred_(j * m_ + k);
         num_(k, j) += r * r;
-        den_(k, j) += y(k) * y(k);
+        den_(k, j) += measured(k) * measured(k);
       }
     }
     const Index slot = count_ % T_;

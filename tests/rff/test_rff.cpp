@@ -222,6 +222,40 @@ TEST_CASE("NP-ML from one spec string through the CLI: ml tunes ρ², τ on the 
   CHECK(sigma2 < 4 * 0.05 * 0.05);
 }
 
+TEST_CASE("validation scores rff at the tuned τ (regression_at): the same as a run whose spec starts at τ̂") {
+  const fs::path dir = bayesid::test::temp_dir("rff-split");
+  const Dataset data = static_map(300, 9);
+  std::string csv = "u1,u2,y1,y2\n";
+  for (Index t = 0; t < data.samples(); ++t)
+    csv += fmt::format("{},{},{},{}\n", num(data.u(t, 0)), num(data.u(t, 1)), num(data.y(t, 0)), num(data.y(t, 1)));
+  bayesid::test::write_file(dir / "d.csv", csv);
+  const auto fit = [&](const std::string& spec) {
+    const auto res = bayesid::test::run_cli({"fit", "--spec", spec, "--data", (dir / "d.csv").string(), "--input",
+                                             "u1,u2", "--output", "y1,y2", "--split", "0.7", "--out",
+                                             (dir / "r.json").string()});
+    CAPTURE(res.err);
+    REQUIRE(res.code == 0);
+    return nlohmann::json::parse(bayesid::test::read_file(dir / "r.json"));
+  };
+  // A far start (τ = 0.05): ml moves τ a long way; the held-out rows must see Φ(τ̂).
+  const nlohmann::json tuned = fit("rff(d=30, seed=2, tau=0.05) | ml | eb");
+  const nlohmann::json& h = tuned["outputs"][0]["hyperparameters"];
+  const double tau = h["tau"].get<double>(), lambda = h["lambda"].get<double>();
+  const double sigma2 = tuned["outputs"][0]["sigma2"].get<double>();
+  CHECK(tau > 0.2);
+  const nlohmann::json same = fit(fmt::format("rff(d=30, seed=2, tau={}) | fixed(lambda={}, tau={}, sigma2={}) | eb",
+                                              num(tau), num(lambda), num(tau), num(sigma2)));
+  for (std::size_t k = 0; k < 2; ++k) {
+    CAPTURE(k);
+    const auto& a = tuned["outputs"][k]["validation"];
+    const auto& b = same["outputs"][k]["validation"];
+    CHECK(a["prediction_fit"].get<double>() == doctest::Approx(b["prediction_fit"].get<double>()).epsilon(1e-9));
+    CHECK(a["simulation_fit"].get<double>() == doctest::Approx(a["prediction_fit"].get<double>()).epsilon(1e-12));
+    // the smooth map, learnt (Φ at the spec's τ = 0.05 would be a different, nearly white regressor)
+    CHECK(a["prediction_fit"].get<double>() > 50.0);
+  }
+}
+
 TEST_CASE("bayesid check: rff and rls pass the conformance checks of their kinds") {
   for (const auto& args : {std::vector<std::string>{"check", "model", "rff(d=20)"},
                            std::vector<std::string>{"check", "model", "rff(d=5, bias=true, tau=0.3)"},

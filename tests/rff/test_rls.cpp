@@ -266,22 +266,74 @@ TEST_CASE("rls: the stage rules and bad parameters are spec errors") {
   CHECK(res.code == 2);
 }
 
-TEST_CASE("rls refuses the models it cannot update yet: SP and SP2 (a prior mean) and SPK (per-output regressors in τ)") {
+namespace {
+
+Dataset arm80() {
   auto& reg = registry();
   Dataset d = reg.create<bayesid::DatasetGenerator>(*reg.bind_text("arm(samples=80, seed=3)", bayesid::Kind::dataset))
                   ->generate(0)
                   .data;
   d.u = MatrixXd(d.u.leftCols(12));
   d.input_names.resize(12);
-  for (const std::string rbd : {"mean", "ls", "kernel"}) {
-    const std::string spec = "rff(d=4, tau=3, rbd=" + rbd + ", robot='icub-right-arm') | ml(starts=1, grid=1) | rls";
+  return d;
+}
+
+std::vector<VectorXd> thetas(const nlohmann::json& r) {
+  std::vector<VectorXd> out;
+  for (const auto& o : r["outputs"]) out.push_back(json_vector(o["theta"]));
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("rls updates the semiparametric models: SP, SP2 and SPK end at eb's posterior mean (forget = 1)") {
+  const Dataset d = arm80();
+  auto& reg = registry();
+  const std::string robot = ", robot='icub-right-arm')";
+  // SP (π from η), SPK (per-output rows [Ψ_k, Φ(τ)] at η): the same η from ml for both runs.
+  for (const std::string rbd : {"mean", "kernel"}) {
+    const std::string model = "rff(d=4, tau=3, rbd=" + rbd + robot + " | ml(starts=1, grid=1)";
+    CAPTURE(model);
+    const auto a = thetas(bayesid::Pipeline::build(model + " | rls", reg).run(d).to_json());
+    const auto b = thetas(bayesid::Pipeline::build(model + " | eb", reg).run(d).to_json());
+    REQUIRE(a.size() == 6);
+    for (std::size_t k = 0; k < 6; ++k) CHECK((a[k] - b[k]).norm() <= 1e-8 * b[k].norm());
+  }
+  // SP2: the mean from all samples is eb's; from the first K it is SP's with π = π̂_LS of those K.
+  const std::string fixed = " | fixed(lambda=0.3, tau=3, sigma2=0.01)";
+  const std::string sp2 = "rff(d=4, tau=3, rbd=ls" + robot;
+  const auto all = thetas(bayesid::Pipeline::build(sp2 + fixed + " | rls(mean_samples=80)", reg).run(d).to_json());
+  const auto eb = thetas(bayesid::Pipeline::build(sp2 + fixed + " | eb", reg).run(d).to_json());
+  for (std::size_t k = 0; k < 6; ++k) CHECK((all[k] - eb[k]).norm() <= 1e-8 * eb[k].norm());
+  const auto model = reg.create<Model>(*reg.bind_text(sp2, bayesid::Kind::model));
+  VectorXd beta;
+  model->prior(d.slice(0, 40)).mean(VectorXd::Zero(2), beta, nullptr);
+  std::string pis;
+  for (Index i = 0; i < beta.size(); ++i) pis += fmt::format(", pi{}={:.17g}", i + 1, beta(i));
+  const auto head = thetas(bayesid::Pipeline::build(sp2 + fixed + " | rls(mean_samples=40)", reg).run(d).to_json());
+  const auto sp = thetas(bayesid::Pipeline::build("rff(d=4, tau=3, rbd=mean" + robot + " | fixed(lambda=0.3, tau=3" +
+                                                      pis + ", sigma2=0.01) | rls",
+                                                  reg)
+                             .run(d)
+                             .to_json());
+  for (std::size_t k = 0; k < 6; ++k) {
+    CHECK((head[k] - sp[k]).norm() <= 1e-8 * sp[k].norm());
+    CHECK((head[k] - all[k]).norm() > 1e-6 * all[k].norm());  // the prefix's π̂ is another mean
+  }
+  // What rls refuses: SP2 without mean_samples (it would use samples it has not seen), more
+  // samples than the record, and mean_samples on a model whose mean is not fixed by data.
+  const auto fails = [&](const std::string& spec, const char* message) {
     CAPTURE(spec);
     try {
       (void)bayesid::Pipeline::build(spec, reg).run(d);
       FAIL("no error");
-    } catch (const bayesid::PluginError& e) {
-      CHECK(std::string(e.what()).find(rbd == "kernel" ? "does not share its outputs" : "has a mean") !=
-            std::string::npos);
+    } catch (const bayesid::Error& e) {
+      CHECK(std::string(e.what()).find(message) != std::string::npos);
+      CAPTURE(e.what());
     }
-  }
+  };
+  fails(sp2 + fixed + " | rls", "give rls(mean_samples=K)");
+  fails(sp2 + fixed + " | rls(mean_samples=81)", "the record has 80 samples");
+  fails("rff(d=4, tau=3, rbd=mean" + robot + " | ml(starts=1, grid=1) | rls(mean_samples=10)", "comes from the hyperparameters");
+  fails("rff(d=4, tau=3)" + fixed + " | rls(mean_samples=10)", "has no mean");
 }

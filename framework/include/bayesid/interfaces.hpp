@@ -65,7 +65,8 @@ class Kernel {
 /// regressors"): a model may say that all outputs share Φ and the prior (shares_outputs:
 /// the pipeline then runs one workspace over every output, output() == all_outputs), may
 /// give the data a mean through Regression::psi and Prior::set_mean, may let η enter
-/// the regressors (statistics_at), and need not have an impulse response.
+/// the regressors (statistics_at; API 7: and their rows, regression_at), and need not
+/// have an impulse response.
 class Model {
  public:
   /// The `output` of a model that shares_outputs(): every output at once.
@@ -97,6 +98,14 @@ class Model {
   /// default returns statistics(data, output) and no derivatives.
   [[nodiscard]] virtual Stats statistics_at(const Dataset& data, Eigen::Index output, const Eigen::VectorXd& eta,
                                             std::vector<Stats>* derivatives) const;
+  /// The regression of output `output` (0-based) at η: Φ(η), y and the mean regressors Ψ
+  /// (plugin API 7). What `rls` updates sample by sample and what validation predicts
+  /// with (Φ(η̂)θ̂ + Ψβ(η̂)) for a model whose regressors depend on η; such a model is taken
+  /// to have no output feedback (a static map of its inputs and their past, as the random
+  /// features are), so its simulation is that prediction. regression(data, output) must
+  /// equal this at prior(data).initial(). The default returns regression(data, output).
+  [[nodiscard]] virtual Regression regression_at(const Dataset& data, Eigen::Index output,
+                                                 const Eigen::VectorXd& eta) const;
   /// The prior on θ.
   [[nodiscard]] virtual Prior prior(const Dataset& data) const = 0;
   /// One-step-ahead predictions of output `output` over `data` (length N).
