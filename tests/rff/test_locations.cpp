@@ -3,7 +3,8 @@
 // against FVA's, ∂Stats/∂h and the evidence's gradient through the filter coefficients
 // against central differences, rls at η against eb's posterior (rows with M lags of
 // history), NP-ML-FVA and NP-ML-FSF from one spec string through the CLI, the thesis's
-// relation NP-ML-FVA < NP-ML on a short version of §6.5's protocol, and the bad inputs.
+// relation "NP-ML far worse than NP-ML-FVA right after the switch to XZ" on a short version of
+// §6.5's protocol, and the bad inputs.
 #include <fmt/format.h>
 
 #include <bayesid/core.hpp>
@@ -255,4 +256,41 @@ TEST_CASE("NP-ML-FVA and NP-ML-FSF from one spec string through the CLI, and the
     CHECK(res.err.find(b.message) != std::string::npos);
     CAPTURE(res.err);
   }
+}
+
+TEST_CASE("the thesis's §6.5 relation in small: right after the switch to XZ, NP-ML is far worse than NP-ML-FVA") {
+  // η on the first 1000 XY samples, rls over 2000 XY samples, then 300 XZ samples; d = 50.
+  Dataset xy = arm_positions("arm(samples=2000, trajectory=xy, seed=1)");
+  const Dataset xz = arm_positions("arm(samples=300, trajectory=xz, seed=2)");
+  REQUIRE(xy.input_names[11] == "ddq4");
+  xy.u.conservativeResize(2300, Eigen::NoChange);
+  xy.y.conservativeResize(2300, Eigen::NoChange);
+  xy.u.bottomRows(300) = xz.u;
+  xy.y.bottomRows(300) = xz.y;
+  const auto columns = [](const Dataset& d, Index inputs) {
+    Dataset out = d;
+    out.u = MatrixXd(d.u.leftCols(inputs));
+    out.input_names.resize(static_cast<std::size_t>(inputs));
+    return out;
+  };
+  // Mean ε^F and ε^T (6.61, T = 25) over the first 300 − T XZ samples.
+  const auto transient = [&](const std::string& spec, Index inputs) {
+    const nlohmann::json r = bayesid::Pipeline::build(spec, registry()).run(columns(xy, inputs)).to_json();
+    const auto eps = r["diagnostics"]["rls"]["epsilon"].get<std::vector<std::vector<double>>>();
+    double f = 0, t = 0;
+    for (std::size_t s = 1999; s < eps.size(); ++s) {
+      f += (eps[s][0] + eps[s][1] + eps[s][2]) / 3;
+      t += (eps[s][3] + eps[s][4] + eps[s][5]) / 3;
+    }
+    const double n = static_cast<double>(eps.size() - 1999);
+    return std::pair{f / n, t / n};
+  };
+  const auto [np_f, np_t] = transient("rff(d=50, tau=3) | ml(samples=1000) | rls(horizon=25)", 12);
+  const auto [fva_f, fva_t] = transient("rff(d=50, tau=3, locations=fva, ts=0.05) | ml(samples=1000) | rls(horizon=25)", 4);
+  CAPTURE(np_f);
+  CAPTURE(np_t);
+  CAPTURE(fva_f);
+  CAPTURE(fva_t);
+  CHECK(np_f > 1.5 * fva_f);  // 4.9× here
+  CHECK(np_t > 1.5 * fva_t);  // 2.5× here
 }
