@@ -38,7 +38,9 @@ target_compile_options(bayesid_warnings INTERFACE
 include(BayesidPlugin)  # bayesid_add_plugin(), also installed for third parties
 
 add_custom_target(bayesid_all_plugins)  # every in-tree plugin (tests depend on it)
-# The plugin API version, read from the one place it is defined (registry.hpp).
+# The plugin API version, read from the one place it is defined (registry.hpp); a bump there
+# reconfigures (bayesid/version.hpp carries it to hosts).
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS framework/include/bayesid/registry.hpp)
 file(STRINGS framework/include/bayesid/registry.hpp api_line REGEX "plugin_api_version = [0-9]+;")
 string(REGEX MATCH "plugin_api_version = ([0-9]+)" api_match "${api_line}")
 set(BAYESID_PLUGIN_API_VERSION "${CMAKE_MATCH_1}")
