@@ -10,7 +10,7 @@
 # forces and the moments. Written to docs/results/ch6/: summary.md (steady-state medians after
 # 30 s, the first-60-s means, the thesis's relations), epsilon.csv (stage 2, averaged over the
 # subsets), epsilon.svg (Figs 6.4, 6.6, 6.8), steady.svg (Figs 6.5, 6.7, 6.9). CH6_MODELS=A,B runs a
-# subset of the labels.
+# subset of the labels; CH6_WORK=DIR keeps the runs in DIR and a rerun does only the missing ones.
 #
 #   bench/ch6_study.sh [BAYESID] [D] [JOBS]    (default: build/bin/bayesid, 200 features, 2)
 set -euo pipefail
@@ -19,10 +19,17 @@ cli="${1:-$root/build/bin/bayesid}"
 d="${2:-200}"
 jobs="${3:-2}"
 out="${CH6_OUT:-$root/docs/results/ch6}"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
-"$cli" simulate --spec "arm(samples=10000, trajectory=xy, seed=1)" --out "$work/xy" >/dev/null
-"$cli" simulate --spec "arm(samples=10000, trajectory=xz, seed=2)" --out "$work/xz" >/dev/null
+# CH6_WORK=DIR keeps the runs in DIR: a rerun does only the missing ones (a finished run's
+# result is kept, so change DIR when the binaries' numerics change).
+if [ -n "${CH6_WORK:-}" ]; then
+  work="$CH6_WORK"
+  mkdir -p "$work"
+else
+  work="$(mktemp -d)"
+  trap 'rm -rf "$work"' EXIT
+fi
+[ -f "$work/xy/001.csv" ] || "$cli" simulate --spec "arm(samples=10000, trajectory=xy, seed=1)" --out "$work/xy" >/dev/null
+[ -f "$work/xz/001.csv" ] || "$cli" simulate --spec "arm(samples=10000, trajectory=xz, seed=2)" --out "$work/xz" >/dev/null
 # XY ++ XZ subset i (2000 samples each): the records of stage 2.
 python3 - "$work" <<'PY'
 import sys
@@ -60,6 +67,8 @@ fi
 export cli work
 run_one() {
   IFS=$'\t' read -r name i inputs spec <<< "$1"
+  [ -f "$work/$name.$i.json" ] && [ -f "$work/$name.$i.seconds" ] && return 0  # CH6_WORK: done before
+  rm -f "$work/$name.$i.failed"
   local start end
   start=$(date +%s.%N)
   nice -n 10 "$cli" fit --spec "$spec" --data "$work/run$i.csv" \
