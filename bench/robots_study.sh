@@ -1,0 +1,164 @@
+#!/usr/bin/env bash
+# Thesis ch. 6 estimators on real robots (issue 12), generated (never typed) into
+# docs/results/robots/:
+#   SARCOS (batch)   the standard IAS split (13922 training, 5569 test rows; about half of the
+#                    test rows also occur in the training rows): NP-ML `rff(d=D) | ml | eb` on the
+#                    training rows, the normalised MSE per joint on the test rows (nMSE = MSE/var).
+#   Panda (online)   the measured trajectory (1 kHz, 21 s) taken every 10th sample (100 Hz):
+#                    η on the first 600 samples, rls over the rest, ε_t (6.61) with T = 25 (0.25 s)
+#                    averaged over the 7 torques — NP-ML on x = [q, q̇, q̈] (q̈ differentiated) vs the
+#                    derivative-free NP-ML-FVA and NP-ML-FSF on q alone (§6.4).
+#   UR10 (online)    the 2000 tuning samples (urPicknPlaceHyper) then the pick-and-place record
+#                    (12349): η on the tuning samples, rls over everything, ε_t over the
+#                    pick-and-place part; the same three estimators.
+# Signals are standardised with the tuning (training) part's statistics: inputs to zero mean and
+# unit variance (one τ serves every input), outputs divided by their RMS (one σ² serves every
+# output); nMSE and ε_t are invariant to that per-output scale.
+#
+#   bench/robots_study.sh [BAYESID] [D] [JOBS]    (default: build/bin/bayesid, 200 features, 2)
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cli="${1:-$root/build/bin/bayesid}"
+d="${2:-200}"
+jobs="${3:-2}"
+data="${BAYESID_SHARED_DATA:-$root/../shared/data}/robots"
+out="${ROBOTS_OUT:-$root/docs/results/robots}"
+for f in sarcos_ias.mat ur10_picknplace.mat panda/positions.txt; do
+  [ -f "$data/$f" ] || { echo "robots_study: $data/$f is missing (the measured robot data)" >&2; exit 1; }
+done
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+"$cli" simulate --spec "mat(file='$data/sarcos_ias.mat', inputs='X_train', outputs='Y_train')" --out "$work/sarcos-train" >/dev/null
+"$cli" simulate --spec "mat(file='$data/sarcos_ias.mat', inputs='X_test', outputs='Y_test')" --out "$work/sarcos-test" >/dev/null
+"$cli" simulate --spec "mat(file='$data/ur10_picknplace.mat', inputs='urPicknPlaceHyper[1:18]', outputs='urPicknPlaceHyper[19:24]')" --out "$work/ur10-hyper" >/dev/null
+"$cli" simulate --spec "mat(file='$data/ur10_picknplace.mat', inputs='urPicknPlace[1:18]', outputs='urPicknPlace[19:24]')" --out "$work/ur10-main" >/dev/null
+"$cli" simulate --spec "panda(folder='$data/panda')" --out "$work/panda" >/dev/null
+# The records, standardised (see the top); column names q1.., dq1.., ddq1.., tau1.. throughout.
+python3 - "$work" <<'PY'
+import csv, math, sys
+work = sys.argv[1]
+def read(path):
+    rows = list(csv.reader(open(path)))
+    return rows[0], [[float(x) for x in r] for r in rows[1:]]
+def stats(rows, cols):
+    n = len(rows)
+    mean = [sum(r[c] for r in rows) / n for c in cols]
+    std = [math.sqrt(sum((r[c] - m) ** 2 for r in rows) / n) or 1.0 for c, m in zip(cols, mean)]
+    rms = [math.sqrt(sum(r[c] ** 2 for r in rows) / n) or 1.0 for c in cols]
+    return mean, std, rms
+def write(path, names, rows, nin, ref):
+    ins, outs = list(range(nin)), list(range(nin, len(names)))
+    mean, std, _ = stats(ref, ins)
+    _, _, rms = stats(ref, outs)
+    with open(path, "w") as f:
+        f.write(",".join(names) + "\n")
+        for r in rows:
+            f.write(",".join([f"{(r[c] - m) / s:.17g}" for c, m, s in zip(ins, mean, std)] +
+                             [f"{r[c] / s:.17g}" for c, s in zip(outs, rms)]) + "\n")
+def names(n, outs):
+    return [f"q{j}" for j in range(1, n + 1)] + [f"dq{j}" for j in range(1, n + 1)] + \
+           [f"ddq{j}" for j in range(1, n + 1)] + [f"tau{j}" for j in range(1, outs + 1)]
+_, train = read(f"{work}/sarcos-train/001.csv")
+_, test = read(f"{work}/sarcos-test/001.csv")
+write(f"{work}/sarcos-train.csv", names(7, 7), train, 21, train)
+write(f"{work}/sarcos-test.csv", names(7, 7), test, 21, train)
+_, hyper = read(f"{work}/ur10-hyper/001.csv")
+_, main = read(f"{work}/ur10-main/001.csv")
+write(f"{work}/ur10.csv", names(6, 6), hyper + main, 18, hyper)
+_, panda = read(f"{work}/panda/001.csv")
+panda = panda[::10]
+write(f"{work}/panda.csv", names(7, 7), panda, 21, panda[:600])
+open(f"{work}/sizes", "w").write(f"{len(train)} {len(test)} {len(hyper)} {len(main)} {len(panda)}\n")
+PY
+read -r n_train n_test n_hyper n_main n_panda < "$work/sizes"
+all7="q1,q2,q3,q4,q5,q6,q7,dq1,dq2,dq3,dq4,dq5,dq6,dq7,ddq1,ddq2,ddq3,ddq4,ddq5,ddq6,ddq7"
+q7="q1,q2,q3,q4,q5,q6,q7"
+all6="q1,q2,q3,q4,q5,q6,dq1,dq2,dq3,dq4,dq5,dq6,ddq1,ddq2,ddq3,ddq4,ddq5,ddq6"
+q6="q1,q2,q3,q4,q5,q6"
+tau7="tau1,tau2,tau3,tau4,tau5,tau6,tau7"
+tau6="tau1,tau2,tau3,tau4,tau5,tau6"
+# name, record, inputs, outputs, extra fit options ('-': none), spec
+cat > "$work/jobs" <<EOS
+SARCOS NP-ML	sarcos-train.csv	$all7	$tau7	--validate $work/sarcos-test.csv	rff(d=$d, tau=3) | ml | eb
+Panda NP-ML	panda.csv	$all7	$tau7	-	rff(d=$d, tau=3) | ml(samples=600) | rls(horizon=25)
+Panda NP-ML-FVA	panda.csv	$q7	$tau7	-	rff(d=$d, tau=3, locations=fva, lags=10, ts=0.01) | ml(samples=600) | rls(horizon=25)
+Panda NP-ML-FSF	panda.csv	$q7	$tau7	-	rff(d=$d, tau=3, locations=fsf, features=3, lags=10, ts=0.01) | ml(samples=600) | rls(horizon=25)
+UR10 NP-ML	ur10.csv	$all6	$tau6	-	rff(d=$d, tau=3) | ml(samples=$n_hyper) | rls(horizon=25)
+UR10 NP-ML-FVA	ur10.csv	$q6	$tau6	-	rff(d=$d, tau=3, locations=fva, lags=10) | ml(samples=$n_hyper) | rls(horizon=25)
+UR10 NP-ML-FSF	ur10.csv	$q6	$tau6	-	rff(d=$d, tau=3, locations=fsf, features=3, lags=10) | ml(samples=$n_hyper) | rls(horizon=25)
+EOS
+export cli work
+run_one() {
+  IFS=$'\t' read -r name record inputs outputs extra spec <<< "$1"
+  local file start end
+  file="$work/$(echo "$name" | tr ' ' '_')"
+  [ "$extra" = "-" ] && extra=""
+  start=$(date +%s.%N)
+  # shellcheck disable=SC2086
+  nice -n 10 "$cli" fit --spec "$spec" --data "$work/$record" --input "$inputs" --output "$outputs" $extra \
+    --out "$file.json" 2>"$file.err" || echo failed > "$file.failed"
+  end=$(date +%s.%N)
+  awk -v a="$start" -v b="$end" 'BEGIN { printf "%.3f\n", b - a }' > "$file.seconds"
+}
+export -f run_one
+tr '\n' '\0' < "$work/jobs" | xargs -0 -P "$jobs" -I{} bash -c 'run_one "$1"' _ {}
+mkdir -p "$out"
+python3 - "$work" "$out" "$d" "$n_hyper" <<'PY'
+import json, os, statistics, sys
+work, out, d, n_hyper = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+jobs = [l.split("\t") for l in open(f"{work}/jobs").read().splitlines()]
+res, secs, failed = {}, {}, {}
+for name, *_, spec in jobs:
+    f = f"{work}/{name.replace(' ', '_')}"
+    secs[name] = float(open(f + ".seconds").read())
+    if os.path.exists(f + ".failed"):
+        failed[name] = open(f + ".err").read().strip()[:300]
+        continue
+    res[name] = json.load(open(f + ".json"))
+specs = {name: spec for name, *_, spec in jobs}
+lines = [f"# Chapter 6 estimators on real robots, d = {d} features (generated by bench/robots_study.sh)", ""]
+summary = {"d": d}
+# SARCOS: nMSE per joint = (1 − fit/100)² of the validation's NRMSE fit (MSE over the variance).
+r = res.get("SARCOS NP-ML")
+if r:
+    nmse = [(1 - o["validation"]["prediction_fit"] / 100) ** 2 for o in r["outputs"]]
+    summary["sarcos"] = {"nmse": nmse, "mean_nmse": statistics.fmean(nmse), "seconds": secs["SARCOS NP-ML"],
+                         "hyperparameters": r["outputs"][0]["hyperparameters"]}
+    lines += ["## SARCOS (IAS split: 13922 training rows, 5569 test rows)", "",
+              "NP-ML trained on the training rows (η by ml on all of them), scored on the test rows. "
+              "About half of the test rows also occur among the training rows, which flatters every "
+              "method on this split.", "",
+              "| joint | " + " | ".join(str(j) for j in range(1, 8)) + " | mean |",
+              "|---|" + "---|" * 8,
+              "| nMSE, NP-ML | " + " | ".join(f"{x:.4f}" for x in nmse) + f" | {statistics.fmean(nmse):.4f} |", "",
+              f"Fit time {secs['SARCOS NP-ML']:.0f} s; τ̂ = {r['outputs'][0]['hyperparameters']['tau']:.3g} "
+              "(standardised inputs).", ""]
+def eps(r):
+    e = r["diagnostics"]["rls"]["epsilon"]
+    return [statistics.fmean(row) for row in e]
+for robot, start, note in (("Panda", 600, "100 Hz (every 10th sample of the 1 kHz record), η on the first 600 samples "
+                                           "(6 s), ε over the remaining samples"),
+                           ("UR10", n_hyper, f"η on the {n_hyper} tuning samples, ε over the pick-and-place samples")):
+    rows = []
+    for label in ("NP-ML", "NP-ML-FVA", "NP-ML-FSF"):
+        name = f"{robot} {label}"
+        if name not in res:
+            continue
+        e = eps(res[name])[start - 1:]
+        first = e[:len(e) // 10]
+        rows.append((label, statistics.median(e), statistics.fmean(first), statistics.fmean(e), secs[name]))
+        summary.setdefault(robot.lower(), {})[label] = {"median": rows[-1][1], "first_tenth_mean": rows[-1][2],
+                                                        "mean": rows[-1][3], "seconds": rows[-1][4]}
+    lines += [f"## {robot} (online: rls with ε_t of (6.61), T = 25, the mean over the joints)", "", note + ".", "",
+              "| model | inputs | ε median | ε mean, first tenth | ε mean | s |", "|---|---|---|---|---|---|"]
+    for label, med, first, mean, s in rows:
+        inputs = "q, q̇, q̈" if label == "NP-ML" else "q (positions only)"
+        lines.append(f"| {label} | {inputs} | {med:.4f} | {first:.4f} | {mean:.4f} | {s:.1f} |")
+    lines.append("")
+lines += ["Spec strings:", ""] + [f"- {n}: `{s}`" for n, s in specs.items()]
+if failed:
+    lines += ["", "Failed runs:", ""] + [f"- {n}: {e}" for n, e in failed.items()]
+open(f"{out}/summary.md", "w").write("\n".join(lines) + "\n")
+json.dump(summary, open(f"{out}/summary.json", "w"), indent=2)
+print(f"wrote {out}/summary.md", file=sys.stderr)
+PY
