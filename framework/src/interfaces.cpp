@@ -97,6 +97,7 @@ Regression stream_rows(const Model& model, const Dataset& buffer, Eigen::Index o
   Regression rows;
   rows.phi = all.phi.bottomRows(m);
   rows.y = all.y.tail(m);
+  if (all.psi.cols() > 0) rows.psi = all.psi.bottomRows(m);
   return rows;
 }
 

@@ -246,37 +246,37 @@ class RlsStream final : public bayesid::StageStream {
   void rows_at(Workspace& ws, const Dataset& work, Index origin, Index first, Index end, Index out_col, MatrixXd& phit,
                MatrixXd& Yt, MatrixXd& Pt) const {
     const Model& model = ws.model();
-    if (moving_ || mean_) {
-      // The block with `history` samples of past (the whole buffer for a model that needs it).
-      const Index from = history_ < 0 ? 0 : std::max<Index>(0, first - history_);
-      const Dataset d = work.slice(from, end - from);
-      const Index n = end - first;
-      Yt = work.y.middleRows(first, n).transpose();
-      Pt = Yt;
-      const Index outputs = shared_ ? outputs_ : 1;
-      for (Index k = 0; k < outputs; ++k) {
-        const Index col = shared_ ? k : out_col;
-        // A shared model has one Φ for every output: regression_at of output k for its Ψ_k.
-        if (k > 0 && !mean_) break;
-        const bayesid::Regression reg = moving_ ? model.regression_at(d, col, eta_) : model.regression(d, col);
-        if (reg.phi.rows() != d.samples())
+    // One regression per output when a mean needs each output's Ψ_k; a shared model's Φ is
+    // output 0's. Rows at η come from the block with `history` samples of past before it.
+    const Index outputs = shared_ ? outputs_ : 1, visit = mean_ ? outputs : 1;
+    Index rows = 0;
+    for (Index k = 0; k < visit; ++k) {
+      const Index col = shared_ ? k : out_col;
+      bayesid::Regression reg;
+      if (moving_) {
+        const Index from = history_ < 0 ? 0 : std::max<Index>(0, first - history_), n = end - first;
+        reg = model.regression_at(work.slice(from, end - from), col, eta_);
+        if (reg.phi.rows() != end - from)
           throw std::logic_error("rls: a model whose rows depend on η gave another row count than its block");
-        if (k == 0) phit = reg.phi.bottomRows(n).transpose();
-        if (mean_) {
-          if (reg.psi.cols() != beta_.size())
-            throw std::logic_error("rls: the model's mean regressors do not match its prior mean");
-          Yt.row(k) -= (reg.psi.bottomRows(n) * beta_).transpose();
-        }
+        reg.phi = reg.phi.bottomRows(n).eval();
+        reg.y = reg.y.tail(n).eval();
+        if (reg.psi.cols() > 0) reg.psi = reg.psi.bottomRows(n).eval();
+      } else {
+        reg = bayesid::stream_rows(model, work, origin, col, origin + first, origin + end);
       }
-      return;
+      if (k == 0) {
+        // Samples without a regressor (ic=drop's first n) are the earliest ones.
+        rows = reg.phi.rows();
+        phit = reg.phi.transpose();
+        Yt = shared_ ? MatrixXd(work.y.middleRows(end - rows, rows).transpose()) : MatrixXd(reg.y.transpose());
+        Pt = Yt;
+      }
+      if (mean_) {
+        if (reg.psi.cols() != beta_.size() || reg.psi.rows() != rows)
+          throw std::logic_error("rls: the model's mean regressors do not match its prior mean or its rows");
+        Yt.row(k) -= (reg.psi * beta_).transpose();
+      }
     }
-    const bayesid::Regression reg = bayesid::stream_rows(model, work, origin, shared_ ? 0 : out_col, origin + first,
-                                                         origin + end);
-    phit = reg.phi.transpose();
-    // Samples without a regressor (ic=drop's first n) are the earliest ones.
-    if (shared_) Yt = work.y.middleRows(end - reg.phi.rows(), reg.phi.rows()).transpose();
-    else Yt = reg.y.transpose();
-    Pt = Yt;
   }
 
   Options o_;
