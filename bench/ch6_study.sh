@@ -167,10 +167,13 @@ for a, b in (("NP-ML", "NP-VS"), ("SP2-ML", "SP2-VS")):
         rel.append((f"{a} better than {b} in the first 60 s (mean ε^F and ε^T)",
                     all(t[a][k] < t[b][k] for k in ("first60_F_mean", "first60_T_mean"))))
 best = [m for m in ("SP-ML", "SPK-ML") if m in t]
-rest = [m for m in t if m not in best]
+rest = [m for m in t if m not in best and not m.startswith("NP-ML-F")]  # §6.3's models only
 if best and rest:
     rel.append(("SP-ML and SPK-ML are the best of §6.3's models (steady-state medians)",
                 all(t[b][k] <= min(t[m][k] for m in rest) for b in best for k in ("steady_F_median", "steady_T_median"))))
+if best and rest:
+    rel.append(("SP-ML and SPK-ML are the best of §6.3's models in the first 60 s (mean ε^F and ε^T)",
+                all(t[b][k] <= min(t[m][k] for m in rest) for b in best for k in ("first60_F_mean", "first60_T_mean"))))
 if all(m in t for m in ("NP-ML", "NP-ML-FVA", "NP-ML-FSF")):
     rel.append(("NP-ML-FSF ≤ NP-ML-FVA < NP-ML (steady-state medians of ε^F and ε^T; ≤ within 10%)",
                 all(t["NP-ML-FSF"][k] <= 1.1 * t["NP-ML-FVA"][k] and t["NP-ML-FVA"][k] < t["NP-ML"][k]
