@@ -52,6 +52,14 @@ double rel(double a, double b) { return std::abs(a - b) / std::max({std::abs(a),
 
 std::string num(double x) { return fmt::format("{:.17g}", x); }
 
+// A two-input, two-output record as the CLI reads it (u1, u2, y1, y2).
+void write_csv(const fs::path& file, const Dataset& data) {
+  std::string csv = "u1,u2,y1,y2\n";
+  for (Index t = 0; t < data.samples(); ++t)
+    csv += fmt::format("{},{},{},{}\n", num(data.u(t, 0)), num(data.u(t, 1)), num(data.y(t, 0)), num(data.y(t, 1)));
+  bayesid::test::write_file(file, csv);
+}
+
 }  // namespace
 
 TEST_CASE("φ(x)ᵀφ(x') tends to exp(−‖x − x'‖²/(2τ²)) like 1/√d, and φ(x)ᵀφ(x) = 1") {
@@ -187,10 +195,7 @@ TEST_CASE("rff | fixed | eb on two outputs equals each output fitted alone at th
 TEST_CASE("NP-ML from one spec string through the CLI: ml tunes ρ², τ on the joint evidence of every output") {
   const fs::path dir = bayesid::test::temp_dir("rff-cli");
   const Dataset data = static_map(300, 8);
-  std::string csv = "u1,u2,y1,y2\n";
-  for (Index t = 0; t < data.samples(); ++t)
-    csv += fmt::format("{},{},{},{}\n", num(data.u(t, 0)), num(data.u(t, 1)), num(data.y(t, 0)), num(data.y(t, 1)));
-  bayesid::test::write_file(dir / "d.csv", csv);
+  write_csv(dir / "d.csv", data);
   const auto res = bayesid::test::run_cli({"fit", "--spec", "rff(d=40, seed=1, tau=1) | ml | eb", "--data",
                                            (dir / "d.csv").string(), "--input", "u1,u2", "--output", "y1,y2", "--out",
                                            (dir / "r.json").string()});
@@ -225,10 +230,7 @@ TEST_CASE("NP-ML from one spec string through the CLI: ml tunes ρ², τ on the 
 TEST_CASE("validation scores rff at the tuned τ (regression_at): the same as a run whose spec starts at τ̂") {
   const fs::path dir = bayesid::test::temp_dir("rff-split");
   const Dataset data = static_map(300, 9);
-  std::string csv = "u1,u2,y1,y2\n";
-  for (Index t = 0; t < data.samples(); ++t)
-    csv += fmt::format("{},{},{},{}\n", num(data.u(t, 0)), num(data.u(t, 1)), num(data.y(t, 0)), num(data.y(t, 1)));
-  bayesid::test::write_file(dir / "d.csv", csv);
+  write_csv(dir / "d.csv", data);
   const auto fit = [&](const std::string& spec) {
     const auto res = bayesid::test::run_cli({"fit", "--spec", spec, "--data", (dir / "d.csv").string(), "--input",
                                              "u1,u2", "--output", "y1,y2", "--split", "0.7", "--out",
