@@ -16,6 +16,7 @@
 # output); nMSE and ε_t are invariant to that per-output scale.
 #
 #   bench/robots_study.sh [BAYESID] [D] [JOBS]    (default: build/bin/bayesid, 200 features, 2)
+#   ROBOTS_WORK=DIR keeps the runs in DIR (a rerun does only the missing ones).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cli="${1:-$root/build/bin/bayesid}"
@@ -26,8 +27,14 @@ out="${ROBOTS_OUT:-$root/docs/results/robots}"
 for f in sarcos_ias.mat ur10_picknplace.mat panda/positions.txt; do
   [ -f "$data/$f" ] || { echo "robots_study: $data/$f is missing (the measured robot data)" >&2; exit 1; }
 done
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
+# ROBOTS_WORK=DIR keeps the runs in DIR: a rerun does only the missing ones.
+if [ -n "${ROBOTS_WORK:-}" ]; then
+  work="$ROBOTS_WORK"
+  mkdir -p "$work"
+else
+  work="$(mktemp -d)"
+  trap 'rm -rf "$work"' EXIT
+fi
 "$cli" simulate --spec "mat(file='$data/sarcos_ias.mat', inputs='X_train', outputs='Y_train')" --out "$work/sarcos-train" >/dev/null
 "$cli" simulate --spec "mat(file='$data/sarcos_ias.mat', inputs='X_test', outputs='Y_test')" --out "$work/sarcos-test" >/dev/null
 "$cli" simulate --spec "mat(file='$data/ur10_picknplace.mat', inputs='urPicknPlaceHyper[1:18]', outputs='urPicknPlaceHyper[19:24]')" --out "$work/ur10-hyper" >/dev/null
@@ -92,6 +99,8 @@ run_one() {
   IFS=$'\t' read -r name record inputs outputs extra spec <<< "$1"
   local file start end
   file="$work/$(echo "$name" | tr ' ' '_')"
+  [ -f "$file.json" ] && [ -f "$file.seconds" ] && return 0  # ROBOTS_WORK: done before
+  rm -f "$file.failed"
   [ "$extra" = "-" ] && extra=""
   start=$(date +%s.%N)
   # shellcheck disable=SC2086
@@ -145,16 +154,21 @@ for robot, start, note in (("Panda", 600, "100 Hz (every 10th sample of the 1 kH
         if name not in res:
             continue
         e = eps(res[name])[start - 1:]
-        first = e[:len(e) // 10]
-        rows.append((label, statistics.median(e), statistics.fmean(first), statistics.fmean(e), secs[name]))
-        summary.setdefault(robot.lower(), {})[label] = {"median": rows[-1][1], "first_tenth_mean": rows[-1][2],
-                                                        "mean": rows[-1][3], "seconds": rows[-1][4]}
+        tenth = len(e) // 10
+        q = statistics.quantiles(e, n=4)
+        rows.append((label, statistics.median(e), q[0], q[2], statistics.median(e[:tenth]), statistics.fmean(e),
+                     secs[name]))
+        summary.setdefault(robot.lower(), {})[label] = {
+            "median": rows[-1][1], "q25": rows[-1][2], "q75": rows[-1][3], "first_tenth_median": rows[-1][4],
+            "mean": rows[-1][5], "seconds": rows[-1][6]}
     lines += [f"## {robot} (online: rls with ε_t of (6.61), T = 25, the mean over the joints)", "", note + ".", "",
-              "| model | inputs | ε median | ε mean, first tenth | ε mean | s |", "|---|---|---|---|---|---|"]
-    for label, med, first, mean, s in rows:
+              "| model | inputs | ε median [q25, q75] | ε median, first tenth | ε mean | s |", "|---|---|---|---|---|---|"]
+    for label, med, q25, q75, first, mean, s in rows:
         inputs = "q, q̇, q̈" if label == "NP-ML" else "q (positions only)"
-        lines.append(f"| {label} | {inputs} | {med:.4f} | {first:.4f} | {mean:.4f} | {s:.1f} |")
-    lines.append("")
+        lines.append(f"| {label} | {inputs} | {med:.4f} [{q25:.4f}, {q75:.4f}] | {first:.4f} | {mean:.4f} | {s:.1f} |")
+    lines += ["", "ε_t divides by the horizon's Σy² of each joint, so a horizon where a joint's torque passes near "
+              "zero gives a large value: the median and quartiles are the robust summary, the mean is shown for "
+              "completeness.", ""]
 lines += ["Spec strings:", ""] + [f"- {n}: `{s}`" for n, s in specs.items()]
 if failed:
     lines += ["", "Failed runs:", ""] + [f"- {n}: {e}" for n, e in failed.items()]
