@@ -325,7 +325,10 @@ void register_components(bayesid::Registry& registry) {
       "σ²P equal eb's posterior mean and covariance. Reports 'rls': samples, outputs, rms_error per output and, "
       "with horizon=T, epsilon_mean per output; diagnostics.rls holds the series (one row per sample, one column "
       "per output): with errors=true 'errors', the one-step-ahead prediction errors y_t − φ_tᵀθ̂_{t−1}, and with "
-      "horizon=T 'epsilon', the horizon index ε_t (6.61) of t = 1..N − T. NP-ML online: 'rff(d=200) | ml | rls(horizon=25)'.");
+      "horizon=T 'epsilon', the horizon index ε_t (6.61) of t = 1..N − T. NP-ML online: 'rff(d=200) | ml | rls(horizon=25)'. "
+      "Rows that depend on η (random features, FVA/FSF filters) are taken at the tuned η; a prior mean Ψβ is "
+      "subtracted sample by sample (SP: β = π from η; SP2: π̂ by least squares on the first mean_samples samples, "
+      "rls(mean_samples=1000) in §6.5); SPK is updated per output channel.");
   schema.add(param::real("forget", "forgetting factor γ ∈ (0, 1] (1: no forgetting)").def(1.0).in(
       Range{0.0, 1.0, true, false}));
   schema.add(param::boolean("errors", "report the per-sample prediction errors (memory O(N·m))").def(true));
