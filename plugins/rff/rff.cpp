@@ -219,7 +219,7 @@ class RffModel final : public bayesid::Model {
   /// η's τ is positive and finite (and η has the coordinates the model reads).
   void check_eta(const VectorXd& eta) const {
     const Index t = tau_index();
-    if (eta.size() <= t + (locations_ ? locations_->count() - 1 : 0)) throw std::logic_error("rff: η is too short");
+    if (eta.size() < t + 1 + (locations_ ? locations_->count() : 0)) throw std::logic_error("rff: η is too short");
     if (!(eta(t) > 0) || !std::isfinite(eta(t)))
       throw bayesid::NumericalError(fmt::format("rff: the width tau = {} is not positive and finite", eta(t)), "rff");
   }

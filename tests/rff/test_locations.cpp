@@ -69,12 +69,6 @@ std::tuple<VectorXd, VectorXd, double> step(const VectorXd& eta, Index j) {
 
 double rel(double a, double b) { return std::abs(a - b) / std::max({std::abs(a), std::abs(b), 1e-300}); }
 
-Dataset arm_positions(const std::string& spec) {
-  const auto config = registry().bind_text(spec, bayesid::Kind::dataset);
-  Dataset d = registry().create<bayesid::DatasetGenerator>(*config)->generate(0).data;
-  return d;
-}
-
 std::string csv_of(const Dataset& d, const std::vector<Index>& inputs) {
   std::string csv;
   for (const Index i : inputs) csv += d.input_names[static_cast<std::size_t>(i)] + ",";
@@ -213,7 +207,7 @@ TEST_CASE("rls over derivative-free locations ends at eb's posterior mean (rows 
 
 TEST_CASE("NP-ML-FVA and NP-ML-FSF from one spec string through the CLI, and their bad inputs") {
   const fs::path dir = bayesid::test::temp_dir("rff-locations");
-  const Dataset arm = arm_positions("arm(samples=200, seed=3)");
+  const Dataset arm = bayesid::test::generate("arm(samples=200, seed=3)");
   REQUIRE(arm.input_names[0] == "q1");
   REQUIRE(arm.input_names[4] == "dq1");
   bayesid::test::write_file(dir / "arm.csv", csv_of(arm, {0, 1, 2, 3, 4}));
@@ -260,8 +254,8 @@ TEST_CASE("NP-ML-FVA and NP-ML-FSF from one spec string through the CLI, and the
 
 TEST_CASE("the thesis's §6.5 relation in small: right after the switch to XZ, NP-ML is far worse than NP-ML-FVA") {
   // η on the first 1000 XY samples, rls over 2000 XY samples, then 300 XZ samples; d = 50.
-  Dataset xy = arm_positions("arm(samples=2000, trajectory=xy, seed=1)");
-  const Dataset xz = arm_positions("arm(samples=300, trajectory=xz, seed=2)");
+  Dataset xy = bayesid::test::generate("arm(samples=2000, trajectory=xy, seed=1)");
+  const Dataset xz = bayesid::test::generate("arm(samples=300, trajectory=xz, seed=2)");
   REQUIRE(xy.input_names[11] == "ddq4");
   xy.u.conservativeResize(2300, Eigen::NoChange);
   xy.y.conservativeResize(2300, Eigen::NoChange);

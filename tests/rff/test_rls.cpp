@@ -269,10 +269,7 @@ TEST_CASE("rls: the stage rules and bad parameters are spec errors") {
 namespace {
 
 Dataset arm80() {
-  auto& reg = registry();
-  Dataset d = reg.create<bayesid::DatasetGenerator>(*reg.bind_text("arm(samples=80, seed=3)", bayesid::Kind::dataset))
-                  ->generate(0)
-                  .data;
+  Dataset d = bayesid::test::generate("arm(samples=80, seed=3)");
   d.u = MatrixXd(d.u.leftCols(12));
   d.input_names.resize(12);
   return d;

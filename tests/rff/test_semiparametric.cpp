@@ -36,9 +36,7 @@ namespace fs = std::filesystem;
 namespace {
 
 Dataset arm_record(const std::string& spec) {
-  auto& registry = bayesid::Registry::instance();
-  const auto config = registry.bind_text(spec, bayesid::Kind::dataset);
-  Dataset d = registry.create<bayesid::DatasetGenerator>(*config)->generate(0).data;
+  Dataset d = bayesid::test::generate(spec);
   // Keep the measured state (q, dq, ddq: the first 12 columns of the 4-DOF arm).
   d.u = MatrixXd(d.u.leftCols(12));
   d.input_names.resize(12);

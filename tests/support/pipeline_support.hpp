@@ -20,6 +20,12 @@ inline std::shared_ptr<Model> make_model(const std::string& spec) {
   return registry.create<Model>(*registry.bind_text(spec, Kind::model));
 }
 
+/// Record `index` of a dataset generator built from a spec string (arm(…), bank(…), …).
+inline Dataset generate(const std::string& spec, Eigen::Index index = 0) {
+  auto& registry = Registry::instance();
+  return registry.create<DatasetGenerator>(*registry.bind_text(spec, Kind::dataset))->generate(index).data;
+}
+
 /// A JSON array of numbers as a vector.
 inline Eigen::VectorXd json_vector(const nlohmann::json& j) {
   const auto v = j.get<std::vector<double>>();
