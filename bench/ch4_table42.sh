@@ -8,9 +8,8 @@
 #              TC W (800), their OPT versions (FF, W), PPEM BIC and PPEM OR (rpem over
 #              oe(orders=[1, 20]), forgetting 0.998);
 #   Table 4.3  cumulative time of each after k = 3000.
-# Each record is written by `bayesid simulate` (twice: truth=first and truth=second), the two
-# truths joined into one g@1,g@1001 file, and every estimator streamed over it by
-# `bayesid online` (niced, JOBS at a time). Output: docs/results/ch4/table42/
+# Each record is written by `bayesid simulate` (with its time-varying truth file, columns
+# g@1 and g@1001), and every estimator streamed over it by `bayesid online` (niced, JOBS at a time). Output: docs/results/ch4/table42/
 # (summary.md, summary.json, runs.jsonl, SYSTEMS).
 #
 #   bench/ch4_table42.sh [BAYESID] [SYSTEMS] [JOBS]    (default: build/bin/bayesid, 10, 2)
@@ -28,19 +27,8 @@ else
   work="$(mktemp -d)"; trap 'rm -rf "$work"' EXIT
 fi
 bank="tvbank(systems=$systems, N=3000, switch=1000, snr=1, truth_length=100, seed=44"
-[ -d "$work/first" ] || "$cli" simulate --spec "$bank, truth=first)" --out "$work/first" 2>/dev/null
-[ -d "$work/second" ] || "$cli" simulate --spec "$bank, truth=second)" --out "$work/second" 2>/dev/null
-python3 - "$work" "$systems" <<'PY'
-import csv, sys
-work, n = sys.argv[1], int(sys.argv[2])
-for i in range(1, n + 1):
-    a = [r[0] for r in csv.reader(open(f"{work}/first/{i:03}.truth.csv"))][1:]
-    b = [r[0] for r in csv.reader(open(f"{work}/second/{i:03}.truth.csv"))][1:]
-    with open(f"{work}/{i:03}.tv.csv", "w") as f:
-        f.write("g@1,g@1001\n")
-        for x, y in zip(a, b):
-            f.write(f"{x},{y}\n")
-PY
+# One simulate: each record's truth file has the two regimes, columns g@1 and g@1001.
+[ -d "$work/records" ] || "$cli" simulate --spec "$bank)" --out "$work/records" 2>/dev/null
 tc="fir(n=100, kernel=tc) | online(every=10, init=300"
 rp="oe(orders=[1, 20], n=100) | rpem(forget=0.998, every=10, init=300"
 cat > "$work/estimators" <<EOS
@@ -65,7 +53,7 @@ run_one() {
   IFS=$'\t' read -r i name spec <<< "$1"
   # done before (CH4_WORK): the final line with the result is there
   if [ -s "$work/$i.$name.json" ] && grep -q '"updates"' "$work/$i.$name.json"; then return 0; fi
-  nice -n 10 "$cli" online --spec "$spec" --data "$work/first/$i.csv" --truth "$work/$i.tv.csv" 2>"$work/$i.$name.err" |
+  nice -n 10 "$cli" online --spec "$spec" --data "$work/records/$i.csv" --truth "$work/records/$i.truth.csv" 2>"$work/$i.$name.err" |
     tail -n 1 > "$work/$i.$name.json"
 }
 export -f run_one

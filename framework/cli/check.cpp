@@ -28,7 +28,7 @@ const char* properties(Kind kind) {
       return "draws, box, log_density, acceptance, reproducible, resumable, ess, mean, variance, correlation, rhat, "
              "log_coordinates";
     case Kind::stage: return "needs, run, provides, finite";
-    case Kind::dataset: return "count, shape, names, finite, truth, generate, reproducible";
+    case Kind::dataset: return "count, shape, names, finite, truth, truths, generate, reproducible";
     case Kind::metric: return "supports, finite, deterministic";
   }
   return "";

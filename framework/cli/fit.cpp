@@ -160,10 +160,26 @@ int fit_main(const po::variables_map& vm) {
   if (vm.count("truth")) {
     // Check the truth against the data before the run, naming the truth file.
     const std::string truth_file = vm["truth"].as<std::string>();
-    options.truth = read_truth(truth_file);
-    // One column per input (the first output's truth), or one block of them per output.
+    // An ordinary truth, or a time-varying one (columns g@K): a streaming stage's updates
+    // are scored against the regime in force at each k, the final estimate against the
+    // one in force at the last sample.
+    RecordTruth truth = read_record_truth(truth_file, data.samples());
     const Eigen::Index nu = data.inputs(), ny = data.outputs();
-    if (options.truth.cols() != nu && options.truth.cols() != nu * ny)
+    if (!truth.truths.empty()) {
+      for (const TimedTruth& t : truth.truths) {
+        if (t.g.cols() != nu)
+          throw DataError(fmt::format("a time-varying truth is of one input, the data have {} inputs", nu), truth_file);
+        if (!(t.g.norm() > 0))
+          throw DataError(fmt::format("the true impulse response from sample {} is identically zero: its fit is "
+                                      "undefined",
+                                      t.from),
+                          truth_file);
+      }
+      options.truths = std::move(truth.truths);
+    }
+    options.truth = std::move(truth.truth);
+    // One column per input (the first output's truth), or one block of them per output.
+    if (options.truth.size() > 0 && options.truth.cols() != nu && options.truth.cols() != nu * ny)
       throw DataError(fmt::format("the true impulse response has {} column{} but the data have {} input{}{}",
                                   options.truth.cols(), options.truth.cols() == 1 ? "" : "s", nu, nu == 1 ? "" : "s",
                                   ny > 1 ? fmt::format(" (or give {} columns: {} per output, output by output)",

@@ -1,6 +1,7 @@
 // bayesid simulate: write the records of a dataset generator to a folder.
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <bayesid/error.hpp>
 #include <bayesid/io.hpp>
 #include <bayesid/pipeline.hpp>
@@ -38,7 +39,23 @@ int simulate_main(const po::variables_map& vm) {
     std::vector<std::string> names = g.data.input_names;
     names.insert(names.end(), g.data.output_names.begin(), g.data.output_names.end());
     write_csv(folder.path() / (stem + ".csv"), names, values);
-    if (g.truth.size() > 0) {
+    if (!g.truths.empty()) {
+      // A time-varying truth: one column g@K per regime (read_timed_truth's format), of one
+      // input; regimes of unequal length are padded with zeros (g(k) = 0 past its length).
+      if (g.data.inputs() != 1)
+        throw DataError(fmt::format("record {}: a time-varying truth is written for one input, this record has {}",
+                                    i + 1, g.data.inputs()),
+                        config->canonical());
+      Eigen::Index length = 0;
+      for (const auto& t : g.truths) length = std::max(length, t.g.rows());
+      Eigen::MatrixXd columns = Eigen::MatrixXd::Zero(length, static_cast<Eigen::Index>(g.truths.size()));
+      std::vector<std::string> truth_names;
+      for (std::size_t j = 0; j < g.truths.size(); ++j) {
+        columns.col(static_cast<Eigen::Index>(j)).head(g.truths[j].g.rows()) = g.truths[j].g.col(0);
+        truth_names.push_back(fmt::format("g@{}", g.truths[j].from));
+      }
+      write_csv(folder.path() / (stem + ".truth.csv"), truth_names, columns);
+    } else if (g.truth.size() > 0) {
       std::vector<std::string> truth_names;
       if (g.truth.cols() == 1) truth_names = {"g"};
       else
@@ -56,7 +73,7 @@ int simulate_main(const po::variables_map& vm) {
 
 Command simulate_command() {
   return {"simulate", "simulate --spec GENERATOR --out DIR [--force]",
-         "write generated records (DIR/NNN.csv with u,y and DIR/NNN.truth.csv with g)",
+         "write generated records (DIR/NNN.csv with u,y and DIR/NNN.truth.csv with g, or g@K for a time-varying truth)",
          [] {
            po::options_description d("simulate options");
            d.add_options()("spec,s", po::value<std::string>()->required(), "dataset generator, e.g. \"bank(systems=20)\"")(

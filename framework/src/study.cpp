@@ -189,7 +189,11 @@ StudyRecord read_folder_record(const fs::path& file) {
   r.source = file.string();
   const fs::path truth = truth_file_of(file);
   std::error_code ec;
-  if (fs::exists(truth, ec)) r.truth = read_truth(truth);
+  if (fs::exists(truth, ec)) {
+    RecordTruth t = read_record_truth(truth, r.data.samples());
+    r.truth = std::move(t.truth);
+    r.truths = std::move(t.truths);
+  }
   return r;
 }
 
@@ -394,6 +398,7 @@ StudyRecord StudyKit::load(std::size_t source, std::size_t record) const {
   StudyRecord r;
   r.data = std::move(g.data);
   r.truth = std::move(g.truth);
+  r.truths = std::move(g.truths);
   r.source = fmt::format("{} #{}", plan_->study().data[source].spec, record);
   return r;
 }
@@ -459,6 +464,7 @@ json StudyKit::run(const StudyPlan::RunKey& key, const StudyRecord& record, json
     RunOptions options;
     options.seed = line["seed"].get<std::uint64_t>();
     options.truth = record.truth;
+    options.truths = record.truths;
     options.detrend = s.detrend;
     if (s.split > 0) {
       options.validate_from = split_rows(s.split, record.data.samples(), record.source);

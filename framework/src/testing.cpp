@@ -912,6 +912,25 @@ Violations check_dataset(const DatasetGenerator& generator) {
       if (g.truth.size() > 0 && (g.truth.cols() != d.u.cols() || !g.truth.allFinite()))
         found.add("truth", where, 1, fmt::format("the truth is {}×{} for {} inputs, or not finite", g.truth.rows(),
                                                  g.truth.cols(), d.u.cols()));
+      // A time-varying truth: regimes from sample 1 on in increasing order, each like a
+      // truth, and `truth` the one in force at the end.
+      for (std::size_t j = 0; j < g.truths.size(); ++j) {
+        const TimedTruth& t = g.truths[j];
+        const Index from_before = j == 0 ? 0 : g.truths[j - 1].from;
+        if ((j == 0 && t.from != 1) || t.from <= from_before || t.g.size() == 0 || t.g.cols() != d.u.cols() ||
+            !t.g.allFinite())
+          found.add("truths", where, 1,
+                    fmt::format("regime {} (from sample {}, {}×{}): the regimes of a time-varying truth start at "
+                                "sample 1, in increasing order, each length × {} and finite",
+                                j + 1, t.from, t.g.rows(), t.g.cols(), d.u.cols()));
+      }
+      if (!g.truths.empty()) {
+        const TimedTruth* end = nullptr;
+        for (const TimedTruth& t : g.truths)
+          if (t.from <= d.u.rows()) end = &t;
+        if (!end || !same(end->g, g.truth))
+          found.add("truths", where, 1, "`truth` is not the regime of `truths` in force at the record's last sample");
+      }
       first.emplace(i, std::move(g));
     } catch (const std::exception& e) {
       found.add("generate", where, 1, fmt::format("generate({}) threw: {}", i, e.what()));
@@ -923,7 +942,10 @@ Violations check_dataset(const DatasetGenerator& generator) {
     try {
       const GeneratedData g = generator.generate(*it);
       const GeneratedData& f = first.at(*it);
-      if (!same(g.data.u, f.data.u) || !same(g.data.y, f.data.y) || !same(g.truth, f.truth))
+      bool same_truths = g.truths.size() == f.truths.size();
+      for (std::size_t j = 0; same_truths && j < g.truths.size(); ++j)
+        same_truths = g.truths[j].from == f.truths[j].from && same(g.truths[j].g, f.truths[j].g);
+      if (!same(g.data.u, f.data.u) || !same(g.data.y, f.data.y) || !same(g.truth, f.truth) || !same_truths)
         found.add("reproducible", fmt::format("record {}", *it), 1,
                   "generated twice (in another order) it differs: records must depend on the seed and index alone");
     } catch (const std::exception& e) {

@@ -17,6 +17,10 @@ namespace bayesid {
 
 namespace {
 
+bool timed(const Table& t) {
+  return std::any_of(t.names.begin(), t.names.end(), [](const std::string& n) { return n.rfind("g@", 0) == 0; });
+}
+
 // One column per input: 'g' for a single input, or every column in order.
 Eigen::MatrixXd untimed(const Table& t) {
   if (t.names.size() == 1 || std::find(t.names.begin(), t.names.end(), "g") == t.names.end()) return t.values;
@@ -28,6 +32,11 @@ Eigen::MatrixXd untimed(const Table& t) {
 Eigen::MatrixXd read_truth(const std::filesystem::path& file) {
   const Table t = read_table(file);
   if (!t.had_header) throw DataError("the truth file needs a header line (a column 'g')", file.string());
+  // Columns g@1,g@1001 are regimes, not inputs: read as one column per input, a two-regime
+  // truth of one input would be scored as the truth of two.
+  if (timed(t))
+    throw DataError("this truth is time-varying (columns g@K); it is read by bayesid online, fit and study, not here",
+                    file.string());
   return untimed(t);
 }
 
@@ -35,9 +44,7 @@ std::vector<TimedTruth> read_timed_truth(const std::filesystem::path& file) {
   const Table t = read_table(file);
   if (!t.had_header) throw DataError("the truth file needs a header line (a column 'g' or columns 'g@K')", file.string());
   std::vector<TimedTruth> out;
-  bool timed = false;
-  for (const auto& n : t.names) timed = timed || n.rfind("g@", 0) == 0;
-  if (!timed) {
+  if (!timed(t)) {
     out.push_back({1, untimed(t)});
     return out;
   }
@@ -56,6 +63,19 @@ std::vector<TimedTruth> read_timed_truth(const std::filesystem::path& file) {
       throw DataError(fmt::format("truth column '{}': the columns g@K must be in increasing K", n), file.string());
     out.push_back({from, t.values.col(static_cast<Eigen::Index>(c))});
   }
+  return out;
+}
+
+RecordTruth read_record_truth(const std::filesystem::path& file, Eigen::Index samples) {
+  RecordTruth out;
+  std::vector<TimedTruth> regimes = read_timed_truth(file);
+  if (regimes.size() == 1 && regimes.front().from == 1) {
+    out.truth = std::move(regimes.front().g);
+    return out;
+  }
+  for (const TimedTruth& t : regimes)
+    if (t.from <= samples) out.truth = t.g;
+  out.truths = std::move(regimes);
   return out;
 }
 

@@ -51,30 +51,36 @@ class BankGenerator final : public bayesid::DatasetGenerator {
 
 // The time-varying bank of thesis §4.4 (system.hpp, draw_switch_record): one record per
 // system, the first `switch` samples from a D4 system, the rest from it with two added
-// poles and zeros. A generator hands one truth to the pipeline (GeneratedData::truth):
-// `truth` chooses which — the second system's (default, in force at the end) or the
-// first's; the bench (bench/ch4_table42.sh) writes both with `bayesid simulate` and joins
-// them into one g@1, g@K truth file for `bayesid online --truth`.
+// poles and zeros. `truth=both` (default) hands both impulse responses to the pipeline as
+// a time-varying truth (GeneratedData::truths: g@1 and g@<switch+1>; `truth` the second,
+// in force at the end); `second` or `first` hands one, time-invariant.
+enum class TvTruth { both, second, first };
+
 class SwitchGenerator final : public bayesid::DatasetGenerator {
  public:
-  SwitchGenerator(Options options, std::size_t systems, Eigen::Index switch_at, bool first, std::string spec)
-      : options_(std::move(options)), systems_(systems), switch_(switch_at), first_(first), spec_(std::move(spec)) {}
+  SwitchGenerator(Options options, std::size_t systems, Eigen::Index switch_at, TvTruth truth, std::string spec)
+      : options_(std::move(options)), systems_(systems), switch_(switch_at), truth_(truth), spec_(std::move(spec)) {}
 
   std::size_t count() const override { return systems_; }
 
   bayesid::GeneratedData generate(std::size_t index) const override {
     if (index >= systems_)
       throw std::out_of_range(fmt::format("tvbank record {} requested, the bank has {}", index, systems_));
-    const auto record = bayesid::bank::draw_switch_record(options_, switch_, index);
-    return siso_record(fmt::format("{} record {} of {}", spec_, index + 1, systems_), record.u, record.y,
-                       first_ ? record.g1 : record.g2);
+    auto record = bayesid::bank::draw_switch_record(options_, switch_, index);
+    bayesid::GeneratedData out = siso_record(fmt::format("{} record {} of {}", spec_, index + 1, systems_), record.u,
+                                             record.y, truth_ == TvTruth::first ? record.g1 : record.g2);
+    if (truth_ == TvTruth::both) {
+      out.truths.push_back({1, std::move(record.g1)});
+      out.truths.push_back({switch_ + 1, std::move(record.g2)});
+    }
+    return out;
   }
 
  private:
   Options options_;
   std::size_t systems_;
   Eigen::Index switch_;
-  bool first_;
+  TvTruth truth_;
   std::string spec_;
 };
 
@@ -208,9 +214,11 @@ void register_components(bayesid::Registry& registry) {
       "and added to the modal realisation: two more poles and two more zeros (a real order change, no pole-zero "
       "cancellation, a visible change of the frequency response); that second system is renormalised to unit H2 "
       "norm. Samples 1..switch are the first system's output, the rest the second's (both simulated from rest over "
-      "the whole input), plus white noise of variance var(y0)/snr over the whole record. The truth is the second "
-      "system's impulse response (truth=second) or the first's (truth=first): a time-varying truth file "
-      "(columns g@1, g@<switch+1>) joins the two (bench/ch4_table42.sh).");
+      "the whole input), plus white noise of variance var(y0)/snr over the whole record. The truth (truth=both, the "
+      "default) is time-varying: the first system's impulse response from sample 1, the second's from switch+1 "
+      "(bayesid simulate writes columns g@1, g@<switch+1>; study, fit and online score each update against the "
+      "one in force, a final estimate against the second); truth=second or truth=first keeps one of them, "
+      "time-invariant.");
   tv.add(param::integer("systems", "number of systems (records)").def(200).in(Range::closed(1, 1e7)));
   tv.add(param::integer("N", "record length").def(3000).in(Range::closed(10, 1e8)));
   tv.add(param::integer("switch", "the last sample of the first system").def(1000).in(Range::closed(1, 1e8)));
@@ -221,8 +229,10 @@ void register_components(bayesid::Registry& registry) {
       Range{0.0, 1.0, true, false}));
   tv.add(param::real("snr", "signal-to-noise ratio var(y0)/var(e)").def(1.0).in(Range::above(0.0)));
   tv.add(param::integer("truth_length", "length of the true impulse responses").def(100).in(Range::closed(1, 1e7)));
-  tv.add(param::enumeration("truth", {"second", "first"}, "which system's impulse response is the record's truth")
-             .def_spec("second"));
+  tv.add(param::enumeration("truth", {"both", "second", "first"},
+                            "the record's truth: both systems' impulse responses, each from the sample it is in "
+                            "force (time-varying), or one of them")
+             .def_spec("both"));
   tv.add(param::integer("seed", "seed of the bank; record i depends on (seed, i) only").def(1).in(Range::closed(0, 9.2e18)));
   registry.add<DatasetGenerator>(tv, [](const Config& c) -> std::unique_ptr<DatasetGenerator> {
     Options o;
@@ -240,7 +250,10 @@ void register_components(bayesid::Registry& registry) {
     const double total = static_cast<double>(c.integer("systems")) * static_cast<double>(o.samples + 2 * o.truth_length);
     if (total > kMaxBankValues) c.fail("systems", "the bank would hold more than 1e9 samples: use fewer systems");
     return std::make_unique<SwitchGenerator>(o, static_cast<std::size_t>(c.integer("systems")), switch_at,
-                                             c.string("truth") == "first", c.canonical());
+                                             c.string("truth") == "first"    ? TvTruth::first
+                                             : c.string("truth") == "second" ? TvTruth::second
+                                                                             : TvTruth::both,
+                                             c.canonical());
   });
 }
 

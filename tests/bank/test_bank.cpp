@@ -902,9 +902,12 @@ TEST_CASE("tvbank (§4.4): the first system until the switch, then it with two a
     CHECK((r.g2 - r.g1).norm() > 0.3 * r.g1.norm());
     CHECK(bk::sample_variance(r.y0) / bk::sample_variance(r.e) == doctest::Approx(1.0).epsilon(0.1));
   }
-  // The generator: truth=second (default) is g2, truth=first g1; the data are the same.
+  // The generator: truth=both (default) hands both as regimes g@1, g@1001 with g2 in force
+  // at the end, truth=second g2 alone, truth=first g1; the data are the same.
   auto& registry = bayesid::Registry::instance();
-  const auto second = registry.create<DatasetGenerator>(*registry.bind_text("tvbank(systems=2, seed=44)", bayesid::Kind::dataset));
+  const auto both = registry.create<DatasetGenerator>(*registry.bind_text("tvbank(systems=2, seed=44)", bayesid::Kind::dataset));
+  const auto second =
+      registry.create<DatasetGenerator>(*registry.bind_text("tvbank(systems=2, seed=44, truth=second)", bayesid::Kind::dataset));
   const auto first =
       registry.create<DatasetGenerator>(*registry.bind_text("tvbank(systems=2, seed=44, truth=first)", bayesid::Kind::dataset));
   const auto g2 = second->generate(1), g1 = first->generate(1);
@@ -912,6 +915,15 @@ TEST_CASE("tvbank (§4.4): the first system until the switch, then it with two a
   CHECK(g2.data.y == g1.data.y);
   CHECK(g2.truth.col(0) == r.g2);
   CHECK(g1.truth.col(0) == r.g1);
+  CHECK(g2.truths.empty());
+  const auto gb = both->generate(1);
+  CHECK(gb.data.y == g2.data.y);
+  CHECK(gb.truth.col(0) == r.g2);
+  REQUIRE(gb.truths.size() == 2);
+  CHECK(gb.truths[0].from == 1);
+  CHECK(gb.truths[0].g.col(0) == r.g1);
+  CHECK(gb.truths[1].from == 1001);
+  CHECK(gb.truths[1].g.col(0) == r.g2);
   CHECK_THROWS_AS(registry.create<DatasetGenerator>(*registry.bind_text("tvbank(N=500, switch=600)", bayesid::Kind::dataset)),
                   bayesid::SpecError);
 }

@@ -334,7 +334,40 @@ class Unseeded final : public bayesid::DatasetGenerator {  // a new draw every c
     return g;
   }
 };
+// A time-varying truth that breaks the contract: regimes out of order, or `truth` not the
+// one in force at the end.
+class BadRegimes final : public bayesid::DatasetGenerator {
+ public:
+  explicit BadRegimes(bool order) : order_(order) {}
+  std::size_t count() const override { return 1; }
+  bayesid::GeneratedData generate(std::size_t) const override {
+    bayesid::GeneratedData g;
+    g.data.input_names = {"u"};
+    g.data.output_names = {"y"};
+    g.data.u = MatrixXd::Ones(20, 1);
+    g.data.y = g.data.u;
+    const MatrixXd a = MatrixXd::Constant(5, 1, 1.0), b = MatrixXd::Constant(5, 1, 2.0);
+    g.truths = {{1, a}, {order_ ? 1 : 11, b}};
+    g.truth = order_ ? b : a;
+    return g;
+  }
+
+ private:
+  bool order_;
+};
 }  // namespace
+
+TEST_CASE("check_dataset: tvbank's time-varying truth passes, regimes that break the contract are named") {
+  const Violations tv = bayesid::testing::check_dataset(*make<bayesid::DatasetGenerator>("tvbank(systems=2, N=300, switch=100, order=6)"));
+  CHECK_MESSAGE(tv.empty(), describe(tv));
+  CHECK(has(bayesid::testing::check_dataset(BadRegimes(true)), "truths"));
+  CHECK(has(bayesid::testing::check_dataset(BadRegimes(false)), "truths"));
+  const auto g = make<bayesid::DatasetGenerator>("tvbank(systems=1, N=300, switch=100, order=6)")->generate(0);
+  REQUIRE(g.truths.size() == 2);
+  CHECK(g.truths[1].from == 101);
+  CHECK(g.truth == g.truths[1].g);
+  CHECK(make<bayesid::DatasetGenerator>("tvbank(systems=1, N=300, switch=100, order=6, truth=second)")->generate(0).truths.empty());
+}
 
 TEST_CASE("check_dataset: bank is reproducible and finite, an unseeded generator is named") {
   const Violations bank = bayesid::testing::check_dataset(*make<bayesid::DatasetGenerator>("bank(systems=3, N=200)"));

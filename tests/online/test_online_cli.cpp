@@ -4,6 +4,7 @@
 #include <doctest/doctest.h>
 
 #include <fmt/format.h>
+#include <bayesid/study.hpp>
 
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -109,4 +110,51 @@ TEST_CASE("bayesid online: a NaN row is a data error naming its line, the update
   bayesid::test::write_file(dir / "t.csv", "g@x\n1\n");
   CHECK(run_cli({"online", "--spec", kSpec, "--data", (dir / "short.csv").string(), "--truth", (dir / "t.csv").string()})
             .code == 3);
+}
+
+TEST_CASE("a time-varying bank: simulate writes g@K, and online, fit and study score each update against the regime in force") {
+  const auto dir = bayesid::test::temp_dir("online_cli_tvbank");
+  const std::string bank = "tvbank(systems=1, N=500, switch=250, order=8, truth_length=20, snr=5, seed=3)";
+  const auto sim = run_cli({"simulate", "--spec", bank, "--out", (dir / "bank").string()});
+  REQUIRE_MESSAGE(sim.code == 0, sim.err);
+  const std::string truth = bayesid::test::read_file(dir / "bank" / "001.truth.csv");
+  CHECK(truth.substr(0, truth.find('\n')) == "g@1,g@251");
+  const std::string record = (dir / "bank" / "001.csv").string(), truth_file = (dir / "bank" / "001.truth.csv").string();
+  // An ordinary truth reader refuses it (two regimes are not two inputs).
+  CHECK_THROWS_AS((void)bayesid::read_truth(truth_file), bayesid::DataError);
+  const bayesid::RecordTruth rt = bayesid::read_record_truth(truth_file, 500);
+  REQUIRE(rt.truths.size() == 2);
+  CHECK(rt.truths[1].from == 251);
+  CHECK(rt.truth == rt.truths[1].g);  // in force at the end
+
+  const char* spec = "fir(n=20, kernel=tc) | online(every=10, init=100, forget=ff, gamma=0.98)";
+  const auto on = run_cli({"online", "--spec", spec, "--data", record, "--truth", truth_file});
+  REQUIRE_MESSAGE(on.code == 0, on.err);
+  const auto v = lines(on.out);
+  REQUIRE(v.size() == 42);  // k = 100, 110, ..., 500 and the result
+  // The regime in force: the fit falls at the switch (k = 260 against the second system).
+  CHECK(v[16]["k"] == 260);
+  CHECK(v[16]["fit"].get<double>() < v[15]["fit"].get<double>() - 10);
+
+  // bayesid fit with the same truth file: the same updates, the final fit against the second.
+  const auto fit = run_cli({"fit", "--spec", spec, "--data", record, "--truth", truth_file, "--out",
+                            (dir / "fit.json").string()});
+  REQUIRE_MESSAGE(fit.code == 0, fit.err);
+  const nlohmann::json f = nlohmann::json::parse(bayesid::test::read_file(dir / "fit.json"));
+  REQUIRE(f["updates"].size() == 41);
+  for (std::size_t i = 0; i < 41; ++i) CHECK(f["updates"][i]["fit"] == v[i]["fit"]);
+  CHECK(f["fit"] == v.back()["fit"]);
+
+  // A study of the generator, and of the simulated folder: the run's updates are the same.
+  for (const std::string& source : {"TV=" + bank, "TV=" + (dir / "bank").string()}) {
+    CAPTURE(source);
+    const auto st = run_cli({"study", "--data", source, "--estimator", std::string("TC=") + spec, "--out",
+                             (dir / "study").string(), "--plot", "none", "--quiet", "--only", "TV/0/TC", "--result",
+                             (dir / "one.json").string()});
+    REQUIRE_MESSAGE(st.code == 0, st.err);
+    const nlohmann::json full = nlohmann::json::parse(bayesid::test::read_file(dir / "one.json"));
+    REQUIRE(full["updates"].size() == 41);
+    for (std::size_t i = 0; i < 41; ++i) CHECK(full["updates"][i]["fit"] == v[i]["fit"]);
+    CHECK(nlohmann::json::parse(st.out)["metrics"]["fit"] == v.back()["fit"]);
+  }
 }

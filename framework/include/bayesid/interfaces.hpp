@@ -469,6 +469,12 @@ class Stage {
 struct GeneratedData {
   Dataset data;
   Eigen::MatrixXd truth;  ///< length × nu true impulse response g(1..length); may be empty
+  /// A time-varying truth (API 8): the impulse responses of the record's regimes, each
+  /// valid from its 1-based sample `from` on, in increasing `from` starting at 1; empty
+  /// for a time-invariant record. When given, `truth` is the one in force at the record's
+  /// end (what a batch fit over the whole record is scored against). `bayesid simulate`
+  /// writes them as columns g@K (one input), `bayesid study` and `fit` pass them on.
+  std::vector<TimedTruth> truths;
 };
 
 /// A data source that is not a file: a simulator or a data bank.

@@ -20,11 +20,10 @@
 #include <optional>
 #include <string>
 #include <string_view>
-
-#include "bayesid/error.hpp"
 #include <vector>
 
 #include "bayesid/dataset.hpp"
+#include "bayesid/error.hpp"
 
 namespace bayesid {
 
@@ -79,13 +78,25 @@ struct Study {
 /// One record of a source: the data, its truth (may be empty) and where it came from.
 struct StudyRecord {
   Dataset data;
-  Eigen::MatrixXd truth;
+  Eigen::MatrixXd truth;  ///< the truth in force at the record's end (when there is one)
+  std::vector<TimedTruth> truths;  ///< a time-varying truth's regimes (GeneratedData::truths); else empty
   std::string source;  ///< file path, or "SPEC #index"
 };
 
 /// Read a truth file as `bayesid simulate` writes it: a header, column g (one input)
-/// or one column per input. Throws DataError.
+/// or one column per input. Throws DataError, also for a time-varying truth file
+/// (columns g@K: read_timed_truth, bayesid/pipeline.hpp).
 [[nodiscard]] Eigen::MatrixXd read_truth(const std::filesystem::path& file);
+
+/// A truth file of either kind for a record of `samples` rows (`bayesid fit --truth`,
+/// study record folders): an ordinary one as read_truth reads it (in `truth`), or one
+/// with columns g@K, whose regimes go in `truths` and whose regime in force at the last
+/// sample goes in `truth` (empty when none is). Throws DataError.
+struct RecordTruth {
+  Eigen::MatrixXd truth;
+  std::vector<TimedTruth> truths;
+};
+[[nodiscard]] RecordTruth read_record_truth(const std::filesystem::path& file, Eigen::Index samples);
 
 /// A validated study: every spec bound and canonical, labels chosen, record counts
 /// known, every metric found — all before the first run (spec, data and plugin errors
