@@ -247,6 +247,15 @@ py::list simulate(const std::string& spec) {
     r["u"] = matrix_or_vector(g->data.u);
     r["y"] = matrix_or_vector(g->data.y);
     r["truth"] = matrix_or_vector(g->truth);
+    // A time-varying truth (GeneratedData::truths): [{"from": K, "g": ...}, ...], else [].
+    py::list regimes;
+    for (const bayesid::TimedTruth& t : g->truths) {
+      py::dict regime;
+      regime["from"] = t.from;
+      regime["g"] = matrix_or_vector(t.g);
+      regimes.append(regime);
+    }
+    r["truths"] = regimes;
     out.append(r);
   }
   return out;

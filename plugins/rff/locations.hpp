@@ -14,9 +14,13 @@
 //   fsf  (6.60): rows 2..k free (the (k − 1)(M + 1) hyperparameters r2_0 … rk_M); row 1 fixed
 //        to [1, 0, …, 0] (positions are measured accurately).
 // Starting values: feature f (order p = f − 1) starts as α(1 − z⁻¹)^p z/(z − β0) truncated at M
-// lags, β0 = 0.5 and α = (1 − β0)/ts^p, so at low frequency the features start as q, q̇, q̈, … in
+// lags, β0 = 0.5 and α = (1 − β0)/ts^p, so at low frequency the features start as q, q̇, q̈ in
 // the units of the record's sampling time `ts` (the DC gain of z/(z − β) is 1/(1 − β)); for
-// p = 1, 2 this is FVA's start.
+// p = 1, 2 this is FVA's start. Features of order p ≥ 3 (FSF with k ≥ 4) start at zero: a jerk
+// in units of ts³ would dominate the isotropic kernel's distances (at ts = 0.05 its gain is
+// 4000), and the least-squares σ² at the start with it (σ² = 34 against 0.006 for k = 3 on the
+// §6.5 arm: an optimum 45000 worse in −2 log p). At zero the k-feature model starts where the
+// (k − 1)-feature one does, and ml turns the feature on if the evidence wants it.
 //
 // Before the record's first sample the positions are held at q(1) (the arm at rest where the
 // record starts), so the first M rows have zero difference features, not a jump from 0.
@@ -161,8 +165,10 @@ class Locations {
   }
 
  private:
-  /// Row f (0-based, order p = f) of the starting C: α(1 − z⁻¹)^p/(1 − β0 z⁻¹), M + 1 terms.
+  /// Row f (0-based, order p = f) of the starting C: α(1 − z⁻¹)^p/(1 − β0 z⁻¹), M + 1 terms;
+  /// zero for p ≥ 3 (see the file comment).
   [[nodiscard]] Eigen::VectorXd start_row(Eigen::Index p) const {
+    if (p >= 3) return Eigen::VectorXd::Zero(lags_ + 1);
     Eigen::VectorXd diff = Eigen::VectorXd::Zero(p + 1);  // (1 − z⁻¹)^p
     diff(0) = 1.0;
     for (Eigen::Index k = 0; k < p; ++k)

@@ -381,7 +381,7 @@ void register_components(bayesid::Registry& registry) {
       "the last M positions per joint, the first the position itself. locations=fva: the filters α1(z − 1)/(z − β1) "
       "and α2(z − 2 + z⁻¹)/(z − β2) (eq. 6.58–6.59), hyperparameters alpha1, beta1, alpha2, beta2; locations=fsf: "
       "free coefficients r2_0..rk_M (eq. 6.60). Both start at the low-passed differences (β0 = 0.5) scaled to q̇, "
-      "q̈, … in units of ts, and ml tunes them with ρ², τ through the exact ∂Φ/∂h. Before the record's first "
+      "q̈ in units of ts (FSF's features 4..k at zero), and ml tunes them with ρ², τ through the exact ∂Φ/∂h. Before the record's first "
       "sample q is held at its first value. NP-ML-FVA is 'rff(d=200, locations=fva, lags=10, ts=0.05) | ml | eb'.");
   schema.add(param::integer("d", "number of random frequencies (c = 2d features, +1 with bias)").def(100).in(
       Range::closed(1, 20000)));

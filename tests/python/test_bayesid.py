@@ -145,6 +145,19 @@ def test_simulate_equals_the_cli_records(tmp_path):
     # a generated record fits like a file
     r = bayesid.fit(EB, records[0]["u"], records[0]["y"], truth=records[0]["truth"][:20])
     assert 0 < r["fit"] <= 100
+    assert records[0]["truths"] == []
+    # a time-varying bank: its regimes, as the CLI's g@K columns
+    tv = bayesid.simulate("tvbank(systems=1, N=300, switch=100, order=6, truth_length=20)")
+    cli("simulate", "--spec", "tvbank(systems=1, N=300, switch=100, order=6, truth_length=20)", "--out",
+        str(tmp_path / "tv"))
+    lines = (tmp_path / "tv" / "001.truth.csv").read_text().split()
+    names = lines[0].split(",")
+    columns = np.array([[float(x) for x in line.split(",")] for line in lines[1:]])
+    ref = {n: columns[:, j] for j, n in enumerate(names)}
+    assert [t["from"] for t in tv[0]["truths"]] == [1, 101]
+    assert np.array_equal(tv[0]["truths"][0]["g"], ref["g@1"])
+    assert np.array_equal(tv[0]["truths"][1]["g"], ref["g@101"])
+    assert np.array_equal(tv[0]["truth"], ref["g@101"])
 
 
 def test_threads_give_the_sequential_results():

@@ -146,6 +146,14 @@ TEST_CASE("FSF starts where FVA starts (k = 3), and its first feature is the pos
   // k = 2 keeps q and the velocity-like feature: 2·2 location coordinates, 7 coefficients.
   const auto k2 = make_model("rff(d=9, seed=5, locations=fsf, lags=6, features=2, ts=0.05)");
   CHECK(k2->prior(data).hyper_count() == 2 + 7);
+  // k = 4: the features of order ≥ 3 start at zero (a jerk in units of ts³ would swamp the
+  // kernel's distances): rows 2 and 3 as for k = 3, row 4 off.
+  const auto k4 = make_model("rff(d=9, seed=5, locations=fsf, lags=6, features=4, ts=0.05)");
+  const bayesid::Prior p4 = k4->prior(data);
+  REQUIRE(p4.hyper_count() == 2 + 3 * 7);
+  CHECK(p4.hyperparameters()[2 + 14].name == "r4_0");
+  CHECK((p4.initial().segment(2, 14) - pf.initial().segment(2, 14)).cwiseAbs().maxCoeff() == 0.0);
+  CHECK(p4.initial().tail(7).cwiseAbs().maxCoeff() == 0.0);
 }
 
 TEST_CASE("∂Stats/∂h of every location hyperparameter and the evidence's gradient against central differences") {
