@@ -14,6 +14,10 @@
 # summary.txt and summary.json (the tables), fit.svg, coverage.svg, size.svg (the boxplots of
 # Figs. 3.5, 3.7, 3.8), study.json (the canonical study: `bayesid study --study` reruns it)
 # and run.txt (what was run: systems, estimators, workers, seconds). CH3_OUT=DIR writes elsewhere.
+# The 200-system study takes hours on 2 cores; it can be run in parts: CH3_WORK=DIR keeps the
+# study folder in DIR (rerunning resumes it, `bayesid study`'s own resume) and CH3_SECONDS=S
+# stops it after S seconds (SIGTERM: the runs in flight finish, the rest wait for the next
+# rerun); the tables are written to DOCS only when every run is done (exit 9 otherwise).
 #
 #   bench/ch3_study.sh [SYSTEMS] [JOBS] [BAYESID]     (default: 200 systems, 2 workers, build/bin/bayesid)
 #
@@ -25,8 +29,15 @@ systems="${1:-200}"
 jobs="${2:-2}"
 cli="${3:-$root/build/bin/bayesid}"
 out="${CH3_OUT:-$root/docs/results/ch3}"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
+if [ -n "${CH3_WORK:-}" ]; then
+  work="$CH3_WORK"
+  mkdir -p "$work"
+else
+  work="$(mktemp -d)"
+  trap 'rm -rf "$work"' EXIT
+fi
+limit=()
+[ -n "${CH3_SECONDS:-}" ] && limit=(timeout --preserve-status -s TERM "$CH3_SECONDS")
 
 estimators=(
   --estimator "EB=fir(n=100, kernel=dc) | ml | eb | confidence(alpha=0.95)"
@@ -46,19 +57,27 @@ else
 fi
 
 start=$(date +%s)
-"$cli" study --quiet --seed 1 --plot svg --jobs "$jobs" \
+rc=0
+"${limit[@]}" "$cli" study --quiet --seed 1 --plot svg --jobs "$jobs" \
   --data "bank(systems=$systems, N=250, seed=1)" \
   --data "bank(systems=$systems, N=500, seed=1)" \
   --data "bank(systems=$systems, N=2500, seed=1)" \
   "${estimators[@]}" --metric fit --metric coverage --metric size \
-  --out "$work/study"
+  --out "$work/study" || rc=$?
 seconds=$(( $(date +%s) - start ))
+if [ "$rc" -ne 0 ]; then
+  done_runs=$(wc -l < "$work/study/runs.jsonl" 2>/dev/null || echo 0)
+  echo "ch3_study: stopped (exit $rc) after $seconds s with $done_runs runs in $work/study; rerun with" \
+       "CH3_WORK=$work to continue (nothing written to $out)" >&2
+  exit "$rc"
+fi
+
 mkdir -p "$out"
 for f in summary.txt summary.json study.json fit.svg coverage.svg size.svg; do cp "$work/study/$f" "$out/$f"; done
 {
   echo "bench/ch3_study.sh $systems $jobs — $(date -u +%Y-%m-%dT%H:%MZ)"
   echo "systems per data length: $systems (the thesis: 200); estimators: $half"
-  echo "workers: $jobs on $(nproc) cores (load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)); wall time: ${seconds} s"
+  echo "workers: $jobs on $(nproc) cores (load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)); wall time: ${seconds} s (of the last part when run in parts, CH3_WORK)"
   echo "thesis Table 3.1 (mean fit, 200 systems): OR 71.4/78.3/88.8, BIC 56.3/67.1/74.8, EB 69.9/77.6/87.1, FBS 68.3/76.8/85.9"
 } > "$out/run.txt"
 echo "wrote $out" >&2
