@@ -37,7 +37,7 @@ else
   trap 'rm -rf "$work"' EXIT
 fi
 limit=()
-[ -n "${CH3_SECONDS:-}" ] && limit=(timeout --preserve-status -s TERM "$CH3_SECONDS")
+[ -n "${CH3_SECONDS:-}" ] && limit=(timeout --foreground --preserve-status -s TERM "$CH3_SECONDS")
 
 estimators=(
   --estimator "EB=fir(n=100, kernel=dc) | ml | eb | confidence(alpha=0.95)"
