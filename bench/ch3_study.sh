@@ -65,7 +65,8 @@ rc=0
   "${estimators[@]}" --metric fit --metric coverage --metric size \
   --out "$work/study" || rc=$?
 seconds=$(( $(date +%s) - start ))
-if [ "$rc" -ne 0 ]; then
+# 8: every run done, some failed (listed in runs.jsonl, left out of the tables): complete.
+if [ "$rc" -ne 0 ] && [ "$rc" -ne 8 ]; then
   done_runs=$(wc -l < "$work/study/runs.jsonl" 2>/dev/null || echo 0)
   echo "ch3_study: stopped (exit $rc) after $seconds s with $done_runs runs in $work/study; rerun with" \
        "CH3_WORK=$work to continue (nothing written to $out)" >&2
