@@ -243,35 +243,58 @@ class MlStage final : public bayesid::Stage {
     // units (those of θ²), so "at 0" is judged relative to the data: its blocks' prior
     // variance K_ii times the information R_ii / σ² they get from the data is negligible,
     // i.e. the posterior of those blocks is pinned to 0 by the prior (the same for y and
-    // 10⁴·y). Shape hyperparameters have unit-free boxes and an absolute tolerance.
+    // 10⁴·y). Every other hyperparameter — a kernel's shape (β), and those outside K (the
+    // features' τ, FVA/FSF's filter coefficients) — is judged in the optimiser's
+    // coordinates: log x for a log hyperparameter, where the box transform flattens toward
+    // a bound and the optimiser stops short of it (τ = 999.1 of [0.001, 1000] when the
+    // evidence still grows toward the bound): within 1% of b (|log x − log b| ≤ 0.01);
+    // otherwise within 1e-6·max(1, |b|) of b.
     Eigen::MatrixXd K;
     prior.matrix(*ws.eta, K);
     const auto& groups = prior.groups();
+    std::vector<double> influence(hypers.size(), -1.0);  // of the scales with lower bound 0
     for (std::size_t gi = 0; gi < groups.size(); ++gi) {
       const auto& g = groups[gi];
-      double influence = 0;  // max over the group's coefficients of K_ii R_ii / σ²
+      double most = 0;  // max over the group's coefficients of K_ii R_ii / σ²
       for (const auto& b : prior.blocks())
         if (b.group == static_cast<int>(gi))
-          influence = std::max(influence, (K.diagonal().segment(b.offset, b.size).array() *
-                                           (moving ? live : stats).R.diagonal().segment(b.offset, b.size).array())
-                                                  .maxCoeff() /
-                                              *ws.sigma2);
-      for (Index j = g.first; j < g.first + g.count; ++j) {
-        const auto& hy = hypers[static_cast<std::size_t>(j)];
-        const double x = (*ws.eta)(j);
-        const double shown = x * ws.hyper_factor(j);  // in the user's units
-        const auto near = [&](double bound) {
-          return std::isfinite(bound) && std::abs(x - bound) <= 1e-6 * std::max(1.0, std::abs(bound));
-        };
-        if (hy.magnitude && hy.lower == 0.0) {
-          if (influence <= 1e-6)
-            ws.warn(fmt::format("ml: {} is 0 at the optimum ({} = {:.3g}, prior variance × information / σ² = "
-                                "{:.3g}): the prior forces that block of θ to zero",
-                                hy.name, hy.name, shown, influence));
-        } else if (near(hy.lower) || near(hy.upper)) {
-          ws.warn(fmt::format("ml: {} = {} is on the boundary of its range [{}, {}]", hy.name, shown, hy.lower, hy.upper));
-        }
+          most = std::max(most, (K.diagonal().segment(b.offset, b.size).array() *
+                                 (moving ? live : stats).R.diagonal().segment(b.offset, b.size).array())
+                                        .maxCoeff() /
+                                    *ws.sigma2);
+      for (Index j = g.first; j < g.first + g.count; ++j) influence[static_cast<std::size_t>(j)] = most;
+    }
+    std::vector<std::string> on_bound;
+    for (Index j = 0; j < h; ++j) {
+      const auto& hy = hypers[static_cast<std::size_t>(j)];
+      const double x = (*ws.eta)(j);
+      const double factor = ws.hyper_factor(j);  // to the user's units
+      if (hy.magnitude && hy.lower == 0.0 && influence[static_cast<std::size_t>(j)] >= 0) {
+        const double most = influence[static_cast<std::size_t>(j)];
+        if (most <= 1e-6)
+          ws.warn(fmt::format("ml: {} is 0 at the optimum ({} = {:.3g}, prior variance × information / σ² = "
+                              "{:.3g}): the prior forces that block of θ to zero",
+                              hy.name, hy.name, x * factor, most));
+        continue;
       }
+      const bool logarithmic = in_log[static_cast<std::size_t>(j)];
+      const auto near = [&](double bound) {
+        if (!std::isfinite(bound)) return false;
+        if (logarithmic) return std::abs(std::log(x) - std::log(bound)) <= 1e-2;
+        return std::abs(x - bound) <= 1e-6 * std::max(1.0, std::abs(bound));
+      };
+      if (near(hy.lower) || near(hy.upper))
+        on_bound.push_back(fmt::format("{} = {:.6g} is on the boundary of its range [{:.6g}, {:.6g}]", hy.name,
+                                       x * factor, hy.lower * factor, hy.upper * factor));
+    }
+    // One line each, or one line for many (FSF has (k − 1)(M + 1) filter coefficients).
+    if (on_bound.size() <= 3) {
+      for (const std::string& line : on_bound) ws.warn("ml: " + line);
+    } else {
+      std::string all;
+      for (const std::string& line : on_bound) all += (all.empty() ? "" : "; ") + line;
+      ws.warn(fmt::format("ml: {} hyperparameters end on a bound of their range (the optimum may lie beyond): {}",
+                          on_bound.size(), all));
     }
     // σ² as a hyperparameter has the bound 0, reached only when the data are fitted exactly
     // (the evidence is unbounded below there); judged relative to the output power yᵀy/N.
@@ -427,7 +450,8 @@ void register_components(bayesid::Registry& registry) {
       "best points of a small grid (multi-start). σ² is the low-bias least-squares estimate (sigma2=ls, N − n "
       "degrees of freedom) or a hyperparameter tuned with η (sigma2=hyper). Reports 'evidence' and 'hyperparameters'; "
       "diagnostics.ml has the grid size, iterations, evaluations, convergence and every run. diagnostics.warnings "
-      "says when a shape hyperparameter ends on its bound, when a scale is 0 relative to the data (its blocks' "
+      "says when a hyperparameter that is not a scale ends on a bound of its range (a kernel's β, the features' τ, "
+      "FVA/FSF's coefficients; a log one within 1% of it), when a scale is 0 relative to the data (its blocks' "
       "prior variance × information / σ² ≤ 1e-6: the prior forces them to zero), when sigma2=hyper goes to 0 "
       "(an exact fit) and when the best run did not converge.");
   schema.add(param::component("optimizer", Kind::optimizer, "the gradient-based optimiser").def_spec("ceres"));

@@ -252,6 +252,25 @@ class VsStage final : public bayesid::Stage {
       throw bayesid::NumericalError("the validation error could not be evaluated at any grid point", "vs");
     ws.eta = best_eta;
     ws.sigma2 = sigma2;
+    // A choice at the end of an axis (of 3 or more values) says the validation error may
+    // be smaller beyond the grid: said, with the axis in the user's units.
+    for (Index j = 0; j < h; ++j) {
+      const auto& a = axes[static_cast<std::size_t>(j)];
+      if (a.size() < 3) continue;
+      const bool low = best_eta(j) == a.front(), high = best_eta(j) == a.back();
+      if (!low && !high) continue;
+      const auto& hy = hypers[static_cast<std::size_t>(j)];
+      const double f = ws.hyper_factor(j);
+      const bool spanned = hy.magnitude || (hy.log && hy.lower > 0);  // axes of span^±1, else the box's interior
+      const bool at_box = high ? a.back() >= hy.upper : a.front() <= hy.lower;
+      const char* hint = !spanned ? " (the grid spans the box: more vs(points=…) reach closer to its bound)"
+                         : at_box ? " (the grid ends at the hyperparameter's bound)"
+                                  : " (a wider vs(span=…) reaches further)";
+      ws.warn(fmt::format("vs: {} = {:.6g} is the {} value of its grid ({} values over [{:.6g}, {:.6g}]): the "
+                          "validation error may be smaller beyond it{}",
+                          hy.name, best_eta(j) * f, high ? "largest" : "smallest", a.size(), a.front() * f,
+                          a.back() * f, hint));
+    }
     const double out2 = ws.scaling.output * ws.scaling.output;
     nlohmann::json axes_json = nlohmann::json::object();
     for (Index j = 0; j < h; ++j) {
@@ -328,7 +347,8 @@ void register_components(bayesid::Registry& registry) {
       "ones (β) inside their box; σ² is the training set's least-squares estimate (θ̂ depends on the ratios of σ² "
       "and the variances only). A mean's coefficients (SP's π) have no range: an error (use ml). Works on "
       "sufficient statistics (one c×c factorisation per point; statistics rebuilt per value of τ). Reports "
-      "'validation_mse'; diagnostics.vs has the split, the axes, and the MSE of every point (up to 2000).");
+      "'validation_mse'; diagnostics.vs has the split, the axes, and the MSE of every point (up to 2000); "
+      "diagnostics.warnings says when the choice is at the end of an axis (the error may be smaller beyond it).");
   schema.add(param::real("train", "fraction of the samples (the first ones) used for training; the rest validates")
                  .def(0.7)
                  .in(Range{0.0, 1.0, true, true}));

@@ -227,6 +227,38 @@ TEST_CASE("NP-ML from one spec string through the CLI: ml tunes ρ², τ on the 
   CHECK(sigma2 < 4 * 0.05 * 0.05);
 }
 
+TEST_CASE("ml says when τ ends on its bound: a linear map's evidence grows toward the flat kernel, a curved one's does not") {
+  // y = 0.7 u1 − 0.4 u2 + noise: the features' linear limit (τ → ∞ with ρ²/τ² fixed: cos ≈ 1,
+  // sin(ωᵀx/τ) ≈ ωᵀx/τ) explains it best, so the evidence still improves at τ's upper bound.
+  Dataset linear = static_map(300, 9);
+  for (Index t = 0; t < linear.samples(); ++t) {
+    linear.y(t, 0) = 0.7 * linear.u(t, 0) - 0.4 * linear.u(t, 1) + 1e-3 * std::sin(17.0 * t);
+    linear.y(t, 1) = -0.2 * linear.u(t, 0) + 0.9 * linear.u(t, 1) + 1e-3 * std::cos(13.0 * t);
+  }
+  const auto pipeline = bayesid::Pipeline::build("rff(d=30, seed=2, tau=1) | ml | eb", bayesid::Registry::instance());
+  const auto warnings = [](const nlohmann::json& r) {
+    std::string all;
+    for (const auto& w : r["diagnostics"]["warnings"]) all += w.get<std::string>() + "\n";
+    return all;
+  };
+  const nlohmann::json flat = pipeline.run(linear).to_json();
+  const nlohmann::json& h = flat["outputs"][0]["hyperparameters"];
+  MESSAGE("linear map: " << h.dump() << " " << warnings(flat));
+  // Within 1% of the bound (in log τ, the optimiser's coordinate): said, with the range in user units.
+  const std::string w = warnings(flat);
+  CHECK(w.find("ml: tau = ") != std::string::npos);
+  CHECK(w.find("is on the boundary of its range") != std::string::npos);
+  const auto open = w.find("range [", w.find("ml: tau = "));
+  REQUIRE(open != std::string::npos);
+  const double upper = std::stod(w.substr(w.find(", ", open) + 2));
+  CHECK(std::abs(std::log(h["tau"].get<double>() / upper)) <= 1e-2);
+
+  // The curved map of static_map: an interior τ, no warning about it.
+  const nlohmann::json curved = pipeline.run(static_map(300, 9)).to_json();
+  MESSAGE("curved map: " << curved["outputs"][0]["hyperparameters"].dump() << " " << warnings(curved));
+  CHECK(warnings(curved).find("tau") == std::string::npos);
+}
+
 TEST_CASE("validation scores rff at the tuned τ (regression_at): the same as a run whose spec starts at τ̂") {
   const fs::path dir = bayesid::test::temp_dir("rff-split");
   const Dataset data = static_map(300, 9);

@@ -102,6 +102,27 @@ TEST_CASE("vs: every grid point's validation MSE is the naive hold-out error, an
   for (const double b : info["axes"]["beta"].get<std::vector<double>>()) CHECK((b > 0 && b < 1));
 }
 
+TEST_CASE("vs says when its choice is at the end of an axis: β of a flat g at the top of the box's grid") {
+  // g(k) = 0.3 for k = 1..30: TC explains it best with β → 1, beyond the grid's last β.
+  const bayesid::Dataset flat = fir_record(VectorXd::Constant(30, 0.3), 400, 0.1, 7);
+  const nlohmann::json r = run("fir(n=30, kernel=tc) | vs(points=4) | eb", flat);
+  const auto betas = r["diagnostics"]["vs"]["axes"]["beta"].get<std::vector<double>>();
+  REQUIRE(betas.size() == 4);
+  CHECK(r["hyperparameters"]["beta"].get<double>() == betas.back());
+  std::string all;
+  for (const auto& w : r["diagnostics"]["warnings"]) all += w.get<std::string>() + "\n";
+  MESSAGE(all);
+  CHECK(all.find(fmt::format("vs: beta = {:.6g} is the largest value of its grid (4 values over", betas.back())) !=
+        std::string::npos);
+  CHECK(all.find("more vs(points=…)") != std::string::npos);
+  // A fast-decaying g on a short record, the grid's defaults: an interior choice, nothing said.
+  const nlohmann::json d = run("fir(n=40, kernel=tc) | vs | eb", fir_record(damped(40, 0.6), 150, 0.5, 7));
+  const auto b = d["diagnostics"]["vs"]["axes"]["beta"].get<std::vector<double>>();
+  const double chosen = d["hyperparameters"]["beta"].get<double>();
+  CHECK((chosen > b.front() && chosen < b.back()));
+  CHECK(d["diagnostics"]["warnings"].empty());
+}
+
 TEST_CASE("vs on random features: statistics once per τ, the validation MSE of a τ column against the naive one") {
   const bayesid::Dataset d = arm_record("arm(samples=140, seed=3)");
   const nlohmann::json r = run("rff(d=8, tau=3) | vs(points=3, span=10) | eb", d);
