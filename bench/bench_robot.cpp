@@ -104,6 +104,13 @@ int main() {
     const Pipeline one_start = Pipeline::build("rff(d=200, seed=1, tau=1) | ml(starts=1) | eb", registry, data.slice(0, 0));
     nlohmann::json last1;
     const double t_ml1 = median_seconds([&] { last1 = one_start.run(data).to_json(); }, 2.0, 3, 5);
+    // The same record with the §6.5 study's NP-ML spec (docs/results/ch6: τ starts at 3, ml's
+    // grid around it). On this record the evidence still grows at τ's upper bound (the features'
+    // linear limit explains one circle best): ml says so, and the runs crawl up the flattened
+    // box transform there, so the evaluation count depends on the start.
+    const Pipeline study_spec = Pipeline::build("rff(d=200, tau=3) | ml | eb", registry, data.slice(0, 0));
+    nlohmann::json last3;
+    const double t_ml3 = median_seconds([&] { last3 = study_spec.run(data).to_json(); }, 2.0, 3, 5);
     out["np_ml"] = {{"N", data.samples()},
                     {"d", 200},
                     {"c", 400},
@@ -116,11 +123,20 @@ int main() {
                     {"ml_evaluations", last["diagnostics"]["ml"]["evaluations"]},
                     {"fit_one_start_median_s", t_ml1},
                     {"ml_one_start_evaluations", last1["diagnostics"]["ml"]["evaluations"]},
+                    {"ml_warnings", last["diagnostics"]["warnings"]},
+                    {"tau", last["outputs"][0]["hyperparameters"]["tau"]},
+                    {"study_spec", "rff(d=200, tau=3) | ml | eb"},
+                    {"study_spec_fit_median_s", t_ml3},
+                    {"study_spec_ml_evaluations", last3["diagnostics"]["ml"]["evaluations"]},
+                    {"study_spec_tau", last3["outputs"][0]["hyperparameters"]["tau"]},
                     {"target_s", 1.0}};
     std::cerr << "NP-ML N=1000 d=200: statistics+∂ " << t_stats * 1e3 << " ms, statistics " << t_stats_value * 1e3
               << " ms, evidence+gradient " << t_eval * 1e3 << " ms, value " << t_value * 1e3 << " ms, whole fit "
               << t_ml << " s (" << last["diagnostics"]["ml"]["evaluations"] << " evaluations); ml(starts=1) " << t_ml1
-              << " s (" << last1["diagnostics"]["ml"]["evaluations"] << " evaluations)\n";
+              << " s (" << last1["diagnostics"]["ml"]["evaluations"] << " evaluations); τ = "
+              << last["outputs"][0]["hyperparameters"]["tau"] << " " << last["diagnostics"]["warnings"]
+              << "; the study's spec (tau=3) " << t_ml3 << " s (" << last3["diagnostics"]["ml"]["evaluations"]
+              << " evaluations, τ = " << last3["outputs"][0]["hyperparameters"]["tau"] << ")\n";
   }
   // 3. The semiparametric models (§6.3.2) on 1000 samples of arm: the statistics of SP at τ
   // (random features plus the RBD regressor Ψ_k, rebuilt at every τ) against NP's, at d = 200,
