@@ -23,6 +23,19 @@
 //     of the box problem fails: a start on a bound, or a slow drift onto the plateau),
 //     that coordinate is moved 1e-2·max(1, |bound|) inside and the run restarts.
 //     The result is always the best point evaluated, with its exact f.
+//  4. Pins. On a finite box the logistic map flattens toward each bound, so a minimum on
+//     a bound (or beyond it: a length scale whose evidence still grows at the top of its
+//     range) is approached by ever smaller steps in x, a few percent of the remaining gap
+//     per iteration. When an accepted iterate has a coordinate within `pin` of the box's
+//     width from a bound and ∂f/∂x points outward there, the run stops, that coordinate is
+//     held at the bound (half the start margin inside, where f is evaluated as at a start)
+//     and the rest is minimised from there with a fresh memory. At the end of that run the
+//     pin is checked: it holds when the best point is a pinned one with ∂f/∂x pointing
+//     outwards. Otherwise (f decreases inwards at the bound, or f is higher there than at
+//     the point before the pin: a minimum close to the bound) the coordinate is released —
+//     moved inside as in 3(b), or left at that earlier point — never pinned again, and the
+//     run goes on. Pins and releases do not count as restarts; each coordinate is pinned at
+//     most once.
 //
 // Failed evaluations: a value or gradient that is NaN/Inf, or a bayesid::NumericalError
 // thrown by the objective, is reported to Ceres as a failed evaluation (Evaluate
@@ -35,9 +48,11 @@
 #include <ceres/iteration_callback.h>
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <bayesid/plugin.hpp>
 #include <cmath>
 #include <exception>
+#include <limits>
 #include <optional>
 #include <stdexcept>
 
@@ -60,6 +75,7 @@ struct Settings {
   double margin = 1e-6;
   double max_step = 5.0;
   int restarts = 3;
+  double pin = 1e-3;
 };
 
 /// What the evaluations of one minimize() call share.
@@ -71,8 +87,9 @@ struct RunState {
   double max_step = HUGE_VAL;
   bool has_best = false;
   double best_value = HUGE_VAL;
-  VectorXd best_z;
-  VectorXd best_gradient;  ///< ∇_x f at best_z (empty when that evaluation had none)
+  VectorXd best_z;         ///< in the current transform's z (NaN after the transform changed)
+  VectorXd best_x;
+  VectorXd best_gradient;  ///< ∇_x f at best_x (empty when that evaluation had none)
 };
 
 /// f(T(z)) and its gradient ∇f(x) ⊙ T'(z), as a Ceres first-order function.
@@ -115,6 +132,7 @@ class TransformedObjective final : public ceres::FirstOrderFunction {
         state_.has_best = true;
         state_.best_value = value;
         state_.best_z = z;
+        state_.best_x = x;
         state_.best_gradient = std::move(g);
       }
       return true;
@@ -139,12 +157,25 @@ class TransformedObjective final : public ceres::FirstOrderFunction {
 /// sign-safe function tolerance (safeguard 2).
 class Monitor final : public ceres::IterationCallback {
  public:
-  Monitor(const VectorXd& z, RunState& state, double function_tolerance)
-      : z_(z), state_(state), function_tolerance_(function_tolerance) {}
+  Monitor(const VectorXd& z, RunState& state, double function_tolerance, double pin)
+      : z_(z), state_(state), function_tolerance_(function_tolerance), pin_(pin) {}
 
   ceres::CallbackReturnType operator()(const ceres::IterationSummary& summary) override {
     state_.anchor = z_;
     if (state_.fatal) return ceres::SOLVER_ABORT;
+    // Safeguard 4: a coordinate at the flat end of its logistic map, f decreasing outwards.
+    if (pin_ > 0 && transform_ != nullptr && summary.iteration >= 1 && summary.step_is_successful &&
+        z_ == state_.best_z && state_.best_gradient.size() == z_.size()) {
+      for (Index i = 0; i < z_.size(); ++i) {
+        const auto& c = (*transform_)[i];
+        if (c.side != Side::both || (*pinnable_)[static_cast<std::size_t>(i)] == 0) continue;
+        const double g = state_.best_gradient(i);
+        // The fraction of the box between x and the lower bound is s(z), and s(−z) to the upper.
+        if (z_(i) > 0 && bayesid::box_transform::logistic(-z_(i)) < pin_ && g < 0) pins.emplace_back(i, 1);
+        if (z_(i) < 0 && bayesid::box_transform::logistic(z_(i)) < pin_ && g > 0) pins.emplace_back(i, -1);
+      }
+      if (!pins.empty()) return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
     // Not after iteration 1: that is a steepest-descent step of arbitrary length.
     if (summary.iteration > 1 && summary.step_is_successful &&
         std::abs(summary.cost_change) <= function_tolerance_ * std::abs(summary.cost)) {
@@ -155,12 +186,22 @@ class Monitor final : public ceres::IterationCallback {
     return ceres::SOLVER_CONTINUE;
   }
 
+  /// The run's transform and which coordinates may still be pinned (set before each run).
+  void watch(const BoxTransform* transform, const std::vector<int>* pinnable) {
+    transform_ = transform;
+    pinnable_ = pinnable;
+  }
+
   std::string message;
+  std::vector<std::pair<Index, int>> pins;  ///< (coordinate, +1 upper / −1 lower) to pin
 
  private:
   const VectorXd& z_;
   RunState& state_;
   double function_tolerance_;
+  double pin_;
+  const BoxTransform* transform_ = nullptr;
+  const std::vector<int>* pinnable_ = nullptr;
 };
 
 class CeresOptimizer final : public bayesid::Optimizer {
@@ -179,10 +220,10 @@ class CeresOptimizer final : public bayesid::Optimizer {
     } catch (const std::invalid_argument& e) {
       throw bayesid::Error(std::string("ceres: ") + e.what());
     }
-    const BoxTransform& transform = *made;
+    const BoxTransform& box = *made;
 
     // The start, strictly inside the box, and a check that f and ∇f are finite there.
-    const VectorXd start = transform.interior(x0, settings_.margin);
+    const VectorXd start = box.interior(x0, settings_.margin);
     RunState state;
     {
       VectorXd g = VectorXd::Zero(n);
@@ -198,17 +239,40 @@ class CeresOptimizer final : public bayesid::Optimizer {
             fmt::format("the objective or its gradient is not finite at the start point (f = {})", f), "ceres");
       state.has_best = true;
       state.best_value = f;
-      state.best_z = transform.to_z(start);
+      state.best_z = box.to_z(start);
+      state.best_x = start;
       state.best_gradient = g;
     }
-    for (Index i = 0; i < n; ++i)
-      if (transform[i].side != Side::free) state.capped.push_back(i);
     state.max_step = settings_.max_step;
 
-    // GradientProblem owns its function.
-    ceres::GradientProblem problem(new TransformedObjective(objective, transform, state));
+    // Safeguard 4's state: pinned[i] = +1 / −1 holds coordinate i at its upper / lower bound;
+    // pinnable[i] = 0 once it was pinned (or released).
+    std::vector<int> pinned(static_cast<std::size_t>(n), 0), pinnable(static_cast<std::size_t>(n), 1);
+    bool any_pinned = false;
+    std::optional<BoxTransform> current;  // the box with the pinned coordinates fixed
+    const auto rebuild = [&] {
+      VectorXd lo = objective.lower, hi = objective.upper;
+      for (Index i = 0; i < n; ++i) {
+        const int p = pinned[static_cast<std::size_t>(i)];
+        if (p == 0) continue;
+        // Half the start margin inside the bound: f is evaluated there as at a start.
+        const auto& c = box[i];
+        const double w = c.hi - c.lo;
+        const double d = 0.5 * std::min(settings_.margin * std::max(1.0, std::abs(p > 0 ? c.hi : c.lo)), settings_.margin * w);
+        lo(i) = hi(i) = p > 0 ? c.hi - d : c.lo + d;
+      }
+      current.emplace(lo, hi);
+      state.capped.clear();
+      for (Index i = 0; i < n; ++i)
+        if ((*current)[i].side != Side::free && (*current)[i].side != Side::fixed) state.capped.push_back(i);
+      // best_z belonged to the previous map: no evaluation may reuse it.
+      state.best_z = VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());
+    };
+    rebuild();
+    state.best_z = current->to_z(state.best_x);
+
     VectorXd z = state.best_z;
-    Monitor monitor(z, state, settings_.function_tolerance);
+    Monitor monitor(z, state, settings_.function_tolerance, settings_.pin);
 
     ceres::GradientProblemSolver::Options options;
     options.line_search_direction_type = ceres::LBFGS;
@@ -225,7 +289,7 @@ class CeresOptimizer final : public bayesid::Optimizer {
     // Safeguard 3: restarts with a fresh L-BFGS memory, from the best point after a
     // failed line search, or from the best point with its stranded coordinates moved
     // inside after a run that ended at a point that is not first-order optimal.
-    int iterations = 0, restarts = 0;
+    int iterations = 0, restarts = 0, pins = 0, releases = 0;
     ceres::GradientProblemSolver::Summary summary;
     std::string message, best_message;
     bool best_converged = false;
@@ -238,10 +302,27 @@ class CeresOptimizer final : public bayesid::Optimizer {
       z = from;
       state.anchor = z;
       monitor.message.clear();
+      monitor.pins.clear();
+      monitor.watch(&*current, &pinnable);
+      // GradientProblem owns its function; the function reads the current map.
+      ceres::GradientProblem problem(new TransformedObjective(objective, *current, state));
       ceres::Solve(options, problem, z.data(), &summary);
       if (state.fatal) std::rethrow_exception(state.fatal);
       // summary.iterations holds iteration 0 (the start) and one entry per iteration.
       iterations += summary.iterations.empty() ? 0 : static_cast<int>(summary.iterations.size()) - 1;
+      if (!monitor.pins.empty() && iterations < settings_.max_iterations) {
+        // Safeguard 4: hold those coordinates at their bounds and go on from the best point.
+        for (const auto& [i, side] : monitor.pins) {
+          pinned[static_cast<std::size_t>(i)] = side;
+          pinnable[static_cast<std::size_t>(i)] = 0;
+        }
+        any_pinned = true;
+        pins += static_cast<int>(monitor.pins.size());
+        const VectorXd x = state.best_x;
+        rebuild();
+        from = current->to_z(x);
+        continue;
+      }
       message = monitor.message.empty() ? summary.message : monitor.message;
       const bool converged = summary.termination_type == ceres::CONVERGENCE ||
                              (summary.termination_type == ceres::USER_SUCCESS && !monitor.message.empty());
@@ -250,21 +331,54 @@ class CeresOptimizer final : public bayesid::Optimizer {
         best_message = message;
         best_converged = converged;
       }
+      // The pins' sign check. A pinned coordinate is kept when the best point is a pinned one
+      // (its value at the bound) with ∂f/∂x pointing outwards; if ∂f/∂x points inwards it
+      // is released and moved inside; if the best point is still one from before the pin
+      // (f was higher at the bound: a minimum between), it is released there.
+      if (any_pinned && iterations < settings_.max_iterations) {
+        VectorXd x = state.best_x;
+        bool released = false;
+        for (Index i = 0; i < n; ++i) {
+          const int p = pinned[static_cast<std::size_t>(i)];
+          if (p == 0) continue;
+          const bool at_pin = state.best_x(i) == (*current)[i].lo;
+          const bool holds = state.best_gradient.size() == n && p * state.best_gradient(i) <= 0;
+          if (at_pin && holds) continue;  // at the upper bound ∂f/∂x ≤ 0 holds it there
+          pinned[static_cast<std::size_t>(i)] = 0;
+          ++releases;
+          if (at_pin) {
+            const auto& c = box[i];
+            const double room =
+                std::min(unstrand_distance * std::max(1.0, std::abs(p > 0 ? c.hi : c.lo)), 0.25 * (c.hi - c.lo));
+            x(i) = p > 0 ? c.hi - room : c.lo + room;
+          }
+          released = true;
+        }
+        if (released) {
+          any_pinned = std::any_of(pinned.begin(), pinned.end(), [](int p) { return p != 0; });
+          rebuild();
+          from = current->to_z(x);
+          continue;
+        }
+      }
       if (restarts >= settings_.restarts || iterations >= settings_.max_iterations || (restarts > 0 && !improved))
         break;
-      from = state.best_z;
-      const bool moved = unstrand(transform, state, from);
+      from = current->to_z(state.best_x);
+      const bool moved = unstrand(*current, state, from);
       if (!moved && !(summary.termination_type == ceres::FAILURE && improved)) break;
       ++restarts;
     }
 
     bayesid::OptimizeResult result;
-    result.x = transform.to_x(state.best_z);
+    result.x = state.best_x;
     result.value = state.best_value;
     result.iterations = iterations;
     result.evaluations = state.evaluations;
     result.converged = best_converged;
-    result.message = restarts == 0 ? best_message : fmt::format("{} (after {} restarts)", best_message, restarts);
+    result.message = best_message;
+    if (restarts > 0) result.message += fmt::format(" (after {} restarts)", restarts);
+    if (pins > 0 && releases == 0) result.message += fmt::format(" ({} held at a bound)", pins);
+    if (releases > 0) result.message += fmt::format(" ({} held at a bound, {} released)", pins, releases);
     return result;
   }
 
@@ -331,7 +445,9 @@ void register_components(bayesid::Registry& registry) {
       "step onto that plateau would strand the iterate). After a failed line search, or at an end point where a "
       "coordinate sits at a bound while f decreases inwards, the run restarts from the best point (that coordinate "
       "moved 1e-2*max(1, |bound|) inside) with a fresh L-BFGS memory, at most `restarts` times and while it "
-      "improves. The result is the best point evaluated. Converged means a tolerance was met: gradient, parameter, or |df| <= function_tolerance*|f| "
+      "improves. On a finite box, a coordinate that comes within `pin` of the width of a bound while f decreases "
+      "outwards is held there (the logistic map would otherwise approach it by ever smaller steps) and the rest "
+      "minimised; it is released if f decreases inwards at the end. The result is the best point evaluated. Converged means a tolerance was met: gradient, parameter, or |df| <= function_tolerance*|f| "
       "(tested by bayesid: Ceres' own test cannot hold for negative f).\n\n"
       "Least-squares problems (min ||r(x)||^2 with an analytic Jacobian, as the pem stage poses them) go to "
       "ceres::Solver instead: a trust region (Levenberg-Marquardt) "
@@ -362,6 +478,11 @@ void register_components(bayesid::Registry& registry) {
   schema.add(param::integer("restarts", "most restarts (after a failed line search or at a bound with f decreasing inwards)")
                  .def(3)
                  .in(Range::closed(0, 100)));
+  schema.add(param::real("pin", "hold a coordinate at a bound of a finite box when it comes within this fraction of "
+                                "the box's width of it with f decreasing outwards (released if f decreases inwards "
+                                "at the end); 0: never")
+                 .def(1e-3)
+                 .in(Range{0.0, 0.1, false, true}));
   registry.add<Optimizer>(schema, [](const Config& c) -> std::unique_ptr<Optimizer> {
     Settings s;
     s.max_iterations = static_cast<int>(c.integer("max_iterations"));
@@ -372,6 +493,7 @@ void register_components(bayesid::Registry& registry) {
     s.margin = c.real("margin");
     s.max_step = c.real("max_step");
     s.restarts = static_cast<int>(c.integer("restarts"));
+    s.pin = c.real("pin");
     return std::make_unique<CeresOptimizer>(s);
   });
 }

@@ -248,6 +248,57 @@ TEST_CASE("a minimum on a bound: (x - 2)^2 over 0 <= x <= 1 ends at x = 1") {
   }
 }
 
+TEST_CASE("ceres pins: a minimum beyond a finite box's bound is held there in fewer evaluations, one just inside is "
+          "released") {
+  // f = (y − 2)² + (y − 2)·t + e^{−κ t} over t ∈ [−7, 7] (a log length scale), y free: f decreases
+  // toward t = 7 along a coupled valley, as the evidence of rff's τ beyond its range does.
+  const auto beyond = [](double kappa, double centre) {
+    return box(
+        2,
+        [kappa, centre](const VectorXd& x, VectorXd* g) {
+          const double t = x(0), y = x(1), e = std::exp(-kappa * (t - centre));
+          if (g) *g = vec({0.1 * (y - 2) - kappa * e, 2 * (y - 2) + 0.1 * t});
+          return (y - 2) * (y - 2) + 0.1 * (y - 2) * t + e;
+        },
+        vec({-7.0, -inf}), vec({7.0, inf}));
+  };
+  const Objective out = beyond(1.0, 0.0);
+  const OptimizeResult pinned = make("ceres")->minimize(out, vec({0.0, 0.0}));
+  const OptimizeResult crawled = make("ceres(pin=0)")->minimize(out, vec({0.0, 0.0}));
+  report("beyond the bound, pin=1e-3", "ceres", pinned);
+  report("beyond the bound, pin=0", "ceres", crawled);
+  CHECK(pinned.message.find("held at a bound") != std::string::npos);
+  CHECK(crawled.message.find("held at a bound") == std::string::npos);
+  // Held half the start margin inside the bound: t = 7 − 0.5e-6·7.
+  CHECK(pinned.x(0) == doctest::Approx(7.0 - 0.5e-6 * 7.0).epsilon(1e-12));
+  CHECK(pinned.x(1) == doctest::Approx(2.0 - 0.05 * pinned.x(0)).epsilon(1e-6));  // ∂f/∂y = 0 there
+  // Half the margin inside, f is above the crawl's end by about |∂f/∂t|·3.5e-6.
+  CHECK(pinned.value <= crawled.value + 1e-6);
+  CHECK(pinned.evaluations < crawled.evaluations);
+  // A wall just inside the bound: + e^{200(t − 7.033)} puts the minimum at t* ≈ 6.99, 7e-4 of the
+  // width from the bound. Whether an iterate is pinned on the way (inside 1e-3 of the width with f
+  // decreasing outward) or not, the sign check at the bound releases it: the same minimum as pin=0.
+  const Objective inside = box(
+      2,
+      [](const VectorXd& x, VectorXd* g) {
+        const double t = x(0), y = x(1), e = std::exp(200 * (t - 7.033));
+        if (g) *g = vec({0.1 * (y - 2) + 200 * e, 2 * (y - 2) + 0.1 * t});
+        return (y - 2) * (y - 2) + 0.1 * (y - 2) * t + e;
+      },
+      vec({-7.0, -inf}), vec({7.0, inf}));
+  for (const double t0 : {0.0, 6.987}) {
+    CAPTURE(t0);
+    const OptimizeResult r = make("ceres")->minimize(inside, vec({t0, 0.0}));
+    const OptimizeResult reference = make("ceres(pin=0)")->minimize(inside, vec({t0, 0.0}));
+    report("just inside the bound", "ceres", r);
+    CHECK(r.x(0) < 7.0 - 1e-3);
+    CHECK(r.x(0) == doctest::Approx(reference.x(0)).epsilon(1e-6));
+    CHECK(r.value == doctest::Approx(reference.value).epsilon(1e-9));
+    if (r.message.find("held at a bound") != std::string::npos) CHECK(r.message.find("released") != std::string::npos);
+  }
+  CHECK_THROWS_AS((void)make("ceres(pin=0.5)"), bayesid::SpecError);
+}
+
 TEST_CASE("an interior minimum of a box, also from a start on a bound") {
   // (x − 0.3)² + 2 (y + 0.4)² on [0, 1] × [−1, 1]: minimum 0 at (0.3, −0.4).
   const Objective o = box(
