@@ -23,6 +23,7 @@
 #include <algorithm>
 #include <bayesid/plugin.hpp>
 #include <bayesid/testing.hpp>
+#include <cctype>
 #include <cmath>
 #include <limits>
 #include <optional>
@@ -302,10 +303,21 @@ class MlStage final : public bayesid::Stage {
       ws.warn(fmt::format("ml: sigma2 = {:.3g} is 0 at the optimum relative to the output power yᵀy/N = {:.3g}: "
                           "the data are fitted exactly (noise-free?) and the evidence has no minimum",
                           *ws.sigma2 * out_scale * out_scale, stats.yy / std::max(1.0, stats.n) * out_scale * out_scale));
-    if (!best->converged)
-      ws.warn(fmt::format("ml: the best run did not report convergence ({}); a wrong kernel gradient is a common "
-                          "cause: test the model's kernel with `bayesid check kernel SPEC`, or tune with ml(check=true)",
-                          best->message));
+    if (!best->converged) {
+      // Out of iterations (Ceres: "Maximum number of iterations reached", Ipopt:
+      // "Maximum_Iterations_Exceeded"): many hyperparameters in a long valley (FSF's), not a bug.
+      std::string lower = best->message;
+      std::transform(lower.begin(), lower.end(), lower.begin(), [](unsigned char ch) { return std::tolower(ch); });
+      if (lower.find("maximum") != std::string::npos && lower.find("iteration") != std::string::npos)
+        ws.warn(fmt::format("ml: the best run did not report convergence ({}): it used the optimizer's iteration "
+                            "limit ({} iterations over {} hyperparameters); allow more, e.g. "
+                            "ml(optimizer=ceres(max_iterations=1000)), or start nearer (the spec's starting values)",
+                            best->message, best->iterations, d));
+      else
+        ws.warn(fmt::format("ml: the best run did not report convergence ({}); a wrong kernel gradient is a common "
+                            "cause: test the model's kernel with `bayesid check kernel SPEC`, or tune with ml(check=true)",
+                            best->message));
+    }
 
     // The summary the result format promises at the top of diagnostics, details in diagnostics.ml.
     ws.diagnostics["optimizer"] = optimizer_spec_;

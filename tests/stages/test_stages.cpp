@@ -279,6 +279,20 @@ TEST_CASE("ml warns when a shape hyperparameter ends on its bound: beta to 1 for
   }
 }
 
+TEST_CASE("ml says when the best run ran out of iterations, and points at the limit rather than the kernel") {
+  const Dataset data = fir_record(damped(20), 300, 0.5, 8);
+  for (const std::string& opt : std::vector<std::string>{"ceres(max_iterations=2)", "ipopt(max_iterations=2)"}) {
+    CAPTURE(opt);
+    const nlohmann::json r = run("fir(n=30, kernel=tc) | ml(optimizer=" + opt + ") | eb", data);
+    CHECK_FALSE(r["diagnostics"]["converged"].get<bool>());
+    CHECK(any_contains(warnings(r), "it used the optimizer's iteration limit"));
+    CHECK(any_contains(warnings(r), "max_iterations=1000"));
+    CHECK(!any_contains(warnings(r), "kernel gradient"));
+  }
+  // Converged: nothing said.
+  CHECK(!any_contains(warnings(run("fir(n=30, kernel=tc) | ml | eb", data)), "convergence"));
+}
+
 TEST_CASE("ml diagnostics: optimizer, iterations, evaluations, converged at the top, the runs in diagnostics.ml") {
   const Dataset data = fir_record(damped(20), 300, 0.5, 8);
   const nlohmann::json r = run("fir(n=30, kernel=dc) | ml(optimizer=ipopt, starts=3) | eb", data);
