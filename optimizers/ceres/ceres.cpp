@@ -28,7 +28,7 @@
 //     range) is approached by ever smaller steps in x, a few percent of the remaining gap
 //     per iteration. When an accepted iterate has a coordinate within `pin` of the box's
 //     width from a bound and ∂f/∂x points outward there, the run stops, that coordinate is
-//     held at the bound (half the start margin inside, where f is evaluated as at a start)
+//     held at the bound (where a start on it is moved, the start margin inside)
 //     and the rest is minimised from there with a fresh memory. At the end of that run the
 //     pin is checked: it holds when the best point is a pinned one with ∂f/∂x pointing
 //     outwards. Otherwise (f decreases inwards at the bound, or f is higher there than at
@@ -255,11 +255,11 @@ class CeresOptimizer final : public bayesid::Optimizer {
       for (Index i = 0; i < n; ++i) {
         const int p = pinned[static_cast<std::size_t>(i)];
         if (p == 0) continue;
-        // Half the start margin inside the bound: f is evaluated there as at a start.
+        // Where a start on that bound is moved (Coordinate::interior, the start margin
+        // inside): f is evaluated there as at a start, and a later minimize() from this
+        // result (stabilize's rounds, a warm start) does not move it again.
         const auto& c = box[i];
-        const double w = c.hi - c.lo;
-        const double d = 0.5 * std::min(settings_.margin * std::max(1.0, std::abs(p > 0 ? c.hi : c.lo)), settings_.margin * w);
-        lo(i) = hi(i) = p > 0 ? c.hi - d : c.lo + d;
+        lo(i) = hi(i) = c.interior(p > 0 ? c.hi : c.lo, settings_.margin);
       }
       current.emplace(lo, hi);
       state.capped.clear();

@@ -249,7 +249,8 @@ class MlStage final : public bayesid::Stage {
     // coordinates: log x for a log hyperparameter, where the box transform flattens toward
     // a bound and the optimiser stops short of it (τ = 999.1 of [0.001, 1000] when the
     // evidence still grows toward the bound): within 1% of b (|log x − log b| ≤ 0.01);
-    // otherwise within 1e-6·max(1, |b|) of b.
+    // otherwise within 2e-6·max(1, |b|) of b (ceres holds a coordinate at a bound where a
+    // start on it is moved, 1e-6·max(1, |b|) inside).
     Eigen::MatrixXd K;
     prior.matrix(*ws.eta, K);
     const auto& groups = prior.groups();
@@ -282,7 +283,7 @@ class MlStage final : public bayesid::Stage {
       const auto near = [&](double bound) {
         if (!std::isfinite(bound)) return false;
         if (logarithmic) return std::abs(std::log(x) - std::log(bound)) <= 1e-2;
-        return std::abs(x - bound) <= 1e-6 * std::max(1.0, std::abs(bound));
+        return std::abs(x - bound) <= 2e-6 * std::max(1.0, std::abs(bound));
       };
       if (near(hy.lower) || near(hy.upper))
         on_bound.push_back(fmt::format("{} = {:.6g} is on the boundary of its range [{:.6g}, {:.6g}]", hy.name,

@@ -269,10 +269,13 @@ TEST_CASE("ceres pins: a minimum beyond a finite box's bound is held there in fe
   report("beyond the bound, pin=0", "ceres", crawled);
   CHECK(pinned.message.find("held at a bound") != std::string::npos);
   CHECK(crawled.message.find("held at a bound") == std::string::npos);
-  // Held half the start margin inside the bound: t = 7 − 0.5e-6·7.
-  CHECK(pinned.x(0) == doctest::Approx(7.0 - 0.5e-6 * 7.0).epsilon(1e-12));
+  // Held where a start on the bound is moved, the margin inside: t = 7 − 1e-6·7, so that a
+  // warm start from the result stays there.
+  CHECK(pinned.x(0) == doctest::Approx(7.0 - 1e-6 * 7.0).epsilon(1e-12));
+  const OptimizeResult again = make("ceres")->minimize(out, pinned.x);
+  CHECK(again.value <= pinned.value);
   CHECK(pinned.x(1) == doctest::Approx(2.0 - 0.05 * pinned.x(0)).epsilon(1e-6));  // ∂f/∂y = 0 there
-  // Half the margin inside, f is above the crawl's end by about |∂f/∂t|·3.5e-6.
+  // The margin inside, f is above the crawl's end by about |∂f/∂t|·7e-6.
   CHECK(pinned.value <= crawled.value + 1e-6);
   CHECK(pinned.evaluations < crawled.evaluations);
   // A wall just inside the bound: + e^{200(t − 7.033)} puts the minimum at t* ≈ 6.99, 7e-4 of the
