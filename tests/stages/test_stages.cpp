@@ -264,7 +264,7 @@ TEST_CASE("ml warns when a shape hyperparameter ends on its bound: beta to 1 for
     CAPTURE(spec);
     const nlohmann::json r1 = run(spec, flat);
     MESSAGE(spec << " flat g: " << r1["hyperparameters"].dump() << " warnings " << r1["diagnostics"]["warnings"].dump());
-    CHECK(r1["hyperparameters"]["beta"].get<double>() > 1 - 1e-6);
+    CHECK(r1["hyperparameters"]["beta"].get<double>() >= 1 - 2e-6);  // ceres holds it the start margin inside
     CHECK(any_contains(warnings(r1), "ml: beta = "));
     CHECK(any_contains(warnings(r1), "is on the boundary of its range [0, 1]"));
     CHECK(!any_contains(warnings(r1), "lambda"));
