@@ -248,7 +248,6 @@ class CeresOptimizer final : public bayesid::Optimizer {
     // Safeguard 4's state: pinned[i] = +1 / −1 holds coordinate i at its upper / lower bound;
     // pinnable[i] = 0 once it was pinned (or released).
     std::vector<int> pinned(static_cast<std::size_t>(n), 0), pinnable(static_cast<std::size_t>(n), 1);
-    bool any_pinned = false;
     std::optional<BoxTransform> current;  // the box with the pinned coordinates fixed
     const auto rebuild = [&] {
       VectorXd lo = objective.lower, hi = objective.upper;
@@ -316,7 +315,6 @@ class CeresOptimizer final : public bayesid::Optimizer {
           pinned[static_cast<std::size_t>(i)] = side;
           pinnable[static_cast<std::size_t>(i)] = 0;
         }
-        any_pinned = true;
         pins += static_cast<int>(monitor.pins.size());
         const VectorXd x = state.best_x;
         rebuild();
@@ -335,6 +333,7 @@ class CeresOptimizer final : public bayesid::Optimizer {
       // (its value at the bound) with ∂f/∂x pointing outwards; if ∂f/∂x points inwards it
       // is released and moved inside; if the best point is still one from before the pin
       // (f was higher at the bound: a minimum between), it is released there.
+      const bool any_pinned = std::any_of(pinned.begin(), pinned.end(), [](int p) { return p != 0; });
       if (any_pinned && iterations < settings_.max_iterations) {
         VectorXd x = state.best_x;
         bool released = false;
@@ -348,14 +347,11 @@ class CeresOptimizer final : public bayesid::Optimizer {
           ++releases;
           if (at_pin) {
             const auto& c = box[i];
-            const double room =
-                std::min(unstrand_distance * std::max(1.0, std::abs(p > 0 ? c.hi : c.lo)), 0.25 * (c.hi - c.lo));
-            x(i) = p > 0 ? c.hi - room : c.lo + room;
+            x(i) = p > 0 ? c.hi - unstrand_room(c, c.hi) : c.lo + unstrand_room(c, c.lo);
           }
           released = true;
         }
         if (released) {
-          any_pinned = std::any_of(pinned.begin(), pinned.end(), [](int p) { return p != 0; });
           rebuild();
           from = current->to_z(x);
           continue;
@@ -408,11 +404,7 @@ class CeresOptimizer final : public bayesid::Optimizer {
       const auto& c = transform[i];
       if (c.side == Side::free || c.side == Side::fixed) continue;
       const double x = c.to_x(z(i)), g = state.best_gradient(i);
-      const auto room = [&](double bound) {
-        double d = unstrand_distance * std::max(1.0, std::abs(bound));
-        if (c.side == Side::both) d = std::min(d, 0.25 * (c.hi - c.lo));
-        return d;
-      };
+      const auto room = [&](double bound) { return unstrand_room(c, bound); };
       // Near the lower bound with ∂f/∂x < 0, or near the upper one with ∂f/∂x > 0, and a
       // first-order decrease over that distance that is not negligible.
       const bool low = std::isfinite(c.lo) && x - c.lo < room(c.lo) && -g * room(c.lo) > stranded_decrease * scale;
@@ -422,6 +414,13 @@ class CeresOptimizer final : public bayesid::Optimizer {
       moved = moved || low || high;
     }
     return moved;
+  }
+
+  /// How far inside `bound` a stranded or released coordinate is moved:
+  /// unstrand_distance·max(1, |bound|), at most a quarter of a finite box.
+  static double unstrand_room(const bayesid::box_transform::Coordinate& c, double bound) {
+    const double d = unstrand_distance * std::max(1.0, std::abs(bound));
+    return c.side == Side::both ? std::min(d, 0.25 * (c.hi - c.lo)) : d;
   }
 
   static constexpr double unstrand_distance = 1e-2;

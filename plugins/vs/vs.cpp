@@ -167,6 +167,7 @@ class VsStage final : public bayesid::Stage {
     y2 /= std::max(1.0, train0.n * static_cast<double>(m));
     if (!(y2 > 0) || !std::isfinite(y2)) y2 = 1.0;
     std::vector<std::vector<double>> axes(static_cast<std::size_t>(h));
+    std::vector<bool> spanned(static_cast<std::size_t>(h), true);  // an axis of span^±1, or the box's interior
     for (Index j = 0; j < h; ++j) {
       const auto& hy = hypers[static_cast<std::size_t>(j)];
       std::vector<double> axis;
@@ -176,6 +177,7 @@ class VsStage final : public bayesid::Stage {
       } else if (hy.log && hy.lower > 0) {
         axis = log_axis(std::max(hy.initial / span_, hy.lower), std::min(hy.initial * span_, hy.upper), points_);
       } else {
+        spanned[static_cast<std::size_t>(j)] = false;
         for (int i = 0; i < points_; ++i) axis.push_back(hy.lower + (hy.upper - hy.lower) * (i + 0.5) / points_);
       }
       for (double& x : axis) x = std::clamp(x, hy.lower, hy.upper);
@@ -261,9 +263,8 @@ class VsStage final : public bayesid::Stage {
       if (!low && !high) continue;
       const auto& hy = hypers[static_cast<std::size_t>(j)];
       const double f = ws.hyper_factor(j);
-      const bool spanned = hy.magnitude || (hy.log && hy.lower > 0);  // axes of span^±1, else the box's interior
       const bool at_box = high ? a.back() >= hy.upper : a.front() <= hy.lower;
-      const char* hint = !spanned ? " (the grid spans the box: more vs(points=…) reach closer to its bound)"
+      const char* hint = !spanned[static_cast<std::size_t>(j)] ? " (the grid spans the box: more vs(points=…) reach closer to its bound)"
                          : at_box ? " (the grid ends at the hyperparameter's bound)"
                                   : " (a wider vs(span=…) reaches further)";
       ws.warn(fmt::format("vs: {} = {:.6g} is the {} value of its grid ({} values over [{:.6g}, {:.6g}]): the "
