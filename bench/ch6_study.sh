@@ -80,7 +80,7 @@ run_one() {
 export -f run_one
 # Run 1 of every model first. The five records share their first 1000 samples, so
 # ml(samples=1000) finds the same η and σ² on each: runs 2–5 of a shared-output model take
-# them from run 1 through fixed(...) (the same bits of θ̂, 5× less tuning); P (one η per
+# them from run 1 through fixed(...) (the same bits of θ̂, 5× less tuning); SPK (one η per
 # output channel) tunes on every run.
 : > "$work/jobs"
 while IFS=$'\t' read -r name inputs spec; do printf '%s\t1\t%s\t%s\n' "$name" "$inputs" "$spec" >> "$work/jobs"; done < "$work/models"
@@ -112,7 +112,7 @@ specs = {l.split("\t")[0]: l.split("\t")[2] for l in open(f"{work}/models").read
 XY, T, RATE = 10000, 25, 20.0
 def epsilon(r):
     """ε_t per output: rows t = 1..N−T (one column per output)."""
-    if "outputs" in r and "diagnostics" not in r:  # one channel per output (P, SPK)
+    if "outputs" in r and "diagnostics" not in r:  # one channel per output (SPK)
         cols = [o["diagnostics"]["rls"]["epsilon"] for o in r["outputs"]]
         return [[c[t][0] for c in cols] for t in range(len(cols[0]))]
     return r["diagnostics"]["rls"]["epsilon"]
@@ -202,7 +202,7 @@ for m, r in t.items():
                  f"{r['stage1_T_median']:.4f} | {r['seconds_run1']:.1f} | {r['seconds_later_median']:.1f} |")
 lines += ["", "Run 1 of a model tunes η on its first 1000 samples (ml or vs) and runs rls; the five records "
           "share those samples, so runs 2–5 of a shared-output model take run 1's η and σ² through "
-          "fixed(...) and only run rls (P tunes one η per output channel on every run). The derivative-free "
+          "fixed(...) and only run rls (SPK tunes one η per output channel on every run; P has one π for every output). The derivative-free "
           "models (§6.4) read the positions q1..q4 only.", "",
           "Spec strings (one per thesis label; FSF-k2/k4: FSF with k = 2, 4 features, Fig. 6.8):", ""]
 lines += [f"- {m}: `{s}`" for m, s in specs.items()]

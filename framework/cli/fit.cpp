@@ -110,7 +110,9 @@ std::string summary(const nlohmann::json& result) {
                                 escape_control(data["source"].get<std::string>()), rows);
   if (result.value("shared_outputs", false)) {
     // One workspace for every output (Model::shares_outputs): the joint figures first.
-    out += fmt::format("  shared outputs   {} outputs, one factorisation{}\n", result["outputs"].size(),
+    out += fmt::format("  {}  {} outputs, {}{}\n", result.value("stacked_outputs", false) ? "stacked outputs" : "shared outputs ",
+                       result["outputs"].size(),
+                       result.value("stacked_outputs", false) ? "one θ and one σ² for all" : "one factorisation",
                        result.contains("evidence")
                            ? fmt::format("; joint -2 log p(Y) {:.6g}", result["evidence"].get<double>())
                            : std::string());

@@ -44,8 +44,26 @@ Regression Model::regression_at(const Dataset& data, Eigen::Index output, const 
 
 Stats Model::statistics(const Dataset& data, Eigen::Index output) const {
   if (output != all_outputs) return Stats::from_regression(regression(data, output));
-  // Every output at once (a model that shares_outputs): Φ of output 0, each output's y and Ψ.
   const Eigen::Index m = data.outputs();
+  if (stacks_outputs(data)) {
+    // One θ for every output (API 9): the statistics of the stacked rows [Φ_1; …; Φ_m].
+    Stats s = Stats::from_regression(regression(data, 0));
+    if (s.mean_dim() > 0)
+      throw std::logic_error("bayesid::Model::statistics: a model that stacks its outputs gave a mean regressor");
+    for (Eigen::Index k = 1; k < m; ++k) {
+      const Stats sk = Stats::from_regression(regression(data, k));
+      if (sk.dim() != s.dim() || sk.mean_dim() > 0)
+        throw std::logic_error("bayesid::Model::statistics: a model that stacks its outputs gave output " +
+                               std::to_string(k) + " a regressor of another width (or a mean)");
+      s.R += sk.R;
+      s.r += sk.r;
+      s.yy += sk.yy;
+      s.n += sk.n;
+      s.logdet_w += sk.logdet_w;
+    }
+    return s;
+  }
+  // Every output at once (a model that shares_outputs): Φ of output 0, each output's y and Ψ.
   Regression first = regression(data, 0);
   Eigen::MatrixXd Y(first.y.size(), m);
   std::vector<Eigen::MatrixXd> psi;
@@ -64,6 +82,7 @@ Stats Model::statistics(const Dataset& data, Eigen::Index output) const {
 }
 
 bool Model::shares_outputs(const Dataset&) const { return false; }
+bool Model::stacks_outputs(const Dataset&) const { return false; }
 bool Model::regressors_depend_on_hyperparameters() const { return false; }
 Stats Model::statistics_at(const Dataset& data, Eigen::Index output, const Eigen::VectorXd&,
                            std::vector<Stats>* derivatives) const {
@@ -169,9 +188,33 @@ const Model& Workspace::model() const {
 }
 
 const Regression& Workspace::regression() {
-  if (output_ == Model::all_outputs)
-    throw DataError("this stage works on the rows of one output, but the model shares its regressors across every "
-                    "output (one workspace for all): use ml, fixed and eb",
+  if (output_ == Model::all_outputs && !regression_ && model().stacks_outputs(data())) {
+    // One θ for every output (API 9): the stacked rows [Φ_1; …; Φ_m], [y_1; …; y_m].
+    const auto start = std::chrono::steady_clock::now();
+    std::vector<Regression> parts;
+    Eigen::Index rows = 0;
+    for (Eigen::Index k = 0; k < data().outputs(); ++k) {
+      parts.push_back(model().regression(data(), k));
+      rows += parts.back().phi.rows();
+    }
+    Regression stacked;
+    stacked.phi.resize(rows, parts.front().phi.cols());
+    stacked.y.resize(rows);
+    Eigen::Index at = 0;
+    for (const Regression& p : parts) {
+      if (p.phi.cols() != stacked.phi.cols() || p.psi.cols() > 0)
+        throw std::logic_error("bayesid::Workspace: a model that stacks its outputs gave regressors of another width "
+                               "(or a mean)");
+      stacked.phi.middleRows(at, p.phi.rows()) = p.phi;
+      stacked.y.segment(at, p.y.size()) = p.y;
+      at += p.phi.rows();
+    }
+    regression_ = std::move(stacked);
+    add_time("regressors", seconds_since(start));
+  }
+  if (output_ == Model::all_outputs && !regression_)
+    throw DataError("this stage works on the rows of one output, but the model runs one workspace for every output "
+                    "(it shares its regressors across them, or stacks them for one θ): use ml, fixed and eb",
                     data().source);
   if (!regression_) {
     const auto start = std::chrono::steady_clock::now();

@@ -350,10 +350,15 @@ nlohmann::json shared_output_channel(const std::shared_ptr<const Model>& model, 
                                      Eigen::Index k, const RunOptions& options) {
   const Dataset& data = out.data();
   const Eigen::Index m = data.outputs(), c = model->dim(data);
-  if (ws.theta && ws.theta->size() != c * m)
+  // A model that stacks its outputs has one θ for all of them (API 9); one that shares
+  // them stacks θ_1..θ_m.
+  const bool one_theta = model->stacks_outputs(data);
+  if (ws.theta && ws.theta->size() != (one_theta ? c : c * m))
     throw std::logic_error(fmt::format("bayesid::Pipeline: a stage left θ of size {} for {} outputs of dimension {} "
-                                       "(a model that shares its outputs stacks θ_1..θ_m)",
-                                       ws.theta->size(), m, c));
+                                       "({})",
+                                       ws.theta->size(), m, c,
+                                       one_theta ? "a model that stacks its outputs has one θ for all of them"
+                                                 : "a model that shares its outputs stacks θ_1..θ_m"));
   out.set_model(model);
   out.eta = ws.eta;
   out.sigma2 = ws.sigma2;
@@ -361,7 +366,7 @@ nlohmann::json shared_output_channel(const std::shared_ptr<const Model>& model, 
   nlohmann::json channel = ws.result;
   channel.erase("evidence");  // the joint evidence of all outputs: at the top level
   if (ws.theta) {
-    out.theta = ws.theta->segment(k * c, c);
+    out.theta = one_theta ? *ws.theta : Eigen::VectorXd(ws.theta->segment(k * c, c));
     std::optional<Eigen::VectorXd> theta_std;
     if (ws.covariance && ws.covariance->rows() == c) {
       out.covariance = *ws.covariance;
@@ -391,6 +396,7 @@ void publish_shared(const std::shared_ptr<const Model>& model, Workspace& ws, co
   }
   ws.add_time("total", seconds_since(start));
   result["shared_outputs"] = true;
+  if (model->stacks_outputs(data)) result["stacked_outputs"] = true;  // one θ for every output
   if (ws.result.contains("evidence")) result["evidence"] = ws.result["evidence"];
   result["outputs"] = std::move(outputs);
   result["timing"] = ws.timing;
@@ -584,7 +590,7 @@ nlohmann::json Pipeline::run_document(const Dataset& record, const RunOptions& o
   const std::shared_ptr<const Model>& model = elements_.front().model;
   check_estimation_rows(*model, data, from, full.samples(), options.detrend);
   check_truth(*model, options, data);
-  if (data.outputs() > 1 && model->shares_outputs(data))
+  if (data.outputs() > 1 && (model->shares_outputs(data) || model->stacks_outputs(data)))
     return run_shared(data, full, from, separate, options, std::move(result), start);
   nlohmann::json outputs = nlohmann::json::array();
   for (Eigen::Index k = 0; k < data.outputs(); ++k) {
@@ -649,6 +655,8 @@ nlohmann::json Pipeline::run_document(const Dataset& record, const RunOptions& o
 // Every output at once (Model::shares_outputs, thesis eq. 6.25–6.29): one workspace over
 // the statistics of all outputs, so ml tunes the joint evidence from one c×c factor per
 // evaluation and eb gives θ̂_1..θ̂_m from it; then each output is published like a channel.
+// The same for a model that stacks its outputs (API 9; one θ, the stacked rows' statistics):
+// each output's channel has that θ and its own predictions.
 // The record is not scale-normalised (one scale per output would give each output another
 // prior, which is no longer one shared prior).
 nlohmann::json Pipeline::run_shared(const Dataset& data, const Dataset& full, Eigen::Index from,
@@ -830,7 +838,7 @@ PipelineStream::PipelineStream(const Pipeline& pipeline, const Dataset& shape_in
   st.stage_name = el.back().config->name();
   st.before.assign(el.begin() + 1, el.end() - 1);
   const Dataset& shape = st.shape;
-  st.shared = shape.outputs() > 1 && st.model->shares_outputs(shape);
+  st.shared = shape.outputs() > 1 && (st.model->shares_outputs(shape) || st.model->stacks_outputs(shape));
   st.warmup = std::max<Eigen::Index>(st.model->min_samples(shape), 1);
   // A batch stage before the streaming one sees the first K samples only, and says K: its
   // `samples` parameter (ml, vs); one that would see the whole record cannot run on a stream.

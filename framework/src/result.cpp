@@ -131,6 +131,7 @@ Result Result::from_json(json document) {
   r.input_names = strings_of(member(data, "inputs", "data"));
   r.output_names = strings_of(member(data, "outputs", "data"));
   r.shared_outputs = document.value("shared_outputs", false);
+  r.stacked_outputs = document.value("stacked_outputs", false);
   r.evidence = number_of(document, "evidence");
   if (document.contains("timing")) r.seconds = number_of(document["timing"], "total").value_or(0.0);
   if (document.contains("outputs")) {

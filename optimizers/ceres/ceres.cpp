@@ -371,6 +371,7 @@ class CeresOptimizer final : public bayesid::Optimizer {
     result.iterations = iterations;
     result.evaluations = state.evaluations;
     result.converged = best_converged;
+    result.iteration_limit = !best_converged && iterations >= settings_.max_iterations;
     result.message = best_message;
     if (restarts > 0) result.message += fmt::format(" (after {} restarts)", restarts);
     if (pins > 0 && releases == 0) result.message += fmt::format(" ({} held at a bound)", pins);

@@ -136,6 +136,7 @@ OptimizeResult minimize(const LeastSquaresObjective& objective, const VectorXd& 
   result.iterations = static_cast<int>(summary.iterations.size()) - 1;
   result.evaluations = state.evaluations;
   result.converged = summary.termination_type == ceres::CONVERGENCE;
+  result.iteration_limit = !result.converged && result.iterations >= settings.max_iterations;
   result.message = summary.message;
   if (!std::isfinite(result.value) || !result.x.allFinite())
     throw NumericalError("the least-squares solver ended at a non-finite point", "ceres");

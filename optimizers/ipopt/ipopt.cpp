@@ -326,6 +326,7 @@ class IpoptOptimizer final : public bayesid::Optimizer {
     result.iterations = nlp->iterations();
     result.evaluations = nlp->evaluations();
     result.converged = status == Ipopt::Solve_Succeeded || status == Ipopt::Solved_To_Acceptable_Level;
+    result.iteration_limit = status == Ipopt::Maximum_Iterations_Exceeded;
     result.message = describe(status);
     return result;
   }

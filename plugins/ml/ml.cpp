@@ -305,11 +305,9 @@ class MlStage final : public bayesid::Stage {
                           "the data are fitted exactly (noise-free?) and the evidence has no minimum",
                           *ws.sigma2 * out_scale * out_scale, stats.yy / std::max(1.0, stats.n) * out_scale * out_scale));
     if (!best->converged) {
-      // Out of iterations (Ceres: "Maximum number of iterations reached", Ipopt:
-      // "Maximum_Iterations_Exceeded"): many hyperparameters in a long valley (FSF's), not a bug.
-      std::string lower = best->message;
-      std::transform(lower.begin(), lower.end(), lower.begin(), [](unsigned char ch) { return std::tolower(ch); });
-      if (lower.find("maximum") != std::string::npos && lower.find("iteration") != std::string::npos)
+      // Out of iterations (OptimizeResult::iteration_limit, API 9): many hyperparameters in a
+      // long valley (FSF's), not a bug.
+      if (best->iteration_limit)
         ws.warn(fmt::format("ml: the best run did not report convergence ({}): it used the optimizer's iteration "
                             "limit ({} iterations over {} hyperparameters); allow more, e.g. "
                             "ml(optimizer=ceres(max_iterations=1000)), or start nearer (the spec's starting values)",

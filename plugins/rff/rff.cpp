@@ -40,12 +40,14 @@
 //               the random features on the residuals y − Ψπ̂.
 //   rbd=kernel  SPK (6.38–6.42): θ_k = [π; α_k], Φ_k = [Ψ_k, Φ], prior blockdiag(γ²I, ρ²I): the
 //               `rbd_prior` block (diag: γ² = rbd.lambda) beside the features' block.
-// The model `rbd` (P, 6.22–6.24) is y_k = Ψ_kπ + e_k with the prior `kernel` on π.
+// The model `rbd` (P, 6.22–6.24) is y_k = Ψ_kπ + e_k with the prior `kernel` on π, one π for
+// every output (stacks_outputs, plugin API 9: the regression of the stacked rows).
 //
 // Outputs. NP, SP, SP2 share Φ and the prior across outputs (one factorisation; π of SP and
-// SP2 is one vector for every output through Ψ_k). SPK and P put π into θ; the outputs then
-// couple through it, which plugin API 5's shared path (θ = [θ_1; …; θ_m], one Φ) cannot
-// express, so SPK and P estimate one π per output channel (docs/algorithms.md).
+// SP2 is one vector for every output through Ψ_k). P stacks them (θ = π alone). SPK puts π
+// into θ beside the α_k of every output; the outputs then couple through π, which neither the
+// shared path (θ = [θ_1; …; θ_m], one Φ) nor the stacked one (one θ) expresses, so SPK
+// estimates one π per output channel (docs/algorithms.md).
 #include <fmt/format.h>
 
 #include <bayesid/dense.hpp>
@@ -348,11 +350,34 @@ class RffModel final : public bayesid::Model {
   std::optional<Locations> locations_;
 };
 
-/// P (thesis eq. 6.6, 6.22–6.24): y_k = Ψ_kπ + e_k, π ~ N(0, K(η)) (diag: γ²I), per output.
+/// P (thesis eq. 6.6, 6.22–6.24): y_k = Ψ_kπ + e_k, π ~ N(0, K(η)) (diag: γ²I) — one π, the
+/// robot's, for every output (stacks_outputs, plugin API 9: the statistics of the stacked
+/// rows [Ψ_1; …; Ψ_m], one σ²), or with pi=per_output one π per output channel.
 class RbdModel final : public bayesid::Model {
  public:
-  RbdModel(std::shared_ptr<const RbdRegressor> regressor, std::shared_ptr<const bayesid::Kernel> kernel)
-      : regressor_(std::move(regressor)), kernel_(std::move(kernel)) {}
+  RbdModel(std::shared_ptr<const RbdRegressor> regressor, std::shared_ptr<const bayesid::Kernel> kernel, bool shared_pi)
+      : regressor_(std::move(regressor)), kernel_(std::move(kernel)), shared_pi_(shared_pi) {}
+
+  bool stacks_outputs(const Dataset&) const override { return shared_pi_; }
+  // The stacked statistics from one pass of the regressor (the default would build Ψ m times).
+  bayesid::Stats statistics(const Dataset& data, Index output) const override {
+    auto psi = regressor_->psi(data, layout(data));
+    if (output != all_outputs) {
+      return bayesid::Stats::from_regression(
+          {std::move(psi[static_cast<std::size_t>(output)]), data.y.col(output), {}});
+    }
+    if (!shared_pi_) throw std::logic_error("rbd(pi=per_output) has no statistics of every output at once");
+    const Index p = psi.front().cols();
+    bayesid::Stats s(p);
+    for (std::size_t k = 0; k < psi.size(); ++k) {
+      bayesid::dense::gram_lower(psi[k], s.R, 1.0, 1.0);  // R += Ψ_kᵀΨ_k
+      s.r.noalias() += psi[k].transpose() * data.y.col(static_cast<Index>(k));
+    }
+    bayesid::dense::symmetrize_lower(s.R);
+    s.yy = data.y.squaredNorm();
+    s.n = static_cast<double>(data.y.size());
+    return s;
+  }
 
   Index dim(const Dataset& data) const override { return regressor_->dim(layout(data)); }
   Index min_samples(const Dataset& data) const override {
@@ -380,6 +405,7 @@ class RbdModel final : public bayesid::Model {
   RbdRegressor::Layout layout(const Dataset& data) const { return regressor_->layout(data, "rbd"); }
   std::shared_ptr<const RbdRegressor> regressor_;
   std::shared_ptr<const bayesid::Kernel> kernel_;
+  bool shared_pi_;
 };
 
 void add_robot_params(bayesid::Schema& schema) {
@@ -489,12 +515,19 @@ void register_components(bayesid::Registry& registry) {
   p.describe(
       "The RBD regressor ψᵀ (joint torques tau1..taun, or the F/T sensor wrench fx, fy, fz, mx, my, mz) of a bundled "
       "robot or URDF from the inputs q1..qn, dq1..dqn, ddq1..ddqn; π are the base parameters of that regressor. "
-      "P is 'rbd | ml | eb' (γ² and σ² by ML, π̂ the posterior mean) or 'rbd | ls'.");
+      "One π serves every output (pi=shared, the default): the rows Ψ_k(x)ᵀ of the m outputs are stacked into one "
+      "regression with one σ², so every output's channel reports the same θ = π̂ and the joint evidence; "
+      "pi=per_output fits each output channel on its own. P is 'rbd | ml | eb' (γ² and σ² by ML, π̂ the posterior "
+      "mean), 'rbd | ls', or online 'rbd | ml(samples=1000) | rls' (the m rows of a sample update one factor).");
   add_robot_params(p);
   p.add(param::component("kernel", Kind::kernel, "prior covariance of π (diag: γ²I)").def_spec("diag"));
+  p.add(param::enumeration("pi", {"shared", "per_output"},
+                           "shared: one π for every output, the robot's (the stacked regression, eq. 6.22–6.24); "
+                           "per_output: one π per output channel, each with its own γ², σ²")
+            .def_spec("shared"));
   p.provide("model");
   registry.add<Model>(p, [](const Config& c) -> std::unique_ptr<Model> {
-    return std::make_unique<RbdModel>(make_regressor(c), c.make<Kernel>("kernel"));
+    return std::make_unique<RbdModel>(make_regressor(c), c.make<Kernel>("kernel"), c.string("pi") == "shared");
   });
 }
 

@@ -29,6 +29,11 @@
 // squared error of θ̂_t's predictions ŷ_{t+s|t} = θ̂_tᵀφ_{t+s}, s = 1..T (HorizonIndex in
 // sqrt_rls.hpp: a ring of the last T estimates, O(cTm) per sample).
 //
+// A model that stacks its outputs (P, `rbd`: one π for the m outputs, plugin API 9) has m rows
+// per sample for its one θ: the m one-step errors come first, then m rank-one updates of the
+// factor, the first with the forgetting factor (P_t⁻¹ = γP_{t−1}⁻¹ + Σ_k φ_kφ_kᵀ), and ε_t's
+// predictions use each output's own rows (O(m c²) per sample).
+//
 // Regressor rows at η. A model whose regressors depend on hyperparameters (the random
 // features' τ, the FVA/FSF filters) gives its rows at η through Model::regression_at
 // (plugin API 7) on the block with `history` samples of past; other models through
@@ -69,9 +74,11 @@ class RlsStream final : public bayesid::StageStream {
     const Model& model = ws.model();
     const Dataset& data = ws.data();
     shared_ = ws.output() == Model::all_outputs;
+    stacked_ = shared_ && model.stacks_outputs(data);
     moving_ = model.regressors_depend_on_hyperparameters();
     eta_ = *ws.eta;
     mean_beta(ws);
+    if (stacked_ && mean_) throw std::logic_error("rls: a model that stacks its outputs has no prior mean (API 9)");
     outputs_ = shared_ ? data.outputs() : 1;
     history_ = model.history(data);
     model_min_ = model.min_samples(data);
@@ -84,10 +91,13 @@ class RlsStream final : public bayesid::StageStream {
       throw bayesid::NumericalError("the prior covariance K(η) is not positive definite at these hyperparameters: "
                                     "square-root RLS starts from its Cholesky factor",
                                     "rls");
-    rls_.emplace(MatrixXd(llt.matrixL()), outputs_, o_.forget);
+    // One θ column for a model that stacks its outputs (its m rows per sample update it).
+    rls_.emplace(MatrixXd(llt.matrixL()), stacked_ ? 1 : outputs_, o_.forget);
     columns_ = data.inputs();
     sse_ = VectorXd::Zero(outputs_);
-    if (o_.horizon > 0) horizon_.emplace(rls_->factor().rows(), outputs_, o_.horizon);
+    // Stacked: ŷ_k = φ_kᵀθ̂ through the horizon index's rows [φ_1; …; φ_m] and estimates
+    // blockdiag(θ̂, …, θ̂) (m c × m).
+    if (o_.horizon > 0) horizon_.emplace(rls_->factor().rows() * (stacked_ ? outputs_ : 1), outputs_, o_.horizon);
   }
 
   std::vector<nlohmann::json> push(Workspace& ws, const Dataset& rows) override {
@@ -141,6 +151,10 @@ class RlsStream final : public bayesid::StageStream {
       // c × n' and m × n' (twice: without the mean, as measured): the samples that have a
       // regressor, one column each
       MatrixXd phit, Yt, Pt;
+      if (stacked_) {
+        update_stacked(ws, work, s, s + n, eps, e);
+        continue;
+      }
       rows_at(ws, work, origin_, s, s + n, out_col, phit, Yt, Pt);
       for (Index i = 0; i < phit.cols(); ++i) {
         if (horizon_ && horizon_->observe(phit.col(i), Yt.col(i), Pt.col(i), eps))
@@ -230,6 +244,46 @@ class RlsStream final : public bayesid::StageStream {
     to.y.bottomRows(rows.samples()) = rows.y;
   }
 
+  // Samples [first, end) of `work` for a model that stacks its outputs (API 9): sample t has
+  // the rows φ_k(t)ᵀ of every output k for the one θ; the one-step errors y_k − φ_kᵀθ̂_{t−1}
+  // come before its m updates, of which the first forgets (SqrtRls::update).
+  void update_stacked(Workspace& ws, const Dataset& work, Index first, Index end, VectorXd& eps, VectorXd& e) {
+    const Model& model = ws.model();
+    const Index m = outputs_, c = rls_->factor().rows();
+    std::vector<MatrixXd> phi(static_cast<std::size_t>(m));
+    Index rows = -1;
+    for (Index k = 0; k < m; ++k) {
+      const bayesid::Regression reg = regression_rows(model, work, origin_, first, end, k);
+      if (rows >= 0 && reg.phi.rows() != rows)
+        throw std::logic_error("rls: the outputs of a model that stacks them gave other row counts");
+      rows = reg.phi.rows();
+      phi[static_cast<std::size_t>(k)] = reg.phi.transpose();
+    }
+    const MatrixXd Yt = work.y.middleRows(end - rows, rows).transpose();
+    VectorXd stacked(m * c), scratch(1);
+    MatrixXd blocks = MatrixXd::Zero(m * c, m);
+    for (Index i = 0; i < rows; ++i) {
+      const VectorXd theta = rls_->theta().col(0);
+      for (Index k = 0; k < m; ++k) {
+        const auto row = phi[static_cast<std::size_t>(k)].col(i);
+        e(k) = Yt(k, i) - row.dot(theta);
+        stacked.segment(k * c, c) = row;
+      }
+      if (horizon_ && horizon_->observe(stacked, Yt.col(i), eps))
+        epsilon_.push_back(std::vector<double>(eps.data(), eps.data() + eps.size()));
+      for (Index k = 0; k < m; ++k)
+        rls_->update(phi[static_cast<std::size_t>(k)].col(i), Yt.col(i).segment(k, 1), scratch,
+                     k == 0 ? rls_->forget() : 1.0);
+      if (horizon_) {
+        for (Index k = 0; k < m; ++k) blocks.block(k * c, k, c, 1) = rls_->theta();
+        horizon_->store(blocks);
+      }
+      sse_ += e.cwiseAbs2();
+      if (o_.errors) errors_.push_back(std::vector<double>(e.data(), e.data() + e.size()));
+      ++samples_;
+    }
+  }
+
   // The output names the columns of the series follow.
   std::vector<std::string> names(const Workspace& ws) const {
     const auto& all = ws.data().output_names;
@@ -276,6 +330,21 @@ class RlsStream final : public bayesid::StageStream {
     mean_ = true;
   }
 
+  // The regression rows of samples [first, end) of `work` for output column `col`: at η from
+  // the block with `history` samples of past before it, or the stream's rows.
+  bayesid::Regression regression_rows(const Model& model, const Dataset& work, Index origin, Index first, Index end,
+                                      Index col) const {
+    if (!moving_) return bayesid::stream_rows(model, work, origin, col, origin + first, origin + end);
+    const Index from = history_ < 0 ? 0 : std::max<Index>(0, first - history_), n = end - first;
+    bayesid::Regression reg = model.regression_at(work.slice(from, end - from), col, eta_);
+    if (reg.phi.rows() != end - from)
+      throw std::logic_error("rls: a model whose rows depend on η gave another row count than its block");
+    reg.phi = reg.phi.bottomRows(n).eval();
+    reg.y = reg.y.tail(n).eval();
+    if (reg.psi.cols() > 0) reg.psi = reg.psi.bottomRows(n).eval();
+    return reg;
+  }
+
   // The regressors and outputs of samples [first, end) of `work` (buffer row j is sample
   // origin + j of the stream), one column per sample: Φᵀ (c × n), Yt = (Y − Ψβ)ᵀ (m × n),
   // the outputs rls updates with, and Pt = Yᵀ as measured (ε_t's denominators).
@@ -288,18 +357,7 @@ class RlsStream final : public bayesid::StageStream {
     Index rows = 0;
     for (Index k = 0; k < visit; ++k) {
       const Index col = shared_ ? k : out_col;
-      bayesid::Regression reg;
-      if (moving_) {
-        const Index from = history_ < 0 ? 0 : std::max<Index>(0, first - history_), n = end - first;
-        reg = model.regression_at(work.slice(from, end - from), col, eta_);
-        if (reg.phi.rows() != end - from)
-          throw std::logic_error("rls: a model whose rows depend on η gave another row count than its block");
-        reg.phi = reg.phi.bottomRows(n).eval();
-        reg.y = reg.y.tail(n).eval();
-        if (reg.psi.cols() > 0) reg.psi = reg.psi.bottomRows(n).eval();
-      } else {
-        reg = bayesid::stream_rows(model, work, origin, col, origin + first, origin + end);
-      }
+      const bayesid::Regression reg = regression_rows(model, work, origin, first, end, col);
       if (k == 0) {
         // Samples without a regressor (ic=drop's first n) are the earliest ones.
         rows = reg.phi.rows();
@@ -316,7 +374,7 @@ class RlsStream final : public bayesid::StageStream {
   }
 
   Options o_;
-  bool shared_ = false, moving_ = false;
+  bool shared_ = false, stacked_ = false, moving_ = false;
   Index outputs_ = 1, columns_ = 0, history_ = 0, model_min_ = 0, origin_ = 0, processed_ = 0, samples_ = 0;
   VectorXd eta_, beta_;
   bool mean_ = false;
@@ -366,7 +424,8 @@ void register_components(bayesid::Registry& registry) {
       "horizon=T 'epsilon', the horizon index ε_t (6.61) of t = 1..N − T. NP-ML online: 'rff(d=200) | ml | rls(horizon=25)'. "
       "Rows that depend on η (random features, FVA/FSF filters) are taken at the tuned η; a prior mean Ψβ is "
       "subtracted sample by sample (SP: β = π from η; SP2: π̂ by least squares on the first mean_samples samples, "
-      "rls(mean_samples=1000) in §6.5); SPK is updated per output channel. Streams: `bayesid online --spec "
+      "rls(mean_samples=1000) in §6.5); SPK is updated per output channel; P ('rbd', one π for every output) with "
+      "the m rows of each sample, one factor. Streams: `bayesid online --spec "
       "'rff(d=200) | ml(samples=1000) | rls(horizon=25)'` tunes η once on the first 1000 samples and then prints "
       "one update per row: samples, rows, errors (the latest one-step errors per output), epsilon (the latest "
       "ε_t), seconds, cumulative_seconds.");

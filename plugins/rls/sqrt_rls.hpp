@@ -25,10 +25,17 @@ class SqrtRls {
   /// One sample: regressor φ (c) and outputs y (m). Writes the one-step-ahead prediction
   /// errors y − θ̂ᵀφ (before the update) into `error`.
   void update(const Eigen::Ref<const VectorXd>& phi, const Eigen::Ref<const VectorXd>& y, Eigen::Ref<VectorXd> error) {
+    update(phi, y, error, gamma_);
+  }
+  /// The same with this update's forgetting factor: a sample of several rows (a model that
+  /// stacks its outputs, one θ) is several updates of which only the first forgets (then
+  /// P_t⁻¹ = γP_{t−1}⁻¹ + Σ_k φ_kφ_kᵀ: every row of the sample has weight 1).
+  void update(const Eigen::Ref<const VectorXd>& phi, const Eigen::Ref<const VectorXd>& y, Eigen::Ref<VectorXd> error,
+              double gamma) {
     const Index c = L_.rows();
     error.noalias() = y - theta_.transpose() * phi;
     v_.noalias() = L_.triangularView<Eigen::Lower>().transpose() * phi;  // v = Lᵀφ
-    double top = std::sqrt(gamma_);                                      // the (0, 0) entry of the array
+    double top = std::sqrt(gamma);                                       // the (0, 0) entry of the array
     k_.setZero();
     for (Index j = c - 1; j >= 0; --j) {
       const double b = v_(j);
@@ -47,8 +54,9 @@ class SqrtRls {
     }
     // top = √β, k̄ = Pφ/√β: the gain (6.53) is k̄/√β.
     theta_.noalias() += (k_ / top) * error.transpose();
-    if (gamma_ != 1.0) L_.triangularView<Eigen::Lower>() *= 1.0 / std::sqrt(gamma_);
+    if (gamma != 1.0) L_.triangularView<Eigen::Lower>() *= 1.0 / std::sqrt(gamma);
   }
+  [[nodiscard]] double forget() const noexcept { return gamma_; }
 
   [[nodiscard]] const MatrixXd& factor() const noexcept { return L_; }
   [[nodiscard]] const MatrixXd& theta() const noexcept { return theta_; }

@@ -114,6 +114,12 @@ TEST_CASE("ceres least squares: a nonlinear exponential fit, Rosenbrock, bounds"
   const auto r2 = opt->minimize_least_squares(rb, (VectorXd(2) << -1.2, 1.0).finished());
   CHECK(r2.x(0) == doctest::Approx(1.0).epsilon(1e-8));
   CHECK(r2.x(1) == doctest::Approx(1.0).epsilon(1e-8));
+  CHECK(r2.converged);
+  CHECK(!r2.iteration_limit);
+  // One iteration is not enough from there: the result says it stopped at its limit.
+  const auto r1 = make("ceres(max_iterations=1)")->minimize_least_squares(rb, (VectorXd(2) << -1.2, 1.0).finished());
+  CHECK(!r1.converged);
+  CHECK(r1.iteration_limit);
 
   // A bound that binds: min (x − 3)² + (y + 1)² with x ≤ 1, y ≥ 0 → (1, 0), value 5.
   LeastSquaresObjective bx;

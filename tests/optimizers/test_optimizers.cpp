@@ -220,6 +220,7 @@ TEST_CASE("Rosenbrock (unbounded) converges to (1, 1)") {
     report("rosenbrock", name, r);
     check_result(o, r);
     CHECK(r.converged);
+    CHECK(!r.iteration_limit);
     CHECK(r.x(0) == doctest::Approx(1.0).epsilon(1e-6));
     CHECK(r.x(1) == doctest::Approx(1.0).epsilon(1e-6));
     CHECK(r.value < 1e-12);
@@ -602,6 +603,7 @@ TEST_CASE("max_iterations is honoured and reported as not converged") {
     CAPTURE(name);
     const OptimizeResult r = make(name + "(max_iterations=3)")->minimize(o, vec({-1.2, 1.0}));
     CHECK(!r.converged);
+    CHECK(r.iteration_limit);  // API 9: said as that (ml then names the setting)
     CHECK(r.iterations <= 3);
     CHECK(r.iterations > 0);
     CHECK(r.value == doctest::Approx(rosenbrock(r.x, nullptr)));

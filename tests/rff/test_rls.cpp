@@ -336,6 +336,83 @@ TEST_CASE("rls updates the semiparametric models: SP, SP2 and SPK end at eb's po
   fails("rff(d=4, tau=3)" + fixed + " | rls(mean_samples=10)", "has no mean");
 }
 
+TEST_CASE("rls updates P's one π with the six rows of every sample: eb's posterior, the weighted closed form, ε_t") {
+  const Dataset d = arm80();
+  auto& reg = registry();
+  const std::string fixed = "rbd(robot='icub-right-arm') | fixed(lambda=4, sigma2=0.02)";
+  const double lambda = 4.0, sigma2 = 0.02;
+  const nlohmann::json a = bayesid::Pipeline::build(fixed + " | rls(horizon=5)", reg).run(d).to_json();
+  const nlohmann::json b = bayesid::Pipeline::build(fixed + " | eb", reg).run(d).to_json();
+  CHECK(a["stacked_outputs"] == true);
+  const auto ta = thetas(a), tb = thetas(b);
+  REQUIRE(ta.size() == 6);
+  for (std::size_t k = 0; k < 6; ++k) {
+    CHECK((ta[k] - tb[k]).norm() <= 1e-9 * tb[k].norm());
+    CHECK((ta[k] - ta[0]).norm() == 0.0);  // one π
+    const VectorXd sa = json_vector(a["outputs"][k]["theta_std"]), sb = json_vector(b["outputs"][k]["theta_std"]);
+    CHECK((sa - sb).norm() <= 1e-9 * sb.norm());
+  }
+  // Naive: θ̂_t = (σ²/λ I + Σ_{s≤t} γ^{t−s} Σ_k ψ_k(s)ψ_k(s)ᵀ)⁻¹ Σ_{s≤t} γ^{t−s} Σ_k ψ_k(s)y_k(s) (forgetting
+  // the prior too: γ^t σ²/λ I), every θ̂_t, then the one-step errors and ε_t of (6.61).
+  const auto model = reg.create<Model>(*reg.bind_text("rbd(robot='icub-right-arm')", bayesid::Kind::model));
+  std::vector<MatrixXd> psi;
+  for (Index k = 0; k < 6; ++k) psi.push_back(model->regression(d, k).phi);
+  const Index p = psi[0].cols(), N = d.samples(), T = 5;
+  const auto naive = [&](double gamma) {
+    std::vector<VectorXd> out;
+    MatrixXd M = MatrixXd::Identity(p, p) * (sigma2 / lambda);
+    VectorXd r = VectorXd::Zero(p);
+    for (Index t = 0; t < N; ++t) {
+      M *= gamma;
+      r *= gamma;
+      for (Index k = 0; k < 6; ++k) {
+        M += psi[static_cast<std::size_t>(k)].row(t).transpose() * psi[static_cast<std::size_t>(k)].row(t);
+        r += psi[static_cast<std::size_t>(k)].row(t).transpose() * d.y(t, k);
+      }
+      out.push_back(M.ldlt().solve(r));
+    }
+    return out;
+  };
+  const auto theta_t = naive(1.0);
+  const auto errors = a["diagnostics"]["rls"]["errors"].get<std::vector<std::vector<double>>>();
+  const auto eps = a["diagnostics"]["rls"]["epsilon"].get<std::vector<std::vector<double>>>();
+  REQUIRE(static_cast<Index>(errors.size()) == N);
+  REQUIRE(static_cast<Index>(eps.size()) == N - T);
+  double worst_e = 0, worst_eps = 0;
+  for (Index k = 0; k < 6; ++k) {
+    const auto& P = psi[static_cast<std::size_t>(k)];
+    CHECK(errors[0][static_cast<std::size_t>(k)] == doctest::Approx(d.y(0, k)).epsilon(1e-12));  // θ̂_0 = 0
+    for (Index t = 1; t < N; ++t) {
+      const double e = d.y(t, k) - P.row(t).dot(theta_t[static_cast<std::size_t>(t - 1)]);
+      worst_e = std::max(worst_e, std::abs(errors[static_cast<std::size_t>(t)][static_cast<std::size_t>(k)] - e) /
+                                      std::max(1e-12, d.y.col(k).cwiseAbs().maxCoeff()));
+    }
+    for (Index t = 0; t + T < N; ++t) {
+      double num = 0, den = 0;
+      for (Index s = 1; s <= T; ++s) {
+        const double y = d.y(t + s, k), r = y - P.row(t + s).dot(theta_t[static_cast<std::size_t>(t)]);
+        num += r * r;
+        den += y * y;
+      }
+      worst_eps = std::max(worst_eps, std::abs(eps[static_cast<std::size_t>(t)][static_cast<std::size_t>(k)] - num / den) /
+                                          (num / den));
+    }
+  }
+  CHECK(worst_e <= 1e-8);
+  CHECK(worst_eps <= 1e-8);
+  // Forgetting once per sample, not once per row: the six rows of a sample weigh the same.
+  const VectorXd forgot = thetas(bayesid::Pipeline::build(fixed + " | rls(forget=0.97)", reg).run(d).to_json())[0];
+  const VectorXd want = naive(0.97).back();
+  CHECK((forgot - want).norm() <= 1e-8 * want.norm());
+  // pi=per_output: one factor per output channel, each its own π (as before API 9).
+  const auto sep = thetas(bayesid::Pipeline::build("rbd(robot='icub-right-arm', pi=per_output) | fixed(lambda=4, "
+                                                   "sigma2=0.02) | rls",
+                                                   reg)
+                              .run(d)
+                              .to_json());
+  CHECK((sep[0] - sep[1]).norm() > 1e-3 * sep[0].norm());
+}
+
 namespace {
 
 // A stream of `data` pushed in chunks of the given sizes (then one row at a time), and the
@@ -504,4 +581,17 @@ TEST_CASE("streams with batch stages: what they refuse, and the same stream thro
   const auto bad = bayesid::test::run_cli(args);
   CHECK(bad.code == 3);
   CHECK_MESSAGE(bad.err.find("bad.csv:3") != std::string::npos, bad.err);
+}
+
+TEST_CASE("a stream of P 'rbd | ml(samples=K) | rls' has one π for every output and equals the batch run") {
+  const Dataset d = arm80();
+  const std::string spec = "rbd(robot='icub-right-arm') | ml(samples=40) | rls(horizon=5)";
+  const nlohmann::json batch = bayesid::Pipeline::build(spec, registry()).run(d).to_json();
+  const Streamed s = stream_pipeline(spec, d, {30, 10});
+  CHECK(s.result["stacked_outputs"] == true);
+  REQUIRE(s.result["outputs"].size() == 6);
+  CHECK(s.updates.size() == 1 + (80 - 40));  // one workspace for the six outputs
+  const auto tb = thetas(batch), ts = thetas(s.result);
+  for (std::size_t k = 0; k < 6; ++k) CHECK((ts[k] - tb[k]).norm() <= 1e-9 * tb[k].norm());
+  CHECK(s.updates.back()["errors"].size() == 6);
 }

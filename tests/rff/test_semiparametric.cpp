@@ -261,7 +261,7 @@ TEST_CASE("every thesis label of §6.3 is one spec string through the CLI on a s
     const char* spec;
     bool shared;
   };
-  const Label labels[] = {{"P", "rbd(robot='icub-right-arm') | ml | eb", false},
+  const Label labels[] = {{"P", "rbd(robot='icub-right-arm') | ml | eb", true},
                           {"NP-ML", "rff(d=10, tau=3) | ml | eb", true},
                           {"SP-ML", "rff(d=10, tau=3, rbd=mean, robot='icub-right-arm') | ml | eb", true},
                           {"SP2-ML", "rff(d=10, tau=3, rbd=ls, robot='icub-right-arm') | ml | eb", true},
@@ -326,5 +326,82 @@ TEST_CASE("the documented spec strings of P, NP-ML, SP-ML, SP2-ML, SPK-ML build 
     const auto pipeline = bayesid::Pipeline::build(spec, bayesid::Registry::instance());
     const auto again = bayesid::Pipeline::build(pipeline.canonical(), bayesid::Registry::instance());
     CHECK(again.canonical() == pipeline.canonical());
+  }
+}
+
+TEST_CASE("P has one π for every output: the stacked regression's posterior, evidence and least squares") {
+  // 40 samples of the arm, six wrench outputs: Ψ = [Ψ_1; …; Ψ_6] is 240 × p.
+  const Dataset d = arm_record("arm(samples=40, seed=3)");
+  const auto model = make_model("rbd(robot='icub-right-arm')");
+  REQUIRE(model->stacks_outputs(d));
+  CHECK(!make_model("rbd(robot='icub-right-arm', pi=per_output)")->stacks_outputs(d));
+  const Index m = 6, N = d.samples(), p = model->dim(d);
+  MatrixXd A(N * m, p);
+  VectorXd y(N * m);
+  for (Index k = 0; k < m; ++k) {
+    const bayesid::Regression reg = model->regression(d, k);
+    A.middleRows(k * N, N) = reg.phi;
+    y.segment(k * N, N) = d.y.col(k);
+  }
+  // The model's statistics of every output are the stacked rows' (one pass of the regressor).
+  const Stats s = model->statistics(d, Model::all_outputs);
+  CHECK(s.outputs() == 1);
+  CHECK(s.n == static_cast<double>(N * m));
+  CHECK((s.R - A.transpose() * A).norm() <= 1e-12 * (A.transpose() * A).norm());
+  CHECK((s.r - A.transpose() * y).norm() <= 1e-12 * (A.transpose() * y).norm());
+  CHECK(s.yy == doctest::Approx(y.squaredNorm()).epsilon(1e-14));
+
+  const double lambda = 4.0, sigma2 = 0.02;
+  const nlohmann::json r = bayesid::Pipeline::build(fmt::format("rbd(robot='icub-right-arm') | fixed(lambda={}, "
+                                                                "sigma2={}) | eb",
+                                                                lambda, sigma2),
+                                                    bayesid::Registry::instance())
+                               .run(d)
+                               .to_json();
+  CHECK(r["shared_outputs"] == true);
+  CHECK(r["stacked_outputs"] == true);
+  REQUIRE(r["outputs"].size() == 6);
+  // Naive: θ̂ = (ΨᵀΨ + σ²/λ I)⁻¹Ψᵀy, −2 log p = Nm log 2π + log det(λΨΨᵀ + σ²I) + yᵀ(λΨΨᵀ + σ²I)⁻¹y.
+  MatrixXd M = A.transpose() * A;
+  M.diagonal().array() += sigma2 / lambda;
+  const VectorXd theta = M.ldlt().solve(A.transpose() * y);
+  MatrixXd cov = lambda * A * A.transpose();
+  cov.diagonal().array() += sigma2;
+  const Eigen::LLT<MatrixXd> llt(cov);
+  const double naive = static_cast<double>(N * m) * std::log(2 * M_PI) +
+                       2 * llt.matrixLLT().diagonal().array().log().sum() + y.dot(llt.solve(y));
+  CHECK(r["evidence"].get<double>() == doctest::Approx(naive).epsilon(1e-9));
+  for (Index k = 0; k < m; ++k) {
+    CAPTURE(k);
+    const auto& channel = r["outputs"][static_cast<std::size_t>(k)];
+    const VectorXd got = bayesid::test::json_vector(channel["theta"]);
+    CHECK((got - theta).norm() <= 1e-9 * theta.norm());
+    CHECK(channel["output"] == d.output_names[static_cast<std::size_t>(k)]);
+    // Output k's predictions use its own rows: Ψ_kθ̂.
+    const VectorXd predicted = model->predict(got, d, k);
+    CHECK((predicted - A.middleRows(k * N, N) * theta).norm() <= 1e-9 * predicted.norm());
+  }
+  // ls on the stacked rows: the least-squares π of all 240 rows at once.
+  const nlohmann::json l =
+      bayesid::Pipeline::build("rbd(robot='icub-right-arm') | ls", bayesid::Registry::instance()).run(d).to_json();
+  const VectorXd pi_ls = A.colPivHouseholderQr().solve(y);
+  for (const auto& channel : l["outputs"])
+    CHECK((bayesid::test::json_vector(channel["theta"]) - pi_ls).norm() <= 1e-8 * pi_ls.norm());
+  // pi=per_output: each output alone, with its own π (not the stacked one).
+  const nlohmann::json sep = bayesid::Pipeline::build(fmt::format("rbd(robot='icub-right-arm', pi=per_output) | "
+                                                                  "fixed(lambda={}, sigma2={}) | eb",
+                                                                  lambda, sigma2),
+                                                      bayesid::Registry::instance())
+                                 .run(d)
+                                 .to_json();
+  CHECK(!sep.contains("stacked_outputs"));
+  for (Index k = 0; k < m; ++k) {
+    const MatrixXd& Ak = A.middleRows(k * N, N);
+    MatrixXd Mk = Ak.transpose() * Ak;
+    Mk.diagonal().array() += sigma2 / lambda;
+    const VectorXd tk = Mk.ldlt().solve(Ak.transpose() * d.y.col(k));
+    const VectorXd got = bayesid::test::json_vector(sep["outputs"][static_cast<std::size_t>(k)]["theta"]);
+    CHECK((got - tk).norm() <= 1e-9 * tk.norm());
+    CHECK((got - theta).norm() > 1e-3 * theta.norm());
   }
 }

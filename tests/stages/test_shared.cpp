@@ -89,7 +89,7 @@ TEST_CASE("shared outputs: stages that need the rows of one output say so, a sta
     (void)run("linear | ls", data);
     FAIL("expected a DataError");
   } catch (const bayesid::DataError& e) {
-    CHECK(contains(e.what(), "shares its regressors across every output"));
+    CHECK(contains(e.what(), "it shares its regressors across them"));
   }
   bayesid::RunOptions o;
   o.truth = MatrixXd::Ones(5, 2);
@@ -153,4 +153,55 @@ TEST_CASE("bayesid fit runs the shared path from a spec string") {
   CHECK(r["shared_outputs"].get<bool>());
   CHECK(r["outputs"].size() == 3);
   CHECK(r["spec"].get<std::string>().find("linear(bias=true, kernel=diag)") == 0);
+}
+
+namespace {
+
+// A toy model with one θ for every output (Model::stacks_outputs, API 9): output k's rows are
+// [u1, (k + 1)·u2], y_k = Φ_kθ + e_k. The SDK's defaults build its statistics and rows.
+class StackedToy final : public bayesid::Model {
+ public:
+  Index dim(const Dataset&) const override { return 2; }
+  Index min_samples(const Dataset&) const override { return 1; }
+  bayesid::Regression regression(const Dataset& d, Index output) const override {
+    MatrixXd phi(d.samples(), 2);
+    phi.col(0) = d.u.col(0);
+    phi.col(1) = static_cast<double>(output + 1) * d.u.col(1);
+    return {std::move(phi), d.y.col(output)};
+  }
+  bool stacks_outputs(const Dataset&) const override { return true; }
+  bayesid::Prior prior(const Dataset&) const override { return {}; }
+  VectorXd predict(const VectorXd& theta, const Dataset& d, Index output) const override {
+    return regression(d, output).phi * theta;
+  }
+  VectorXd simulate(const VectorXd& theta, const Dataset& d, Index output) const override {
+    return predict(theta, d, output);
+  }
+};
+
+}  // namespace
+
+TEST_CASE("a model that stacks its outputs: the default statistics and the workspace's rows are the stacked ones") {
+  const Dataset data = static_record(50, 23);
+  auto toy = std::make_shared<const StackedToy>();
+  MatrixXd A(150, 2);
+  VectorXd y(150);
+  for (Index k = 0; k < 3; ++k) {
+    A.middleRows(50 * k, 50) = toy->regression(data, k).phi;
+    y.segment(50 * k, 50) = data.y.col(k);
+  }
+  const bayesid::Stats s = toy->statistics(data, bayesid::Model::all_outputs);
+  CHECK(s.outputs() == 1);
+  CHECK(s.n == 150.0);
+  CHECK((s.R - A.transpose() * A).norm() <= 1e-12 * s.R.norm());
+  CHECK((s.r - A.transpose() * y).norm() <= 1e-12 * s.r.norm());
+  CHECK(s.yy == doctest::Approx(y.squaredNorm()).epsilon(1e-14));
+  // One output at a time is still that output's own statistics.
+  CHECK(toy->statistics(data, 1).n == 50.0);
+  bayesid::Workspace ws(data, bayesid::Model::all_outputs, 0);
+  ws.set_model(toy);
+  const bayesid::Regression& rows = ws.regression();
+  CHECK(rows.phi == A);
+  CHECK(rows.y == y);
+  CHECK(ws.stats().R == s.R);
 }

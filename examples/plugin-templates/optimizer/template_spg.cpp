@@ -69,7 +69,10 @@ class SpgOptimizer final : public bayesid::Optimizer {
       recent.push_back(fx);
       if (recent.size() > 10) recent.pop_front();
     }
-    if (!result.converged) result.message = fmt::format("{} iterations without convergence", k);
+    if (!result.converged) {
+      result.iteration_limit = true;  // ml then suggests raising max_iterations
+      result.message = fmt::format("{} iterations without convergence", k);
+    }
     result.x = x;
     result.value = fx;
     result.iterations = k;

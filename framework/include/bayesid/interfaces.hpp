@@ -63,7 +63,8 @@ class Kernel {
 ///
 /// Plugin API 5 (docs/architecture.md, "Several outputs, means, hyperparameters in the
 /// regressors"): a model may say that all outputs share Φ and the prior (shares_outputs:
-/// the pipeline then runs one workspace over every output, output() == all_outputs), may
+/// the pipeline then runs one workspace over every output, output() == all_outputs) or,
+/// API 9, that one θ serves every output through its own Φ_k (stacks_outputs), may
 /// give the data a mean through Regression::psi and Prior::set_mean, may let η enter
 /// the regressors (statistics_at; API 7: and their rows, regression_at), and need not
 /// have an impulse response.
@@ -82,12 +83,23 @@ class Model {
   /// structured models (FIR, ARX) override it with their fast path. For all_outputs (a
   /// model that shares_outputs) the default stacks regression(data, k) of every output
   /// k into one Stats with outputs() == data.outputs() (Φ of output 0; the others must
-  /// be the same) and the mean regressors of each.
+  /// be the same) and the mean regressors of each; for a model that stacks_outputs, the
+  /// one-output statistics of the stacked rows: R = Σ_k Φ_kᵀΦ_k, r = Σ_k Φ_kᵀy_k,
+  /// yy = Σ_k y_kᵀy_k, n = N·m.
   [[nodiscard]] virtual Stats statistics(const Dataset& data, Eigen::Index output) const;
   /// Whether every output has the same Φ and prior (thesis eq. 6.25–6.29, φ(x)ᵀ ⊗ I):
   /// θ of the workspace then stacks θ_1..θ_m (dim(data) each), predict(θ_k, data, k) and
   /// simulate(θ_k, data, k) take output k's part. Default: false (one workspace per output).
   [[nodiscard]] virtual bool shares_outputs(const Dataset& data) const;
+  /// Whether ONE θ serves every output through that output's own regressors (plugin API
+  /// 9; thesis eq. 6.22–6.24: the RBD model's π is the robot's, the same for the six
+  /// components of the wrench): y_k = Φ_kθ + e_k with Φ_k = regression(data, k).phi and one
+  /// σ². The pipeline then runs one workspace over every output (output() == all_outputs)
+  /// whose statistics are those of the stacked regression [Φ_1; …; Φ_m]θ = [y_1; …; y_m]
+  /// (one output, n = N·m rows: the default statistics(data, all_outputs) sums them), θ of
+  /// the workspace has dim(data) entries, and predict(θ, data, k) is output k's prediction.
+  /// No prior mean (Regression::psi) in this form. Default: false.
+  [[nodiscard]] virtual bool stacks_outputs(const Dataset& data) const;
   /// Whether Φ depends on hyperparameters of the prior (the random features' width τ,
   /// added with Prior::add_hyperparameters). Default: false.
   [[nodiscard]] virtual bool regressors_depend_on_hyperparameters() const;
@@ -175,6 +187,9 @@ struct OptimizeResult {
   int iterations = 0;
   int evaluations = 0;
   bool converged = false;
+  /// The run stopped because it used its iteration limit (plugin API 9): `ml` then says
+  /// which setting to raise instead of suspecting the gradient.
+  bool iteration_limit = false;
   std::string message;
 };
 
@@ -341,7 +356,8 @@ class OutputErrorModel {
 /// regression and statistics, the current hyperparameters and estimate, and the
 /// result being assembled. One workspace per output channel — or one for every output
 /// (output() == Model::all_outputs) when the model shares_outputs(): θ then stacks
-/// θ_1..θ_m and the covariance is the c × c one every θ_k has.
+/// θ_1..θ_m and the covariance is the c × c one every θ_k has; or when it
+/// stacks_outputs() (API 9): one θ and its covariance serve every output.
 class Workspace {
  public:
   Workspace(const Dataset& data, Eigen::Index output, std::uint64_t seed);
@@ -358,11 +374,12 @@ class Workspace {
   [[nodiscard]] const Model& model() const;
   [[nodiscard]] std::shared_ptr<const Model> model_ptr() const { return model_; }
 
-  /// Φ and Y, built on first use. Throws DataError for all_outputs (the stages that
-  /// need the rows, e.g. ls, work on one output; ml, fixed and eb work on the statistics).
+  /// Φ and Y, built on first use. For all_outputs: the stacked rows of a model that
+  /// stacks_outputs (API 9); a DataError for one that shares them (the stages that need
+  /// the rows, e.g. ls, work on one output; ml, fixed and eb work on the statistics).
   [[nodiscard]] const Regression& regression();
-  /// R, r, yy, N, built on first use (timed as "statistics"); for all_outputs (a model
-  /// that shares_outputs) those of every output. When the model's regressors depend on
+  /// R, r, yy, N, built on first use (timed as "statistics"); for all_outputs those of
+  /// every output (a model that shares_outputs) or of the stacked rows (stacks_outputs). When the model's regressors depend on
   /// hyperparameters (Model::regressors_depend_on_hyperparameters): the statistics at
   /// `eta` (at the prior's initial η while eta is unset), rebuilt when eta changes.
   [[nodiscard]] const Stats& stats();

@@ -76,8 +76,10 @@ class Result {
   std::vector<std::string> input_names, output_names;
   /// One entry per output, in the record's order.
   std::vector<OutputResult> outputs;
-  /// True when one prior served every output (Model::shares_outputs).
+  /// True when one prior served every output (Model::shares_outputs, or stacks_outputs).
   bool shared_outputs = false;
+  /// True when one θ served every output (Model::stacks_outputs, API 9: P's π).
+  bool stacked_outputs = false;
   /// The joint evidence of all outputs when they share their prior; with one output the
   /// output's evidence. Absent when no stage computed one.
   std::optional<double> evidence;
