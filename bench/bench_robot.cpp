@@ -140,8 +140,8 @@ int main() {
   }
   // 3. The semiparametric models (§6.3.2) on 1000 samples of arm: the statistics of SP at τ
   // (random features plus the RBD regressor Ψ_k, rebuilt at every τ) against NP's, at d = 200,
-  // and one whole fit `… | ml | eb` (or `… | vs | eb`) of each thesis label at d = 50 (SPK and
-  // P: one channel per output).
+  // and one whole fit `… | ml | eb` (or `… | vs | eb`) of each thesis label at d = 50 (SPK: one
+  // channel per output; P: one π for all six, the stacked rows).
   {
     auto gen = registry.create<DatasetGenerator>(*registry.bind_text("arm(samples=1000, seed=1)", Kind::dataset));
     Dataset data = gen->generate(0).data;
@@ -165,7 +165,7 @@ int main() {
       const Pipeline pipeline = Pipeline::build(spec, registry, data.slice(0, 0));
       nlohmann::json last;
       const double t = median_seconds([&] { last = pipeline.run(data).to_json(); }, 1.0, 3, 3);
-      // ml's evaluations (of the first output channel for the per-output SPK and P), or vs's grid
+      // ml's evaluations (of the first output channel for the per-output SPK), or vs's grid
       const nlohmann::json& diag = last.contains("diagnostics") ? last["diagnostics"] : last["outputs"][0]["diagnostics"];
       const nlohmann::json evaluations = diag.contains("ml") ? diag["ml"]["evaluations"] : diag["vs"]["grid_points"];
       fits[label] = {{"spec", spec}, {"fit_median_s", t}, {diag.contains("ml") ? "ml_evaluations" : "vs_grid_points", evaluations}};

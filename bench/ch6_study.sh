@@ -43,12 +43,15 @@ PY
 robot="robot='icub-right-arm'"
 state="q1,q2,q3,q4,dq1,dq2,dq3,dq4,ddq1,ddq2,ddq3,ddq4"
 positions="q1,q2,q3,q4"
+# P has one π for the six outputs (the thesis's model, one σ²); P-per-output, beside it, one π
+# per output channel (not one robot: each component of the wrench gets its own inertias).
 # SP2's π̂ (least squares) comes from the same first 1000 samples (rls(mean_samples=1000)); SPK
 # runs one channel per output. The derivative-free models (§6.4) read the positions only; M = 10
 # lags and k = 3 features as the thesis, k = 2 and 4 for Fig. 6.8.
 fd="ts=0.05, lags=10"
 cat > "$work/models" <<EOS
 P	$state	rbd($robot) | ml(samples=1000) | rls(horizon=25)
+P-per-output	$state	rbd($robot, pi=per_output) | ml(samples=1000) | rls(horizon=25)
 NP-ML	$state	rff(d=$d, tau=3) | ml(samples=1000) | rls(horizon=25)
 NP-VS	$state	rff(d=$d, tau=3) | vs(samples=1000) | rls(horizon=25)
 SP-ML	$state	rff(d=$d, tau=3, rbd=mean, $robot) | ml(samples=1000) | rls(horizon=25)
@@ -158,7 +161,7 @@ with open(f"{out}/epsilon.csv", "w") as fh:
 def ok(x): return x == x  # not NaN
 t = table
 rel = []
-others = [m for m in t if m != "P"]
+others = [m for m in t if not m.startswith("P")]  # §6.3's other models (P-per-output is P's variant)
 if "P" in t and others:
     rel.append(("P is the worst (steady-state medians of ε^F and ε^T)",
                 all(t["P"][k] > t[m][k] for m in others for k in ("steady_F_median", "steady_T_median"))))
@@ -167,7 +170,7 @@ for a, b in (("NP-ML", "NP-VS"), ("SP2-ML", "SP2-VS")):
         rel.append((f"{a} better than {b} in the first 60 s (mean ε^F and ε^T)",
                     all(t[a][k] < t[b][k] for k in ("first60_F_mean", "first60_T_mean"))))
 best = [m for m in ("SP-ML", "SPK-ML") if m in t]
-rest = [m for m in t if m not in best and not m.startswith("NP-ML-F")]  # §6.3's models only
+rest = [m for m in t if m not in best and not m.startswith("NP-ML-F") and m != "P-per-output"]  # §6.3's models only
 if best and rest:
     rel.append(("SP-ML and SPK-ML are the best of §6.3's models (steady-state medians)",
                 all(t[b][k] <= min(t[m][k] for m in rest) for b in best for k in ("steady_F_median", "steady_T_median"))))
@@ -202,7 +205,7 @@ for m, r in t.items():
                  f"{r['stage1_T_median']:.4f} | {r['seconds_run1']:.1f} | {r['seconds_later_median']:.1f} |")
 lines += ["", "Run 1 of a model tunes η on its first 1000 samples (ml or vs) and runs rls; the five records "
           "share those samples, so runs 2–5 of a shared-output model take run 1's η and σ² through "
-          "fixed(...) and only run rls (SPK tunes one η per output channel on every run; P has one π for every output). The derivative-free "
+          "fixed(...) and only run rls (SPK and P-per-output tune one η per output channel on every run; P has one π for every output). The derivative-free "
           "models (§6.4) read the positions q1..q4 only.", "",
           "Spec strings (one per thesis label; FSF-k2/k4: FSF with k = 2, 4 features, Fig. 6.8):", ""]
 lines += [f"- {m}: `{s}`" for m, s in specs.items()]

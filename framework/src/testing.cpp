@@ -451,6 +451,34 @@ Violations check_model(const Model& model, const Dataset& data) {
       found.add("statistics", "logdet_w", 1, fmt::format("log det W = {} for unit weights (expected 0)", fast.logdet_w));
   }
 
+  // One θ for every output (API 9): the statistics of every output are the stacked rows'.
+  if (data.outputs() > 1)
+    guard("stacks_outputs", [&] {
+      if (!model.stacks_outputs(data)) return;
+      if (model.shares_outputs(data))
+        found.add("stacks_outputs", "", 1, "the model says it both shares and stacks its outputs (one or the other)");
+      const Stats all = model.statistics(data, Model::all_outputs);
+      Stats sum = Stats::from_regression(model.regression(data, 0));
+      for (Index k = 1; k < data.outputs(); ++k) {
+        const Stats sk = Stats::from_regression(model.regression(data, k));
+        sum.R += sk.R;
+        sum.r += sk.r;
+        sum.yy += sk.yy;
+        sum.n += sk.n;
+      }
+      const double e = all.R.rows() == dim && all.r.size() == dim && all.outputs() == 1
+                           ? std::max({max_abs(all.R - sum.R) / std::max(1.0, max_abs(sum.R)),
+                                       max_abs(all.r - sum.r) / std::max(1.0, max_abs(sum.r)),
+                                       std::abs(all.yy - sum.yy) / std::max(1.0, sum.yy),
+                                       std::abs(all.n - sum.n)})
+                           : 1.0;
+      if (!(e <= 1e-9))
+        found.add("stacks_outputs", "", e,
+                  fmt::format("statistics(data, all_outputs) is not the one-output statistics of the stacked rows "
+                              "Σ_k Φ_kᵀΦ_k, Σ_k Φ_kᵀy_k (max relative {:.3g})",
+                              e));
+    });
+
   Prior prior;
   if (guard("prior", [&] { prior = model.prior(data); })) {
     // A model without a prior (an output-error model, estimated by pem) has no blocks at all.

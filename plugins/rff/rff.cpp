@@ -352,23 +352,25 @@ class RffModel final : public bayesid::Model {
 
 /// P (thesis eq. 6.6, 6.22–6.24): y_k = Ψ_kπ + e_k, π ~ N(0, K(η)) (diag: γ²I) — one π, the
 /// robot's, for every output (stacks_outputs, plugin API 9: the statistics of the stacked
-/// rows [Ψ_1; …; Ψ_m], one σ²), or with pi=per_output one π per output channel.
+/// rows [Ψ_1; …; Ψ_m], one σ²), or with pi=per_output one π per output channel. bias=true adds
+/// a constant per output (an F/T sensor's offset): θ = [π; b_1; …; b_m], output k's rows
+/// [Ψ_k, e_kᵀ] (per output: [Ψ_k, 1]), with the same prior.
 class RbdModel final : public bayesid::Model {
  public:
-  RbdModel(std::shared_ptr<const RbdRegressor> regressor, std::shared_ptr<const bayesid::Kernel> kernel, bool shared_pi)
-      : regressor_(std::move(regressor)), kernel_(std::move(kernel)), shared_pi_(shared_pi) {}
+  RbdModel(std::shared_ptr<const RbdRegressor> regressor, std::shared_ptr<const bayesid::Kernel> kernel, bool shared_pi,
+           bool bias)
+      : regressor_(std::move(regressor)), kernel_(std::move(kernel)), shared_pi_(shared_pi), bias_(bias) {}
 
   bool stacks_outputs(const Dataset&) const override { return shared_pi_; }
   // The stacked statistics from one pass of the regressor (the default would build Ψ m times).
   bayesid::Stats statistics(const Dataset& data, Index output) const override {
-    auto psi = regressor_->psi(data, layout(data));
+    auto psi = rows(data);
     if (output != all_outputs) {
       return bayesid::Stats::from_regression(
           {std::move(psi[static_cast<std::size_t>(output)]), data.y.col(output), {}});
     }
     if (!shared_pi_) throw std::logic_error("rbd(pi=per_output) has no statistics of every output at once");
-    const Index p = psi.front().cols();
-    bayesid::Stats s(p);
+    bayesid::Stats s(psi.front().cols());
     for (std::size_t k = 0; k < psi.size(); ++k) {
       bayesid::dense::gram_lower(psi[k], s.R, 1.0, 1.0);  // R += Ψ_kᵀΨ_k
       s.r.noalias() += psi[k].transpose() * data.y.col(static_cast<Index>(k));
@@ -379,14 +381,16 @@ class RbdModel final : public bayesid::Model {
     return s;
   }
 
-  Index dim(const Dataset& data) const override { return regressor_->dim(layout(data)); }
+  Index dim(const Dataset& data) const override {
+    return regressor_->dim(layout(data)) + (bias_ ? (shared_pi_ ? data.outputs() : 1) : 0);
+  }
   Index min_samples(const Dataset& data) const override {
     (void)layout(data);
     return 1;
   }
   Index history(const Dataset&) const override { return 0; }
   bayesid::Regression regression(const Dataset& data, Index output) const override {
-    auto psi = regressor_->psi(data, layout(data));
+    auto psi = rows(data);
     return {std::move(psi[static_cast<std::size_t>(output)]), data.y.col(output), {}};
   }
   bayesid::Prior prior(const Dataset& data) const override {
@@ -403,9 +407,24 @@ class RbdModel final : public bayesid::Model {
 
  private:
   RbdRegressor::Layout layout(const Dataset& data) const { return regressor_->layout(data, "rbd"); }
+  /// Every output's rows: Ψ_k, and with bias its constant (column p + k, or p per output).
+  std::vector<MatrixXd> rows(const Dataset& data) const {
+    auto psi = regressor_->psi(data, layout(data));
+    if (!bias_) return psi;
+    const Index extra = shared_pi_ ? data.outputs() : 1;
+    for (std::size_t k = 0; k < psi.size(); ++k) {
+      MatrixXd& P = psi[k];
+      const Index p = P.cols();
+      P.conservativeResize(Eigen::NoChange, p + extra);
+      P.rightCols(extra).setZero();
+      P.col(p + (shared_pi_ ? static_cast<Index>(k) : 0)).setOnes();
+    }
+    return psi;
+  }
   std::shared_ptr<const RbdRegressor> regressor_;
   std::shared_ptr<const bayesid::Kernel> kernel_;
   bool shared_pi_;
+  bool bias_;
 };
 
 void add_robot_params(bayesid::Schema& schema) {
@@ -517,7 +536,9 @@ void register_components(bayesid::Registry& registry) {
       "robot or URDF from the inputs q1..qn, dq1..dqn, ddq1..ddqn; π are the base parameters of that regressor. "
       "One π serves every output (pi=shared, the default): the rows Ψ_k(x)ᵀ of the m outputs are stacked into one "
       "regression with one σ², so every output's channel reports the same θ = π̂ and the joint evidence; "
-      "pi=per_output fits each output channel on its own. P is 'rbd | ml | eb' (γ² and σ² by ML, π̂ the posterior "
+      "pi=per_output fits each output channel on its own. One σ² serves the stacked rows, so give outputs of "
+      "comparable scale (forces and moments in N and N·m are not: the forces then decide π). bias=true adds a "
+      "constant per output (an F/T sensor's offset) to θ. P is 'rbd | ml | eb' (γ² and σ² by ML, π̂ the posterior "
       "mean), 'rbd | ls', or online 'rbd | ml(samples=1000) | rls' (the m rows of a sample update one factor).");
   add_robot_params(p);
   p.add(param::component("kernel", Kind::kernel, "prior covariance of π (diag: γ²I)").def_spec("diag"));
@@ -525,9 +546,12 @@ void register_components(bayesid::Registry& registry) {
                            "shared: one π for every output, the robot's (the stacked regression, eq. 6.22–6.24); "
                            "per_output: one π per output channel, each with its own γ², σ²")
             .def_spec("shared"));
+  p.add(param::boolean("bias", "a constant per output beside ψᵀπ (an F/T sensor's offset), with the prior of π").def(
+      false));
   p.provide("model");
   registry.add<Model>(p, [](const Config& c) -> std::unique_ptr<Model> {
-    return std::make_unique<RbdModel>(make_regressor(c), c.make<Kernel>("kernel"), c.string("pi") == "shared");
+    return std::make_unique<RbdModel>(make_regressor(c), c.make<Kernel>("kernel"), c.string("pi") == "shared",
+                                      c.boolean("bias"));
   });
 }
 

@@ -242,6 +242,38 @@ TEST_CASE("P on noise-free simulated arm data predicts the wrench of new states 
     const VectorXd predicted = p->predict(theta, test, k);
     CHECK((predicted - test.y.col(k)).norm() <= 1e-6 * test.y.col(k).norm());
   }
+  // One π for the six outputs (the stacked rows) fits them too; with a constant offset per
+  // output (an F/T sensor's) only bias=true does, and it finds the offsets.
+  const VectorXd offset = (VectorXd(6) << 0.7, -0.4, 0.2, 0.05, -0.03, 0.01).finished();
+  Dataset shifted = train, shifted_test = test;
+  shifted.y.rowwise() += offset.transpose();
+  shifted_test.y.rowwise() += offset.transpose();
+  const auto biased = make_model("rbd(robot='icub-right-arm', bias=true)");
+  const Index p17 = p->dim(train);
+  REQUIRE(biased->dim(train) == p17 + 6);
+  CHECK(make_model("rbd(robot='icub-right-arm', pi=per_output, bias=true)")->dim(train) == p17 + 1);
+  const bayesid::Regression r2 = biased->regression(train, 2);
+  CHECK(r2.phi.col(p17 + 2).isOnes());
+  CHECK(r2.phi.col(p17 + 1).isZero());
+  const auto fit = [&](const std::string& spec, const Dataset& d) {
+    return bayesid::test::json_vector(
+        bayesid::Pipeline::build(spec + " | ls", bayesid::Registry::instance()).run(d).to_json()["outputs"][0]["theta"]);
+  };
+  const VectorXd shared = fit("rbd(robot='icub-right-arm')", train);
+  const VectorXd with_bias = fit("rbd(robot='icub-right-arm', bias=true)", shifted);
+  CHECK((with_bias.tail(6) - offset).norm() <= 1e-6 * offset.norm());
+  const VectorXd without = fit("rbd(robot='icub-right-arm')", shifted);
+  for (Index k = 0; k < 6; ++k) {
+    CAPTURE(k);
+    CHECK((p->predict(shared, test, k) - test.y.col(k)).norm() <= 1e-6 * test.y.col(k).norm());
+    CHECK((biased->predict(with_bias, shifted_test, k) - shifted_test.y.col(k)).norm() <=
+          1e-6 * shifted_test.y.col(k).norm());
+  }
+  double worst = 0;  // without the offsets' columns the shifted record is not fitted
+  for (Index k = 0; k < 6; ++k)
+    worst = std::max(worst, (p->predict(without, shifted_test, k) - shifted_test.y.col(k)).norm() /
+                                shifted_test.y.col(k).norm());
+  CHECK(worst > 1e-3);
 }
 
 TEST_CASE("every thesis label of §6.3 is one spec string through the CLI on a short arm record") {

@@ -4,6 +4,7 @@
 // equal each output's own posterior at the joint η — and the truth applies per output.
 #include <bayesid/error.hpp>
 #include <bayesid/study.hpp>
+#include <bayesid/testing.hpp>
 
 #include "common.hpp"
 #include "support.hpp"
@@ -159,7 +160,7 @@ namespace {
 
 // A toy model with one θ for every output (Model::stacks_outputs, API 9): output k's rows are
 // [u1, (k + 1)·u2], y_k = Φ_kθ + e_k. The SDK's defaults build its statistics and rows.
-class StackedToy final : public bayesid::Model {
+class StackedToy : public bayesid::Model {
  public:
   Index dim(const Dataset&) const override { return 2; }
   Index min_samples(const Dataset&) const override { return 1; }
@@ -204,4 +205,14 @@ TEST_CASE("a model that stacks its outputs: the default statistics and the works
   CHECK(rows.phi == A);
   CHECK(rows.y == y);
   CHECK(ws.stats().R == s.R);
+  // bayesid check model's conformance run agrees, and catches statistics that are one output's.
+  CHECK(bayesid::testing::check_model(*toy, data).empty());
+  struct OneOutputOnly final : StackedToy {
+    bayesid::Stats statistics(const Dataset& d, Index output) const override {
+      return StackedToy::statistics(d, output == bayesid::Model::all_outputs ? 0 : output);
+    }
+  };
+  const auto violations = bayesid::testing::check_model(OneOutputOnly{}, data);
+  REQUIRE(!violations.empty());
+  CHECK(violations.front().property == "stacks_outputs");
 }

@@ -86,7 +86,8 @@ struct KernelCheckOptions {
 
 /// A model against its interface on `data`: dim ≥ 1; 1 ≤ min_samples ≤ N; the
 /// regression's sizes; statistics() against the plain product ΦᵀΦ, Φᵀy, yᵀy from
-/// regression(); the prior's dimension and a valid K; predict/simulate/impulse_response
+/// regression(); for a model that stacks_outputs (API 9, a record with several outputs)
+/// statistics(data, all_outputs) against the stacked rows'; the prior's dimension and a valid K; predict/simulate/impulse_response
 /// sized and finite; too few rows (min_samples − 1) refused with a DataError.
 [[nodiscard]] Violations check_model(const Model& model, const Dataset& data);
 
