@@ -529,8 +529,8 @@ void register_components(bayesid::Registry& registry) {
   });
 
   Schema p(Kind::model, "rbd",
-           "the parametric rigid-body-dynamics model P: y_k = ψ_k(x)ᵀπ + e_k in base parameters, π ~ N(0, K) per "
-           "output (thesis eq. 6.6, 6.22–6.24)");
+           "the parametric rigid-body-dynamics model P: y_k = ψ_k(x)ᵀπ + e_k in base parameters, π ~ N(0, K), one π "
+           "for every output (thesis eq. 6.6, 6.22–6.24)");
   p.describe(
       "The RBD regressor ψᵀ (joint torques tau1..taun, or the F/T sensor wrench fx, fy, fz, mx, my, mz) of a bundled "
       "robot or URDF from the inputs q1..qn, dq1..dqn, ddq1..ddqn; π are the base parameters of that regressor. "
