@@ -42,27 +42,36 @@ Regression Model::regression_at(const Dataset& data, Eigen::Index output, const 
   return regression(data, output);
 }
 
+namespace {
+// The regression of a model that stacks its outputs (API 9): [Φ_1; …; Φ_m]θ = [y_1; …; y_m].
+Regression stacked_rows(const Model& model, const Dataset& data) {
+  std::vector<Regression> parts;
+  Eigen::Index rows = 0;
+  for (Eigen::Index k = 0; k < data.outputs(); ++k) {
+    parts.push_back(model.regression(data, k));
+    rows += parts.back().phi.rows();
+  }
+  Regression stacked;
+  stacked.phi.resize(rows, parts.front().phi.cols());
+  stacked.y.resize(rows);
+  Eigen::Index at = 0;
+  for (const Regression& p : parts) {
+    if (p.phi.cols() != stacked.phi.cols() || p.psi.cols() > 0)
+      throw std::logic_error("bayesid::Model: a model that stacks its outputs gave regressors of another width (or a "
+                             "mean)");
+    stacked.phi.middleRows(at, p.phi.rows()) = p.phi;
+    stacked.y.segment(at, p.y.size()) = p.y;
+    at += p.phi.rows();
+  }
+  return stacked;
+}
+}  // namespace
+
 Stats Model::statistics(const Dataset& data, Eigen::Index output) const {
   if (output != all_outputs) return Stats::from_regression(regression(data, output));
   const Eigen::Index m = data.outputs();
-  if (stacks_outputs(data)) {
-    // One θ for every output (API 9): the statistics of the stacked rows [Φ_1; …; Φ_m].
-    Stats s = Stats::from_regression(regression(data, 0));
-    if (s.mean_dim() > 0)
-      throw std::logic_error("bayesid::Model::statistics: a model that stacks its outputs gave a mean regressor");
-    for (Eigen::Index k = 1; k < m; ++k) {
-      const Stats sk = Stats::from_regression(regression(data, k));
-      if (sk.dim() != s.dim() || sk.mean_dim() > 0)
-        throw std::logic_error("bayesid::Model::statistics: a model that stacks its outputs gave output " +
-                               std::to_string(k) + " a regressor of another width (or a mean)");
-      s.R += sk.R;
-      s.r += sk.r;
-      s.yy += sk.yy;
-      s.n += sk.n;
-      s.logdet_w += sk.logdet_w;
-    }
-    return s;
-  }
+  // One θ for every output (API 9): the statistics of the stacked rows [Φ_1; …; Φ_m].
+  if (stacks_outputs(data)) return Stats::from_regression(stacked_rows(*this, data));
   // Every output at once (a model that shares_outputs): Φ of output 0, each output's y and Ψ.
   Regression first = regression(data, 0);
   Eigen::MatrixXd Y(first.y.size(), m);
@@ -189,27 +198,8 @@ const Model& Workspace::model() const {
 
 const Regression& Workspace::regression() {
   if (output_ == Model::all_outputs && !regression_ && model().stacks_outputs(data())) {
-    // One θ for every output (API 9): the stacked rows [Φ_1; …; Φ_m], [y_1; …; y_m].
     const auto start = std::chrono::steady_clock::now();
-    std::vector<Regression> parts;
-    Eigen::Index rows = 0;
-    for (Eigen::Index k = 0; k < data().outputs(); ++k) {
-      parts.push_back(model().regression(data(), k));
-      rows += parts.back().phi.rows();
-    }
-    Regression stacked;
-    stacked.phi.resize(rows, parts.front().phi.cols());
-    stacked.y.resize(rows);
-    Eigen::Index at = 0;
-    for (const Regression& p : parts) {
-      if (p.phi.cols() != stacked.phi.cols() || p.psi.cols() > 0)
-        throw std::logic_error("bayesid::Workspace: a model that stacks its outputs gave regressors of another width "
-                               "(or a mean)");
-      stacked.phi.middleRows(at, p.phi.rows()) = p.phi;
-      stacked.y.segment(at, p.y.size()) = p.y;
-      at += p.phi.rows();
-    }
-    regression_ = std::move(stacked);
+    regression_ = stacked_rows(model(), data());
     add_time("regressors", seconds_since(start));
   }
   if (output_ == Model::all_outputs && !regression_)
