@@ -153,6 +153,50 @@ void Prior::add_block(std::shared_ptr<const Kernel> kernel, Eigen::Index size, s
   if (!extra_.empty())
     throw std::logic_error("bayesid::Prior::add_block: add every block before add_hyperparameters (η lists the "
                            "kernels' hyperparameters first)");
+  add_group(kernel, std::move(prefix));
+  blocks_.push_back(Block{std::move(kernel), dim_, size, static_cast<int>(groups_.size() - 1)});
+  dim_ += size;
+}
+
+void Prior::add_mean_prior(std::shared_ptr<const Kernel> kernel, std::string prefix) {
+  if (!kernel) throw std::invalid_argument("bayesid::Prior::add_mean_prior: null kernel");
+  if (!extra_.empty())
+    throw std::logic_error("bayesid::Prior::add_mean_prior: add the mean's prior before add_hyperparameters (η lists "
+                           "the kernels' hyperparameters first)");
+  if (mean_prior_group_ >= 0) throw std::logic_error("bayesid::Prior::add_mean_prior: the mean has a prior already");
+  add_group(std::move(kernel), std::move(prefix));
+  mean_prior_group_ = static_cast<int>(groups_.size() - 1);
+}
+
+const Prior::Group& Prior::mean_prior_group() const {
+  if (mean_prior_group_ < 0) throw std::logic_error("bayesid::Prior: no mean prior (add_mean_prior)");
+  return groups_[static_cast<std::size_t>(mean_prior_group_)];
+}
+
+void Prior::mean_prior_matrix(const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const {
+  const Group& g = mean_prior_group();
+  if (eta.size() != hyper_count_)
+    throw std::invalid_argument(fmt::format("bayesid::Prior: {} hyperparameters given, {} expected", eta.size(), hyper_count_));
+  if (mean_dim_ < 1) throw std::logic_error("bayesid::Prior: a mean prior without a mean (set_mean...)");
+  g.kernel->matrix(mean_dim_, eta.segment(g.first, g.count), K);
+  if (K.rows() != mean_dim_ || K.cols() != mean_dim_)
+    throw std::logic_error("bayesid::Prior: the mean prior's kernel returned a matrix of the wrong size");
+}
+
+void Prior::mean_prior_gradient(const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK) const {
+  const Group& g = mean_prior_group();
+  if (eta.size() != hyper_count_)
+    throw std::invalid_argument(fmt::format("bayesid::Prior: {} hyperparameters given, {} expected", eta.size(), hyper_count_));
+  std::vector<Eigen::MatrixXd> local;
+  g.kernel->gradient(mean_dim_, eta.segment(g.first, g.count), local);
+  if (static_cast<Eigen::Index>(local.size()) != g.count)
+    throw std::logic_error("bayesid::Prior: the mean prior's kernel returned the wrong number of derivatives");
+  dK.resize(static_cast<std::size_t>(hyper_count_));
+  for (auto& m : dK) m.setZero(mean_dim_, mean_dim_);
+  for (Eigen::Index j = 0; j < g.count; ++j) dK[static_cast<std::size_t>(g.first + j)] = local[static_cast<std::size_t>(j)];
+}
+
+void Prior::add_group(const std::shared_ptr<const Kernel>& kernel, std::string prefix) {
   Group g;
   g.prefix = std::move(prefix);
   g.first = hyper_count_;
@@ -175,8 +219,6 @@ void Prior::add_block(std::shared_ptr<const Kernel> kernel, Eigen::Index size, s
     upper_(hyper_count_ + j) = hs[static_cast<std::size_t>(j)].upper;
   }
   groups_.push_back(g);
-  blocks_.push_back(Block{std::move(kernel), dim_, size, static_cast<int>(groups_.size() - 1)});
-  dim_ += size;
   hyper_count_ += g.count;
 }
 
@@ -296,15 +338,15 @@ void shape(std::vector<Eigen::VectorXd>& v, std::size_t count, Eigen::Index n) {
 // Whether the prior is one block covering θ (FIR SISO, the common case): the kernel's
 // answer is then the prior's, without copies.
 // (Hyperparameters outside K, add_hyperparameters, make η longer than the kernel's.)
-bool single_block(const std::vector<Prior::Block>& blocks, Eigen::Index dim, std::size_t extra) {
-  return blocks.size() == 1 && blocks[0].size == dim && extra == 0;
+bool single_block(const std::vector<Prior::Block>& blocks, std::size_t groups, Eigen::Index dim, std::size_t extra) {
+  return blocks.size() == 1 && groups == 1 && blocks[0].size == dim && extra == 0;
 }
 }  // namespace
 
 
 void Prior::matrix(const Eigen::VectorXd& eta, Eigen::MatrixXd& K, Scratch& scratch) const {
   check_eta(eta, hyper_count_);
-  if (single_block(blocks_, dim_, extra_.size())) {
+  if (single_block(blocks_, groups_.size(), dim_, extra_.size())) {
     blocks_[0].kernel->matrix(blocks_[0].size, eta, K);
     return;
   }
@@ -321,7 +363,7 @@ void Prior::matrix(const Eigen::VectorXd& eta, Eigen::MatrixXd& K, Scratch& scra
 
 bool Prior::tridiagonal_inverse(const Eigen::VectorXd& eta, TridiagonalInverse& out, Scratch& scratch) const {
   check_eta(eta, hyper_count_);
-  if (single_block(blocks_, dim_, extra_.size())) return blocks_[0].kernel->tridiagonal_inverse(blocks_[0].size, eta, out);
+  if (single_block(blocks_, groups_.size(), dim_, extra_.size())) return blocks_[0].kernel->tridiagonal_inverse(blocks_[0].size, eta, out);
   const Eigen::Index c = dim_, h = hyper_count_, cs = std::max<Eigen::Index>(c - 1, 0);
   out.diag.setZero(c);
   out.sub.setZero(cs);
@@ -351,7 +393,7 @@ bool Prior::tridiagonal_inverse(const Eigen::VectorXd& eta, TridiagonalInverse& 
 
 void Prior::gradient(const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK, Scratch& scratch) const {
   check_eta(eta, hyper_count_);
-  if (single_block(blocks_, dim_, extra_.size())) {
+  if (single_block(blocks_, groups_.size(), dim_, extra_.size())) {
     blocks_[0].kernel->gradient(blocks_[0].size, eta, dK);
     if (dK.size() != static_cast<std::size_t>(hyper_count_))
       throw std::logic_error(fmt::format("bayesid::Prior: a kernel returned {} derivatives for {} hyperparameters",

@@ -89,6 +89,12 @@ struct MarginalLikelihood::Buffers {
   bool fast_factors = false;
   MatrixXd Z;
   double sigma2 = 0.0;
+  // The mean prior's terms (Prior::add_mean_prior; mean_prior()): Ξ = (R + σ²K⁻¹)⁻¹ (or
+  // L̃S⁻¹L̃ᵀ), Zm = ΞC with C = [ΦᵀWΨ_1 … ΦᵀWΨ_m] (c × pm), Vm = (C − RZm)/σ² = [ΦᵀΣ_Y⁻¹Ψ_k],
+  // G = Σ_kΨ_kᵀΣ_Y⁻¹Ψ_k, K_β and K_β⁻¹, H = K_β⁻¹ + G and H⁻¹, b = K_β⁻¹β, Wm = [Z_kH⁻¹].
+  MatrixXd mpZ, mpV, mpW, mpG, mpK, mpKinv, mpH, mpHinv, mpOmega;
+  VectorXd mpb;
+  std::vector<MatrixXd> mpdK;
 };
 
 MarginalLikelihood::MarginalLikelihood(const Stats& stats, const Prior& prior)
@@ -101,7 +107,118 @@ MarginalLikelihood::MarginalLikelihood(const Stats& stats, const Prior& prior)
     throw std::invalid_argument(fmt::format("bayesid::MarginalLikelihood: statistics with {} mean regressors but a "
                                             "prior with a mean of {} coefficients",
                                             stats.mean_dim(), prior.mean_dim()));
+  if (prior.has_mean_prior() && prior.mean_dim() == 0)
+    throw std::invalid_argument("bayesid::MarginalLikelihood: a prior on the mean's coefficients without a mean");
   buffers_ = std::make_unique<Buffers>(stats.dim(), prior.hyper_count(), stats.outputs(), stats.mean_dim());
+}
+
+// The Gaussian prior β ~ N(0, K_β) on the mean's coefficients (Prior::add_mean_prior): from
+// the factors of the path just taken (the fast path's Cholesky factor of M in b.M, or the
+// generic path's L̃ and the Cholesky factor of S), with Ξ = (R + σ²K⁻¹)⁻¹ = L̃S⁻¹L̃ᵀ,
+//   Σ_Y⁻¹ = (W − WΦΞΦᵀW)/σ²,   G = Σ_k Ψ_kᵀΣ_Y⁻¹Ψ_k = (1/σ²) Σ_k (Ψ_kᵀWΨ_k − C_kᵀZ_k),   Z_k = ΞC_k,
+//   E = βᵀK_β⁻¹β + log det K_β + log det H,   H = K_β⁻¹ + G,
+// and with `gradient` (docs/algorithms.md, "A Gaussian mean"), V_k = ΦᵀΣ_Y⁻¹Ψ_k = (C_k − RZ_k)/σ²:
+//   ∂E/∂β = 2K_β⁻¹β (through ∂β/∂η),
+//   ∂E/∂ξ_j = −bᵀ∂K_βb + tr(K_β⁻¹∂K_β) − tr(H⁻¹K_β⁻¹∂K_βK_β⁻¹),   b = K_β⁻¹β,
+//   ∂E/∂η_j = −Σ_k tr(H⁻¹V_kᵀ∂K V_k)   (fast path: Σ_k tr(H⁻¹Z_kᵀ∂T Z_k), V_k = TZ_k),
+//   ∂E/∂σ² = −tr(H⁻¹(G − Σ_k Z_kᵀV_k))/σ².
+// The parts that flow through the regressors (Φ(τ)) are direction_term's. O(c²pm) a call.
+void MarginalLikelihood::mean_prior(const VectorXd& eta, double sigma2, bool gradient, bool fast_path, Evidence& out) {
+  Buffers& b = *buffers_;
+  const Stats& st = *stats_;
+  const Index c = st.dim(), m = st.outputs(), p = st.mean_dim();
+  const MatrixXd& C = st.mean_cross;
+  if (fast_path) {
+    b.mpZ = C;
+    dense::cholesky_solve(b.M, b.mpZ);
+  } else {
+    b.mpV.noalias() = b.Lt.transpose() * C;
+    dense::cholesky_solve(b.S, b.mpV);
+    b.mpZ.noalias() = b.Lt * b.mpV;
+  }
+  b.mpG.setZero(p, p);
+  for (Index k = 0; k < m; ++k) {
+    b.mpG += st.mean_gram.middleCols(k * p, p);
+    b.mpG.noalias() -= C.middleCols(k * p, p).transpose() * b.mpZ.middleCols(k * p, p);
+  }
+  b.mpG = (0.5 / sigma2) * (b.mpG + b.mpG.transpose()).eval();  // (eval: the transpose aliases)
+  prior_->mean_prior_matrix(eta, b.mpK);
+  const Eigen::LLT<MatrixXd> kllt(b.mpK);
+  if (kllt.info() != Eigen::Success)
+    throw NumericalError("the prior covariance of the mean's coefficients is not positive definite", "evidence");
+  b.mpKinv = kllt.solve(MatrixXd::Identity(p, p));
+  b.mpH = b.mpKinv + b.mpG;
+  const Eigen::LLT<MatrixXd> hllt(b.mpH);
+  if (hllt.info() != Eigen::Success)
+    throw NumericalError("K_β⁻¹ + Σ_k Ψ_kᵀΣ_Y⁻¹Ψ_k is not positive definite", "evidence");
+  b.mpHinv = hllt.solve(MatrixXd::Identity(p, p));
+  b.mpb = kllt.solve(b.beta);
+  double logdet = 0.0;
+  for (Index i = 0; i < p; ++i)
+    logdet += 2.0 * (std::log(kllt.matrixLLT()(i, i)) + std::log(hllt.matrixLLT()(i, i)));
+  out.value += b.beta.dot(b.mpb) + logdet;
+  b.mpW.resize(c, p * m);
+  for (Index k = 0; k < m; ++k) b.mpW.middleCols(k * p, p).noalias() = b.mpZ.middleCols(k * p, p) * b.mpHinv;
+  if (!gradient) return;
+
+  out.d_eta.noalias() += b.jacobian.transpose() * (2.0 * b.mpb);
+  // The mean prior's own hyperparameters ξ.
+  prior_->mean_prior_gradient(eta, b.mpdK);
+  const Prior::Group& g = prior_->mean_prior_group();
+  for (Index j = g.first; j < g.first + g.count; ++j) {
+    const MatrixXd& dK = b.mpdK[static_cast<std::size_t>(j)];
+    const MatrixXd kdk = b.mpKinv * dK * b.mpKinv;
+    const double ld = (b.mpKinv.cwiseProduct(dK)).sum() - (b.mpHinv.cwiseProduct(kdk)).sum();
+    out.d_eta(j) += -b.mpb.dot(dK * b.mpb) + ld;
+    out.d_logdet(j) += ld;
+  }
+  // θ's prior (K's hyperparameters).
+  b.mpV = C;
+  b.mpV.noalias() -= st.R * b.mpZ;
+  b.mpV /= sigma2;
+  const Index h = prior_->hyper_count();
+  if (fast_path) {
+    // Band of Ω' = Σ_k Z_kH⁻¹Z_kᵀ (row-wise dots of W_k = Z_kH⁻¹ with Z_k).
+    VectorXd od = VectorXd::Zero(c), os = VectorXd::Zero(std::max<Index>(c - 1, 0));
+    for (Index i = 0; i < c; ++i) od(i) = b.mpW.row(i).dot(b.mpZ.row(i));
+    for (Index i = 0; i + 1 < c; ++i) os(i) = 0.5 * (b.mpW.row(i + 1).dot(b.mpZ.row(i)) + b.mpW.row(i).dot(b.mpZ.row(i + 1)));
+    for (Index j = 0; j < h; ++j) {
+      const double t = band_dot(od, os, b.tri.ddiag[static_cast<std::size_t>(j)], b.tri.dsub[static_cast<std::size_t>(j)]);
+      out.d_eta(j) += t;
+      out.d_logdet(j) += t;
+    }
+  } else {
+    // Ω = Σ_k V_kH⁻¹V_kᵀ against ∂K (b.dK from generic()).
+    b.mpOmega.setZero(c, c);
+    for (Index k = 0; k < m; ++k)
+      b.mpOmega.noalias() += b.mpV.middleCols(k * p, p) * b.mpHinv * b.mpV.middleCols(k * p, p).transpose();
+    for (Index j = 0; j < h; ++j) {
+      const MatrixXd& dK = b.dK[static_cast<std::size_t>(j)];
+      if (dK.rows() != c) continue;
+      const double t = -b.mpOmega.cwiseProduct(dK).sum();
+      out.d_eta(j) += t;
+      out.d_logdet(j) += t;
+    }
+  }
+  MatrixXd dg = b.mpG;
+  for (Index k = 0; k < m; ++k)
+    dg.noalias() -= b.mpZ.middleCols(k * p, p).transpose() * b.mpV.middleCols(k * p, p);
+  out.d_sigma2 += -b.mpHinv.cwiseProduct(dg).sum() / sigma2;
+}
+
+// The mean prior's part of a direction (Φ moving): ∂E/∂s = tr(H⁻¹ ∂G), with
+//   ∂G = (1/σ²) Σ_k [∂(Ψ_kᵀWΨ_k) − ∂C_kᵀZ_k − Z_kᵀ∂C_k + Z_kᵀ∂R Z_k]   (∂Ξ = −Ξ ∂R Ξ).
+double MarginalLikelihood::mean_prior_direction(const Stats& direction, double sigma2) const {
+  const Buffers& b = *buffers_;
+  const Stats& st = *stats_;
+  const Index m = st.outputs(), p = st.mean_dim();
+  double t = 0.0;
+  if (direction.mean_gram.size() > 0)
+    for (Index k = 0; k < m; ++k) t += b.mpHinv.cwiseProduct(direction.mean_gram.middleCols(k * p, p)).sum();
+  if (direction.mean_cross.size() > 0) t -= 2.0 * direction.mean_cross.cwiseProduct(b.mpW).sum();
+  const MatrixXd dRZ = direction.R * b.mpZ;
+  t += dRZ.cwiseProduct(b.mpW).sum();
+  return t / sigma2;
 }
 
 // r̃_k, ỹ_kᵀWỹ_k and (with `gradient`) ∂β/∂η into the buffers. Without a mean, r̃ = r.
@@ -183,6 +300,7 @@ void MarginalLikelihood::evaluate(const Eigen::Ref<const VectorXd>& eta_in, doub
   }
   prepare(eta, gradient);
   if (force_generic_ || !fast(eta, sigma2, gradient, out)) generic(eta, sigma2, gradient, out);
+  if (prior_->has_mean_prior()) mean_prior(eta, sigma2, gradient, out.fast_path, out);
   if (!std::isfinite(out.value) || (gradient && (!out.d_eta.allFinite() || !std::isfinite(out.d_sigma2))))
     throw NumericalError(fmt::format("the marginal likelihood is not finite at this η (σ² = {})", sigma2), "evidence");
   last_fast_ = out.fast_path;
@@ -380,6 +498,7 @@ double MarginalLikelihood::derivative(const Stats& direction, const VectorXd& et
     b.u = b.w;
     dense::cholesky_solve(b.S, b.u);
   }
+  if (prior_->has_mean_prior()) mean_prior(eta, sigma2, false, b.fast_factors, scratch);
   return direction_term(direction, sigma2);
 }
 
@@ -434,6 +553,7 @@ double MarginalLikelihood::direction_term(const Stats& direction, double sigma2)
       d += (dyy - 2.0 * u.dot(b.Lt.transpose() * dr) + u.dot(A * u)) / sigma2;
     }
   }
+  if (prior_->has_mean_prior()) d += mean_prior_direction(direction, sigma2);
   if (!std::isfinite(d)) throw NumericalError("the derivative of the marginal likelihood is not finite", "evidence");
   return d;
 }

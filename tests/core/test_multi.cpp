@@ -460,3 +460,100 @@ TEST_CASE("Prior::add_hyperparameters: names, order, boxes, blocks first") {
   CHECK_THROWS_AS(prior.add_hyperparameters({hyper("tau", 0.0, 1.0, 0.0)}, "features."), PluginError);
   CHECK_THROWS_AS(prior.mean(eta, eta, nullptr), std::logic_error);
 }
+
+TEST_CASE("a Gaussian prior on the mean's coefficients (add_mean_prior; SPK with one π for every output)") {
+  // y_k = Ψ_kβ + Φ(τ)α_k + e_k, α_k ~ N(0, ρ²I), β ~ N(0, γ²I) shared by the m outputs. The core's
+  // value at (η, β) minimised over β is −2 log p(Y | η) of the joint N·m × N·m covariance
+  //   I_m ⊗ (ρ²ΦΦᵀ + σ²I) + [Ψ_1; …; Ψ_m] γ² [Ψ_1; …; Ψ_m]ᵀ,
+  // reached at β = E[β | Y, η]; the gradient (β, γ², ρ², σ², τ through Φ) against finite differences.
+  const Index N = 30, d = 5, p = 3;
+  std::mt19937_64 rng(23);
+  Features feat;
+  feat.x = gaussian(N, 1, rng);
+  feat.w = gaussian(d, 1, rng);
+  feat.b = gaussian(d, 1, rng);
+  for (Index m : {1, 3}) {
+    CAPTURE(m);
+    std::vector<MatrixXd> psi;
+    for (Index k = 0; k < m; ++k) psi.push_back(gaussian(N, p, rng));
+    const VectorXd beta_true = gaussian(p, 1, rng);
+    MatrixXd Y = gaussian(N, m, rng, 0.4);
+    for (Index k = 0; k < m; ++k) Y.col(k) += psi[static_cast<std::size_t>(k)] * beta_true;
+    Prior prior;
+    prior.add_mean_prior(std::make_shared<ScaledIdentity>("gamma2"), "rbd.");
+    prior.add_block(std::make_shared<ScaledIdentity>("rho2"), d);
+    const Index tau_index = prior.add_hyperparameters({hyper("tau", 0.1, 10, 1, true)});
+    const Index first = prior.add_hyperparameters({hyper("pi1", -10, 10), hyper("pi2", -10, 10), hyper("pi3", -10, 10)});
+    prior.set_mean_from_hyperparameters(first, p);
+    REQUIRE(prior.hyper_count() == 6);
+    CHECK(prior.hyperparameters()[0].name == "rbd.gamma2");
+    CHECK(prior.dim() == d);
+    const double gamma2 = 1.7, rho2 = 0.6, tau = 1.2, sigma2 = 0.25;
+
+    // The naive joint evidence and E[β | Y] at (γ², ρ², τ, σ²).
+    const auto naive = [&](double g2, double r2, double t, double s2, VectorXd* beta_mean) {
+      const MatrixXd phi = feat.phi(t);
+      MatrixXd Sy = r2 * phi * phi.transpose();
+      Sy.diagonal().array() += s2;
+      MatrixXd Psi(N * m, p), Sigma = MatrixXd::Zero(N * m, N * m);
+      VectorXd y(N * m);
+      for (Index k = 0; k < m; ++k) {
+        Psi.middleRows(k * N, N) = psi[static_cast<std::size_t>(k)];
+        Sigma.block(k * N, k * N, N, N) = Sy;
+        y.segment(k * N, N) = Y.col(k);
+      }
+      Sigma += g2 * Psi * Psi.transpose();
+      const Eigen::LLT<MatrixXd> llt(Sigma);
+      double logdet = 0.0;
+      for (Index i = 0; i < N * m; ++i) logdet += 2.0 * std::log(llt.matrixLLT()(i, i));
+      if (beta_mean) *beta_mean = g2 * Psi.transpose() * llt.solve(y);  // cov(β, Y) Var(Y)⁻¹ Y
+      return static_cast<double>(N * m) * std::log(2.0 * M_PI) + logdet + y.dot(llt.solve(y));
+    };
+    VectorXd beta_hat;
+    const double reference = naive(gamma2, rho2, tau, sigma2, &beta_hat);
+    VectorXd eta(6);
+    eta << gamma2, rho2, tau, beta_hat;
+    const auto value = [&](const VectorXd& x, double s2) {
+      const Stats s = Stats::shared(feat.phi(x(tau_index)), Y, psi);
+      MarginalLikelihood ml(s, prior);
+      return ml.evaluate(x, s2, false).value;
+    };
+    Stats live = Stats::shared(feat.phi(tau), Y, psi);
+    MarginalLikelihood ml(live, prior);
+    std::vector<Stats> directions(6);
+    directions[static_cast<std::size_t>(tau_index)] = stats_direction(feat.phi(tau), feat.dphi(tau), Y, psi);
+    for (bool generic : {false, true}) {
+      CAPTURE(generic);
+      ml.force_generic(generic);
+      Evidence e;
+      ml.evaluate(eta, sigma2, directions, e);
+      CHECK(e.fast_path == !generic);
+      CHECK(rel(e.value, reference) <= 1e-10);
+      // At E[β | Y] the value is stationary in β; the rest against finite differences.
+      for (Index j = first; j < first + p; ++j) CHECK(std::abs(e.d_eta(j)) <= 1e-8 * std::abs(e.value));
+      check_close(e.d_eta, fd([&](const VectorXd& x) { return value(x, sigma2); }, eta), 1e-6, e.value);
+      const auto in_sigma2 = [&](const VectorXd& s) { return value(eta, s(0)); };
+      check_close(VectorXd::Constant(1, e.d_sigma2), fd(in_sigma2, VectorXd::Constant(1, sigma2)), 1e-6, e.value);
+      // Away from E[β | Y] an upper bound of the marginal likelihood's −2 log (a minimum over β).
+      VectorXd off = eta;
+      off.tail(p) += VectorXd::Constant(p, 0.3);
+      CHECK(ml.evaluate(off, sigma2, false).value > reference);
+      // derivative() alone is the τ part, with the mean prior's.
+      const Evidence without = ml.evaluate(eta, sigma2, true);
+      CHECK(rel(e.d_eta(tau_index) - without.d_eta(tau_index),
+                ml.derivative(directions[static_cast<std::size_t>(tau_index)], eta, sigma2)) <= 1e-10);
+    }
+    ml.force_generic(false);
+    // The mean prior must have a mean; a second prior is refused; it comes before extras.
+    Prior bad;
+    bad.add_mean_prior(std::make_shared<ScaledIdentity>("gamma2"));
+    bad.add_block(std::make_shared<ScaledIdentity>("rho2"), d);
+    CHECK_THROWS_AS(bad.add_mean_prior(std::make_shared<ScaledIdentity>("g2")), std::logic_error);
+    const Stats plain = Stats::shared(feat.phi(tau), Y, {});
+    CHECK_THROWS_AS(MarginalLikelihood(plain, bad), std::invalid_argument);
+    Prior late;
+    late.add_block(std::make_shared<ScaledIdentity>("rho2"), d);
+    late.add_hyperparameters({hyper("tau", 0.1, 10, 1, true)});
+    CHECK_THROWS_AS(late.add_mean_prior(std::make_shared<ScaledIdentity>("gamma2")), std::logic_error);
+  }
+}

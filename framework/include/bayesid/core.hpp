@@ -191,6 +191,23 @@ class Prior {
   void set_mean_from_hyperparameters(Eigen::Index first, Eigen::Index p);
   /// A fixed β (SP2 of eq. 6.34–6.35: π̂ from least squares first).
   void set_fixed_mean(Eigen::VectorXd beta);
+  /// A Gaussian prior β ~ N(0, K_β(ξ)) on the mean's coefficients (plugin API 10; SPK of eq.
+  /// 6.38–6.42 with one π for every output: K_β = γ²I). `kernel`'s hyperparameters ξ join η
+  /// as a group without a block of θ (named prefix+name; add it, like a block, before
+  /// add_hyperparameters). MarginalLikelihood then adds to the value of the mean β(η)
+  ///   E(η) = βᵀK_β⁻¹β + log det K_β + log det(K_β⁻¹ + G),   G = Σ_k Ψ_kᵀΣ_Y⁻¹Ψ_k,
+  /// whose minimum over β (the mean from hyperparameters) is the marginal likelihood with β
+  /// integrated out, −2 log ∫ p(Y | β, η) N(β; 0, K_β) dβ, reached at β = E[β | Y, η];
+  /// elsewhere it is an upper bound (docs/algorithms.md, "A Gaussian mean").
+  void add_mean_prior(std::shared_ptr<const Kernel> kernel, std::string prefix = {});
+  /// Whether add_mean_prior was called.
+  [[nodiscard]] bool has_mean_prior() const noexcept { return mean_prior_group_ >= 0; }
+  /// K_β(ξ) (p × p, p = mean_dim()) at η; throws std::logic_error without a mean prior.
+  void mean_prior_matrix(const Eigen::VectorXd& eta, Eigen::MatrixXd& K) const;
+  /// ∂K_β/∂η_j for every j of η (hyper_count() entries; zero outside the group's ξ).
+  void mean_prior_gradient(const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK) const;
+  /// The group of the mean prior's hyperparameters (its first, count); throws without one.
+  [[nodiscard]] const Group& mean_prior_group() const;
   /// p (0: the data have zero mean).
   [[nodiscard]] Eigen::Index mean_dim() const noexcept { return mean_dim_; }
   /// β(η) and its Jacobian (see set_mean); throws std::logic_error without a mean.
@@ -223,11 +240,14 @@ class Prior {
   bool tridiagonal_inverse(const Eigen::VectorXd& eta, TridiagonalInverse& out, Scratch& scratch) const;
   void gradient(const Eigen::VectorXd& eta, std::vector<Eigen::MatrixXd>& dK, Scratch& scratch) const;
 
+  void add_group(const std::shared_ptr<const Kernel>& kernel, std::string prefix);
+
   std::vector<Block> blocks_;
   std::vector<Group> groups_;
   std::vector<Hyper> extra_;  // add_hyperparameters, names prefixed
   MeanFunction mean_;
   Eigen::Index mean_dim_ = 0;
+  int mean_prior_group_ = -1;  // index into groups_ of add_mean_prior's kernel (-1: none)
   Eigen::Index dim_ = 0;
   Eigen::Index hyper_count_ = 0;
   Eigen::VectorXd lower_, upper_;  // the boxes of η, cached for contains()
@@ -335,6 +355,8 @@ class MarginalLikelihood {
   void prepare(const Eigen::VectorXd& eta, bool gradient);
   void mean_gradient(const Eigen::MatrixXd& theta, double sigma2, Evidence& out);
   double direction_term(const Stats& direction, double sigma2);
+  void mean_prior(const Eigen::VectorXd& eta, double sigma2, bool gradient, bool fast_path, Evidence& out);
+  [[nodiscard]] double mean_prior_direction(const Stats& direction, double sigma2) const;
 
   const Stats* stats_;
   const Prior* prior_;
