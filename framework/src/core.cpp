@@ -248,6 +248,7 @@ Eigen::Index Prior::add_hyperparameters(const std::vector<Hyper>& hypers, const 
 
 void Prior::set_mean(Eigen::Index p, MeanFunction mean) {
   if (p < 1 || !mean) throw std::invalid_argument("bayesid::Prior::set_mean: a mean needs p ≥ 1 and a function");
+  mean_offset_ = -1;
   mean_dim_ = p;
   mean_ = std::move(mean);
 }
@@ -264,6 +265,7 @@ void Prior::set_mean_from_hyperparameters(Eigen::Index first, Eigen::Index p) {
       jacobian->middleCols(first, p).setIdentity();
     }
   });
+  mean_offset_ = first;
 }
 
 void Prior::set_fixed_mean(Eigen::VectorXd fixed) {

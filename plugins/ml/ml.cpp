@@ -264,6 +264,16 @@ class MlStage final : public bayesid::Stage {
                                  (moving ? live : stats).R.diagonal().segment(b.offset, b.size).array())
                                         .maxCoeff() /
                                     *ws.sigma2);
+      if (prior.has_mean_prior() && &g == &prior.mean_prior_group()) {
+        // The mean's prior (SPK's π ~ N(0, γ²I)): K_β,ii times the information Σ_k (Ψ_kᵀWΨ_k)_ii / σ².
+        const bayesid::Stats& st = moving ? live : stats;
+        Eigen::MatrixXd Kb;
+        prior.mean_prior_matrix(*ws.eta, Kb);
+        const Index p = prior.mean_dim();
+        Eigen::VectorXd info = Eigen::VectorXd::Zero(p);
+        for (Index k = 0; k < st.outputs(); ++k) info += st.mean_gram.middleCols(k * p, p).diagonal();
+        most = (Kb.diagonal().array() * info.array()).maxCoeff() / *ws.sigma2;
+      }
       for (Index j = g.first; j < g.first + g.count; ++j) influence[static_cast<std::size_t>(j)] = most;
     }
     std::vector<std::string> on_bound;

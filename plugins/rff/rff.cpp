@@ -38,16 +38,19 @@
 //               profile likelihood (6.46) at π̂_WLS (6.45); π starts at the LS estimate.
 //   rbd=ls      SP2 (6.34–6.37): π̂ by least squares of y on Ψ first (Prior::set_fixed_mean),
 //               the random features on the residuals y − Ψπ̂.
-//   rbd=kernel  SPK (6.38–6.42): θ_k = [π; α_k], Φ_k = [Ψ_k, Φ], prior blockdiag(γ²I, ρ²I): the
-//               `rbd_prior` block (diag: γ² = rbd.lambda) beside the features' block.
+//   rbd=kernel  SPK (6.38–6.42): y_k = Ψ_kπ + Φα_k + e_k with π ~ N(0, γ²I) (`rbd_prior`, diag: γ² =
+//               rbd.lambda) and α_k ~ N(0, ρ²I), one π for every output (pi=shared): the prior's mean
+//               Ψ_kπ with π in η and the mean's prior N(0, K_π) (Prior::add_mean_prior, plugin API 10),
+//               whose evidence minimised over π is the joint marginal likelihood with π integrated
+//               out (at π = E[π | Y]). pi=per_output: θ_k = [π; α_k], Φ_k = [Ψ_k, Φ], prior
+//               blockdiag(γ²I, ρ²I) per output channel (the `rbd_prior` block beside the features').
 // The model `rbd` (P, 6.22–6.24) is y_k = Ψ_kπ + e_k with the prior `kernel` on π, one π for
 // every output (stacks_outputs, plugin API 9: the regression of the stacked rows).
 //
-// Outputs. NP, SP, SP2 share Φ and the prior across outputs (one factorisation; π of SP and
-// SP2 is one vector for every output through Ψ_k). P stacks them (θ = π alone). SPK puts π
-// into θ beside the α_k of every output; the outputs then couple through π, which neither the
-// shared path (θ = [θ_1; …; θ_m], one Φ) nor the stacked one (one θ) expresses, so SPK
-// estimates one π per output channel (docs/algorithms.md).
+// Outputs. NP, SP, SP2 and SPK share Φ and the prior across outputs (one factorisation; π of SP,
+// SP2 and SPK is one vector for every output through Ψ_k; SPK's couples the outputs a posteriori,
+// which the mean's prior carries: the core's c×c factor and a p×p one). P stacks them (θ = π
+// alone). rff(rbd=kernel, pi=per_output) estimates one π per output channel instead.
 #include <fmt/format.h>
 
 #include <bayesid/dense.hpp>
@@ -112,17 +115,18 @@ class RffModel final : public bayesid::Model {
  public:
   RffModel(RandomFeatures features, double tau, std::shared_ptr<const bayesid::Kernel> kernel, Rbd rbd,
            std::shared_ptr<const RbdRegressor> regressor, std::shared_ptr<const bayesid::Kernel> rbd_prior,
-           std::optional<Locations> locations)
+           std::optional<Locations> locations, bool shared_pi = true)
       : features_(std::move(features)),
         tau_(tau),
         kernel_(std::move(kernel)),
         rbd_(rbd),
         regressor_(std::move(regressor)),
         rbd_prior_(std::move(rbd_prior)),
-        locations_(std::move(locations)) {}
+        locations_(std::move(locations)),
+        coupled_(rbd == Rbd::kernel && !shared_pi) {}
 
   Index dim(const Dataset& data) const override {
-    return features_.dim() + (rbd_ == Rbd::kernel ? regressor_->dim(layout(data)) : 0);
+    return features_.dim() + (coupled_ ? regressor_->dim(layout(data)) : 0);
   }
   // One row already has a posterior (the prior regularises); `ml` with sigma2=ls needs more.
   // The record's columns are checked here, before any work (the pipeline asks this first;
@@ -144,13 +148,13 @@ class RffModel final : public bayesid::Model {
     MatrixXd phi = phi_at(data, eta, nullptr, nullptr);
     if (rbd_ == Rbd::none) return {std::move(phi), data.y.col(output), {}};
     auto psi = rbd_psi(data, output);
-    if (rbd_ == Rbd::kernel) return {joined(psi.front(), phi), data.y.col(output), {}};
+    if (coupled_) return {joined(psi.front(), phi), data.y.col(output), {}};
     return {std::move(phi), data.y.col(output), std::move(psi.front())};
   }
   bayesid::Stats statistics(const Dataset& data, Index output) const override {
     return statistics_at(data, output, prior(data).initial(), nullptr);
   }
-  bool shares_outputs(const Dataset&) const override { return rbd_ != Rbd::kernel; }
+  bool shares_outputs(const Dataset&) const override { return !coupled_; }
   bool regressors_depend_on_hyperparameters() const override { return true; }
 
   bayesid::Stats statistics_at(const Dataset& data, Index output, const VectorXd& eta,
@@ -158,8 +162,8 @@ class RffModel final : public bayesid::Model {
     check(data);
     check_eta(eta);
     const Index t = tau_index();
-    if (rbd_ == Rbd::kernel && output == all_outputs)
-      throw std::logic_error("rff(rbd=kernel) does not share its outputs");
+    if (coupled_ && output == all_outputs)
+      throw std::logic_error("rff(rbd=kernel, pi=per_output) does not share its outputs");
     // Φ and ∂Φ/∂τ in buffers kept per thread (ml calls this about a hundred times).
     thread_local MatrixXd phi, dphi;
     thread_local std::vector<MatrixXd> dlocations;
@@ -167,7 +171,7 @@ class RffModel final : public bayesid::Model {
     const MatrixXd Y = output == all_outputs ? data.y : MatrixXd(data.y.col(output));
     std::vector<MatrixXd> psi;
     if (rbd_ != Rbd::none) psi = rbd_psi(data, output);
-    if (rbd_ == Rbd::kernel) {
+    if (coupled_) {
       // Φ_k = [Ψ_k, Φ(τ)]: Ψ_k does not move with τ.
       phi = joined(psi.front(), phi);
       if (derivatives) dphi = joined(MatrixXd::Zero(data.samples(), psi.front().cols()), dphi);
@@ -190,7 +194,8 @@ class RffModel final : public bayesid::Model {
 
   bayesid::Prior prior(const Dataset& data) const override {
     bayesid::Prior p;
-    if (rbd_ == Rbd::kernel) p.add_block(rbd_prior_, regressor_->dim(layout(data)), "rbd.");
+    if (coupled_) p.add_block(rbd_prior_, regressor_->dim(layout(data)), "rbd.");
+    else if (rbd_ == Rbd::kernel) p.add_mean_prior(rbd_prior_, "rbd.");  // SPK, one π: π ~ N(0, K_π) integrated out
     p.add_block(kernel_, features_.dim());
     p.add_hyperparameters({bayesid::Hyper{.name = "tau",
                                           .lower = tau_ * 1e-3,
@@ -201,7 +206,7 @@ class RffModel final : public bayesid::Model {
                                           .doc = "width (length scale) of the Gaussian kernel the features approximate",
                                           .grid = {tau_ / 4, tau_, tau_ * 4}}});
     if (locations_) p.add_hyperparameters(locations_->hyperparameters());
-    if (rbd_ == Rbd::mean || rbd_ == Rbd::ls) {
+    if (rbd_ != Rbd::none && !coupled_) {
       const VectorXd pi = least_squares(data);
       if (rbd_ == Rbd::ls) {
         p.set_fixed_mean(pi);
@@ -214,7 +219,10 @@ class RffModel final : public bayesid::Model {
                                           .initial = pi(i),
                                           .log = false,
                                           .magnitude = false,
-                                          .doc = "base inertial parameter of the RBD mean (starts at least squares)",
+                                          .doc = rbd_ == Rbd::kernel
+                                                     ? "base inertial parameter, E[π | Y] at ml's optimum (its prior "
+                                                       "rbd_prior integrated out; starts at least squares)"
+                                                     : "base inertial parameter of the RBD mean (starts at least squares)",
                                           .grid = {pi(i)}});
         const Index first = p.add_hyperparameters(hypers);
         p.set_mean_from_hyperparameters(first, pi.size());
@@ -348,6 +356,7 @@ class RffModel final : public bayesid::Model {
   std::shared_ptr<const RbdRegressor> regressor_;
   std::shared_ptr<const bayesid::Kernel> rbd_prior_;
   std::optional<Locations> locations_;
+  bool coupled_;  ///< SPK with one π per output channel (θ_k = [π; α_k]); else π (if any) is one for every output
 };
 
 /// P (thesis eq. 6.6, 6.22–6.24): y_k = Ψ_kπ + e_k, π ~ N(0, K(η)) (diag: γ²I) — one π, the
@@ -458,8 +467,10 @@ void register_components(bayesid::Registry& registry) {
       "'rff(d=200) | ml | eb'. `tau` is τ's starting value; ml searches it in [tau/1000, 1000·tau] from the grid "
       "{tau/4, tau, 4·tau}. Give inputs of comparable scale (one τ serves every input). rbd=mean (SP): the RBD mean "
       "ψ(x)ᵀπ with the base parameters π as hyperparameters pi1..pip (start: least squares); rbd=ls (SP2): π by "
-      "least squares first, the features on the residuals; rbd=kernel (SPK): θ = [π; α] with the prior rbd_prior "
-      "on π (diag: γ² = rbd.lambda), one π per output. The RBD models read inputs q1..qn, dq1..dqn, ddq1..ddqn and "
+      "least squares first, the features on the residuals; rbd=kernel (SPK): the prior rbd_prior on π (diag: γ² "
+      "= rbd.lambda) beside ρ²I on α, one π for every output (pi=shared): π ~ N(0, γ²I) is integrated out of the "
+      "evidence, pi1..pip are E[π | Y] at ml's optimum, and rls updates π with every sample; pi=per_output: θ_k = "
+      "[π; α_k] per output channel. The RBD models read inputs q1..qn, dq1..dqn, ddq1..ddqn and "
       "outputs tau1..taun or fx, fy, fz, mx, my, mz (the arm dataset's names). Derivative-free locations (§6.4, "
       "NP only): every input is a joint position q_j and x̃(s) = (C ⊗ I)[q(s); …; q(s − M)], k causal filters of "
       "the last M positions per joint, the first the position itself. locations=fva: the filters α1(z − 1)/(z − β1) "
@@ -482,6 +493,10 @@ void register_components(bayesid::Registry& registry) {
                  .def_spec("none"));
   add_robot_params(schema);
   schema.add(param::component("rbd_prior", Kind::kernel, "rbd=kernel: prior covariance of π (diag: γ²I)").def_spec("diag"));
+  schema.add(param::enumeration("pi", {"shared", "per_output"},
+                                "rbd=kernel: shared (one π for every output, the thesis' SPK: π integrated out of the "
+                                "joint evidence) or per_output (θ_k = [π; α_k] per output channel)")
+                 .opt());
   schema.add(param::enumeration("locations", {"x", "fva", "fsf"},
                                 "input locations: x (the record's inputs as they are), or derivative-free features of "
                                 "the joint positions (thesis §6.4): fva (velocity/acceleration-like filters, η = α1, "
@@ -520,12 +535,15 @@ void register_components(bayesid::Registry& registry) {
                         c.has("lags") ? static_cast<Index>(c.integer("lags")) : 10,
                         c.has("features") ? static_cast<Index>(c.integer("features")) : 3, ts);
     }
+    if (c.has("pi") && rbd != Rbd::kernel) c.fail("pi", "pi= applies to rbd=kernel (SP and SP2 have one π for every output)");
+    const bool shared_pi = !c.has("pi") || c.string("pi") == "shared";
     std::shared_ptr<const RbdRegressor> regressor;
     if (rbd != Rbd::none) regressor = make_regressor(c);
     return std::make_unique<RffModel>(
         RandomFeatures(static_cast<Index>(c.integer("d")), static_cast<std::uint64_t>(c.integer("seed")),
                        c.boolean("bias")),
-        tau, c.make<Kernel>("kernel"), rbd, std::move(regressor), c.make<Kernel>("rbd_prior"), std::move(locations));
+        tau, c.make<Kernel>("kernel"), rbd, std::move(regressor), c.make<Kernel>("rbd_prior"), std::move(locations),
+        shared_pi);
   });
 
   Schema p(Kind::model, "rbd",

@@ -78,7 +78,7 @@ class RlsStream final : public bayesid::StageStream {
     moving_ = model.regressors_depend_on_hyperparameters();
     eta_ = *ws.eta;
     mean_beta(ws);
-    if (stacked_ && mean_) throw std::logic_error("rls: a model that stacks its outputs has no prior mean (API 9)");
+    if (stacked_ && (mean_ || random_)) throw std::logic_error("rls: a model that stacks its outputs has no prior mean (API 9)");
     outputs_ = shared_ ? data.outputs() : 1;
     history_ = model.history(data);
     model_min_ = model.min_samples(data);
@@ -91,13 +91,28 @@ class RlsStream final : public bayesid::StageStream {
       throw bayesid::NumericalError("the prior covariance K(η) is not positive definite at these hyperparameters: "
                                     "square-root RLS starts from its Cholesky factor",
                                     "rls");
-    // One θ column for a model that stacks its outputs (its m rows per sample update it).
-    rls_.emplace(MatrixXd(llt.matrixL()), stacked_ ? 1 : outputs_, o_.forget);
+    // One θ column for a model that stacks its outputs (its m rows per sample update it); with
+    // a Gaussian mean (SPK) the m outputs and the m·p columns of the mean regressors.
+    const Index p = beta_.size();
+    rls_.emplace(MatrixXd(llt.matrixL()), stacked_ ? 1 : random_ ? outputs_ * (1 + p) : outputs_, o_.forget);
+    if (random_) {
+      MatrixXd Kb;
+      prior.mean_prior_matrix(eta_, Kb);
+      const Eigen::LLT<MatrixXd> kllt(Kb);
+      if (kllt.info() != Eigen::Success)
+        throw bayesid::NumericalError("the prior covariance of the mean's coefficients is not positive definite", "rls");
+      info_ = sigma2_ * kllt.solve(MatrixXd::Identity(p, p));  // S_0 = σ²K_β⁻¹, s_0 = 0
+      info_rhs_ = VectorXd::Zero(p);
+      pi_ = VectorXd::Zero(p);
+      alpha_ = MatrixXd::Zero(rls_->factor().rows(), outputs_);
+    }
     columns_ = data.inputs();
     sse_ = VectorXd::Zero(outputs_);
     // Stacked: ŷ_k = φ_kᵀθ̂ through the horizon index's rows [φ_1; …; φ_m] and estimates
     // blockdiag(θ̂, …, θ̂) (m c × m).
-    if (o_.horizon > 0) horizon_.emplace(rls_->factor().rows() * (stacked_ ? outputs_ : 1), outputs_, o_.horizon);
+    if (o_.horizon > 0)
+      horizon_.emplace(rls_->factor().rows() * (stacked_ ? outputs_ : 1) + (random_ ? outputs_ * p : 0), outputs_,
+                       o_.horizon);
   }
 
   std::vector<nlohmann::json> push(Workspace& ws, const Dataset& rows) override {
@@ -155,6 +170,10 @@ class RlsStream final : public bayesid::StageStream {
         update_stacked(ws, work, s, s + n, eps, e);
         continue;
       }
+      if (random_) {
+        update_random(ws, work, s, s + n, out_col, eps, e);
+        continue;
+      }
       rows_at(ws, work, origin_, s, s + n, out_col, phit, Yt, Pt);
       for (Index i = 0; i < phit.cols(); ++i) {
         if (horizon_ && horizon_->observe(phit.col(i), Yt.col(i), Pt.col(i), eps))
@@ -196,7 +215,7 @@ class RlsStream final : public bayesid::StageStream {
                                            buffer_.samples(), buffer_.samples() == 1 ? "" : "s", model_min_),
                                ws.data().source);
     const MatrixXd& L = rls_->factor();
-    ws.theta = rls_->theta().reshaped();  // θ_1..θ_m stacked
+    ws.theta = (random_ ? alpha_ : rls_->theta()).reshaped();  // θ_1..θ_m stacked
     MatrixXd P = L.triangularView<Eigen::Lower>() * L.transpose();
     ws.covariance = sigma2_ * P;
     ws.uncertainty.reset();
@@ -228,6 +247,14 @@ class RlsStream final : public bayesid::StageStream {
       summary["epsilon_count"] = epsilon_.size();
       summary["epsilon_mean"] = std::vector<double>(mean.data(), mean.data() + mean.size());
       diag["epsilon"] = epsilon_;
+    }
+    if (random_) {
+      // π̂_N = E[π | samples 1..N] goes back into η (the mean's coefficients, as ml leaves them at
+      // its optimum), with its posterior standard deviations √diag(σ²S⁻¹).
+      ws.eta->segment(ws.prior().mean_offset(), pi_.size()) = pi_;
+      const VectorXd sd = (sigma2_ * info_.llt().solve(MatrixXd::Identity(pi_.size(), pi_.size()))).diagonal().cwiseSqrt();
+      summary["pi"] = std::vector<double>(pi_.data(), pi_.data() + pi_.size());
+      summary["pi_std"] = std::vector<double>(sd.data(), sd.data() + sd.size());
     }
     ws.result["rls"] = std::move(summary);
     ws.diagnostics["rls"] = std::move(diag);
@@ -284,6 +311,72 @@ class RlsStream final : public bayesid::StageStream {
     }
   }
 
+  // Samples [first, end) of `work` for a mean with a Gaussian prior (SPK, one π: y_k = Ψ_kπ + Φα_k + e_k,
+  // π ~ N(0, K_π), α_k ~ N(0, K)). The information form of the joint posterior of [π; α_1; …; α_m]
+  // has blocks that share the factor of the α's: with B_t = γB_{t−1} + φφᵀ (P = B⁻¹ = LLᵀ, the one
+  // factor), u_k = B⁻¹b_k and X_k = B⁻¹Q_kᵀ are the rls estimates of y_k and of the p columns of
+  // Ψ_k on φ (the extra columns of the one factor), and the Schur complement onto π follows
+  //     S_t = γS_{t−1} + κ Σ_k δ_kδ_kᵀ,   s_t = γs_{t−1} + κ Σ_k δ_k ε_k,   κ = γ/(γ + φᵀP_{t−1}φ),
+  // with ε_k = y_k − φᵀu_k and δ_k = ψ_k − X_kᵀφ those columns' one-step errors; then
+  // π̂_t = S_t⁻¹s_t and α̂_k = u_k − X_kπ̂_t (docs/algorithms.md, "SPK online"). O(c² + c·m·p + p³) a sample.
+  void update_random(Workspace& ws, const Dataset& work, Index first, Index end, Index out_col, VectorXd& eps,
+                     VectorXd& e) {
+    const Model& model = ws.model();
+    const Index m = outputs_, p = pi_.size(), c = rls_->factor().rows();
+    MatrixXd phit, Yt;
+    std::vector<MatrixXd> psit(static_cast<std::size_t>(m));
+    Index rows = -1;
+    for (Index k = 0; k < m; ++k) {
+      const bayesid::Regression reg = regression_rows(model, work, origin_, first, end, shared_ ? k : out_col);
+      if (reg.psi.cols() != p || (rows >= 0 && reg.phi.rows() != rows))
+        throw std::logic_error("rls: the model's mean regressors do not match its prior mean or its rows");
+      if (k == 0) {
+        rows = reg.phi.rows();
+        phit = reg.phi.transpose();
+        Yt = shared_ ? MatrixXd(work.y.middleRows(end - rows, rows).transpose()) : MatrixXd(reg.y.transpose());
+      }
+      psit[static_cast<std::size_t>(k)] = reg.psi.transpose();
+    }
+    VectorXd z(m * (1 + p)), err(m * (1 + p)), zrow(c + m * p);
+    MatrixXd blocks = MatrixXd::Zero(c + m * p, m);
+    const double gamma = rls_->forget();
+    for (Index i = 0; i < rows; ++i) {
+      const auto phi = phit.col(i);
+      for (Index k = 0; k < m; ++k)
+        e(k) = Yt(k, i) - psit[static_cast<std::size_t>(k)].col(i).dot(pi_) - phi.dot(alpha_.col(k));
+      if (horizon_) {
+        zrow.head(c) = phi;
+        for (Index k = 0; k < m; ++k) zrow.segment(c + k * p, p) = psit[static_cast<std::size_t>(k)].col(i);
+        if (horizon_->observe(zrow, Yt.col(i), eps)) epsilon_.push_back(std::vector<double>(eps.data(), eps.data() + eps.size()));
+      }
+      z.head(m) = Yt.col(i);
+      for (Index k = 0; k < m; ++k) z.segment(m + k * p, p) = psit[static_cast<std::size_t>(k)].col(i);
+      rls_->update(phi, z, err);
+      const double kappa = gamma / rls_->last_beta();
+      info_ *= gamma;
+      info_rhs_ *= gamma;
+      for (Index k = 0; k < m; ++k) {
+        const auto d = err.segment(m + k * p, p);
+        info_.noalias() += kappa * d * d.transpose();
+        info_rhs_ += (kappa * err(k)) * d;
+      }
+      const Eigen::LLT<MatrixXd> llt(info_);
+      if (llt.info() != Eigen::Success)
+        throw bayesid::NumericalError("rls: the information matrix of π lost definiteness", "rls");
+      pi_ = llt.solve(info_rhs_);
+      const MatrixXd& theta = rls_->theta();
+      for (Index k = 0; k < m; ++k) alpha_.col(k).noalias() = theta.col(k) - theta.middleCols(m + k * p, p) * pi_;
+      if (horizon_) {
+        blocks.topRows(c) = alpha_;
+        for (Index k = 0; k < m; ++k) blocks.block(c + k * p, k, p, 1) = pi_;
+        horizon_->store(blocks);
+      }
+      sse_ += e.cwiseAbs2();
+      if (o_.errors) errors_.push_back(std::vector<double>(e.data(), e.data() + e.size()));
+      ++samples_;
+    }
+  }
+
   // The output names the columns of the series follow.
   std::vector<std::string> names(const Workspace& ws) const {
     const auto& all = ws.data().output_names;
@@ -304,6 +397,17 @@ class RlsStream final : public bayesid::StageStream {
     }
     MatrixXd jacobian;
     prior.mean(eta_, beta_, &jacobian);
+    if (prior.has_mean_prior()) {
+      // SPK with one π: π ~ N(0, K_π) is estimated online with α (update_random).
+      if (o_.mean_samples > 0)
+        throw bayesid::UsageError(fmt::format("rls(mean_samples={}): the model's mean has a Gaussian prior and is "
+                                              "learnt online (SPK: rff(rbd=kernel)), not from samples",
+                                              o_.mean_samples));
+      if (prior.mean_offset() < 0)
+        throw std::logic_error("rls: a mean with a prior must come from the hyperparameters (set_mean_from_hyperparameters)");
+      random_ = true;
+      return;
+    }
     const bool fixed = jacobian.isZero(0.0);
     if (fixed) {
       if (o_.mean_samples <= 0)
@@ -378,6 +482,11 @@ class RlsStream final : public bayesid::StageStream {
   Index outputs_ = 1, columns_ = 0, history_ = 0, model_min_ = 0, origin_ = 0, processed_ = 0, samples_ = 0;
   VectorXd eta_, beta_;
   bool mean_ = false;
+  bool random_ = false;  ///< the mean has a Gaussian prior (SPK): π learnt online, update_random
+  MatrixXd info_;        ///< S_t, the information of π (p × p, σ²-scaled like P's inverse)
+  VectorXd info_rhs_;    ///< s_t
+  VectorXd pi_;          ///< π̂_t = S_t⁻¹s_t
+  MatrixXd alpha_;       ///< α̂_t, c × m
   bool mean_waiting_ = false;  ///< a fixed mean whose mean_samples rows are not all in yet
   Dataset mean_head_;          ///< those rows, held back
   double sigma2_ = 1.0;
@@ -424,7 +533,8 @@ void register_components(bayesid::Registry& registry) {
       "horizon=T 'epsilon', the horizon index ε_t (6.61) of t = 1..N − T. NP-ML online: 'rff(d=200) | ml | rls(horizon=25)'. "
       "Rows that depend on η (random features, FVA/FSF filters) are taken at the tuned η; a prior mean Ψβ is "
       "subtracted sample by sample (SP: β = π from η; SP2: π̂ by least squares on the first mean_samples samples, "
-      "rls(mean_samples=1000) in §6.5); SPK is updated per output channel; P ('rbd', one π for every output) with "
+      "rls(mean_samples=1000) in §6.5); SPK's π (a mean with a Gaussian prior) is learnt with α from every "
+      "sample (one factor and a p × p information matrix of π; 'rls' reports pi and pi_std and η keeps π̂); P ('rbd', one π for every output) with "
       "the m rows of each sample, one factor. Streams: `bayesid online --spec "
       "'rff(d=200) | ml(samples=1000) | rls(horizon=25)'` tunes η once on the first 1000 samples and then prints "
       "one update per row: samples, rows, errors (the latest one-step errors per output), epsilon (the latest "

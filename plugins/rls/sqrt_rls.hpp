@@ -53,10 +53,13 @@ class SqrtRls {
       }
     }
     // top = √β, k̄ = Pφ/√β: the gain (6.53) is k̄/√β.
+    beta_ = top * top;
     theta_.noalias() += (k_ / top) * error.transpose();
     if (gamma != 1.0) L_.triangularView<Eigen::Lower>() *= 1.0 / std::sqrt(gamma);
   }
   [[nodiscard]] double forget() const noexcept { return gamma_; }
+  /// β = γ + φᵀP_{t−1}φ of the last update (the denominator of 6.53–6.54).
+  [[nodiscard]] double last_beta() const noexcept { return beta_; }
 
   [[nodiscard]] const MatrixXd& factor() const noexcept { return L_; }
   [[nodiscard]] const MatrixXd& theta() const noexcept { return theta_; }
@@ -65,6 +68,7 @@ class SqrtRls {
   MatrixXd L_;
   MatrixXd theta_;
   double gamma_;
+  double beta_ = 1.0;
   VectorXd v_, k_;
 };
 

@@ -288,8 +288,8 @@ TEST_CASE("rls updates the semiparametric models: SP, SP2 and SPK end at eb's po
   const Dataset d = arm80();
   auto& reg = registry();
   const std::string robot = ", robot='icub-right-arm')";
-  // SP (π from η), SPK (per-output rows [Ψ_k, Φ(τ)] at η): the same η from ml for both runs.
-  for (const std::string rbd : {"mean", "kernel"}) {
+  // SP (π from η), SPK with one π per output (rows [Ψ_k, Φ(τ)] at η): the same η from ml for both runs.
+  for (const std::string rbd : {"mean", "kernel, pi=per_output"}) {
     const std::string model = "rff(d=4, tau=3, rbd=" + rbd + robot + " | ml(starts=1, grid=1)";
     CAPTURE(model);
     const auto a = thetas(bayesid::Pipeline::build(model + " | rls", reg).run(d).to_json());
@@ -334,6 +334,113 @@ TEST_CASE("rls updates the semiparametric models: SP, SP2 and SPK end at eb's po
   fails(sp2 + fixed + " | rls(mean_samples=81)", "the record has 80 samples");
   fails("rff(d=4, tau=3, rbd=mean" + robot + " | ml(starts=1, grid=1) | rls(mean_samples=10)", "comes from the hyperparameters");
   fails("rff(d=4, tau=3)" + fixed + " | rls(mean_samples=10)", "has no mean");
+}
+
+TEST_CASE("rls learns SPK's one π with α online: the joint posterior of [π; α_1; …; α_6], every θ̂_t, ε_t, forgetting") {
+  // y_k = Ψ_kπ + Φα_k + e_k, π ~ N(0, γ²I), α_k ~ N(0, ρ²I): the naive posterior of the whole
+  // θ = [π; α_1; …; α_m] (p + m·c) with rows [Ψ_k, e_kᵀ ⊗ Φ], at every t.
+  const Dataset d = arm80();
+  auto& reg = registry();
+  const std::string model_spec = "rff(d=4, tau=3, rbd=kernel, robot='icub-right-arm')";
+  const auto model = reg.create<Model>(*reg.bind_text(model_spec, bayesid::Kind::model));
+  const Index m = 6, p = model->prior(d).mean_dim(), N = d.samples(), T = 5;
+  REQUIRE(p > 0);
+  REQUIRE(model->shares_outputs(d));
+  const double gamma2 = 2.0, rho2 = 0.5, sigma2 = 0.02;
+  std::string fixed = fmt::format(" | fixed(rbd.lambda={}, lambda={}, tau=3", gamma2, rho2);
+  for (Index i = 0; i < p; ++i) fixed += fmt::format(", pi{}=0", i + 1);
+  fixed += fmt::format(", sigma2={})", sigma2);
+  const nlohmann::json a = bayesid::Pipeline::build(model_spec + fixed + " | rls(horizon=5)", reg).run(d).to_json();
+  std::vector<MatrixXd> psi;
+  MatrixXd phi;
+  for (Index k = 0; k < m; ++k) {
+    const bayesid::Regression r = model->regression(d, k);
+    psi.push_back(r.psi);
+    phi = r.phi;
+  }
+  const Index c = phi.cols(), n = p + m * c;
+  const auto row = [&](Index t, Index k) {
+    VectorXd z = VectorXd::Zero(n);
+    z.head(p) = psi[static_cast<std::size_t>(k)].row(t).transpose();
+    z.segment(p + k * c, c) = phi.row(t).transpose();
+    return z;
+  };
+  const auto naive = [&](double gamma) {
+    std::vector<VectorXd> out;
+    MatrixXd M = MatrixXd::Zero(n, n);
+    M.diagonal().head(p).setConstant(sigma2 / gamma2);
+    M.diagonal().tail(m * c).setConstant(sigma2 / rho2);
+    VectorXd r = VectorXd::Zero(n);
+    for (Index t = 0; t < N; ++t) {
+      M *= gamma;
+      r *= gamma;
+      for (Index k = 0; k < m; ++k) {
+        const VectorXd z = row(t, k);
+        M += z * z.transpose();
+        r += z * d.y(t, k);
+      }
+      out.push_back(M.ldlt().solve(r));
+    }
+    return out;
+  };
+  const auto theta_t = naive(1.0);
+  const VectorXd& last = theta_t.back();
+  const auto ta = thetas(a);
+  REQUIRE(ta.size() == 6);
+  for (Index k = 0; k < m; ++k) {
+    const VectorXd want = last.segment(p + k * c, c);
+    CHECK((ta[static_cast<std::size_t>(k)] - want).norm() <= 1e-8 * want.norm());
+  }
+  const VectorXd pi = json_vector(a["outputs"][0]["rls"]["pi"]);
+  CHECK((pi - last.head(p)).norm() <= 1e-8 * last.head(p).norm());
+  // π̂_N goes back into η (the hyperparameters every channel reports).
+  CHECK(a["outputs"][3]["hyperparameters"]["pi1"].get<double>() == doctest::Approx(pi(0)).epsilon(1e-12));
+  // π's posterior standard deviations: √diag of σ² times the π block of the naive inverse.
+  MatrixXd M = MatrixXd::Zero(n, n);
+  M.diagonal().head(p).setConstant(sigma2 / gamma2);
+  M.diagonal().tail(m * c).setConstant(sigma2 / rho2);
+  for (Index t = 0; t < N; ++t)
+    for (Index k = 0; k < m; ++k) M += row(t, k) * row(t, k).transpose();
+  const VectorXd sd = (sigma2 * M.ldlt().solve(MatrixXd::Identity(n, n))).diagonal().head(p).cwiseSqrt();
+  CHECK((json_vector(a["outputs"][0]["rls"]["pi_std"]) - sd).norm() <= 1e-8 * sd.norm());
+  // Every one-step error y_k(t) − [ψ_k(t); φ(t)]ᵀθ̂_{t−1} and every ε_t of (6.61).
+  const auto errors = a["diagnostics"]["rls"]["errors"].get<std::vector<std::vector<double>>>();
+  const auto eps = a["diagnostics"]["rls"]["epsilon"].get<std::vector<std::vector<double>>>();
+  REQUIRE(static_cast<Index>(errors.size()) == N);
+  REQUIRE(static_cast<Index>(eps.size()) == N - T);
+  double worst_e = 0, worst_eps = 0;
+  for (Index k = 0; k < m; ++k) {
+    const double scale = std::max(1e-12, d.y.col(k).cwiseAbs().maxCoeff());
+    CHECK(errors[0][static_cast<std::size_t>(k)] == doctest::Approx(d.y(0, k)).epsilon(1e-12));  // θ̂_0 = 0
+    for (Index t = 1; t < N; ++t) {
+      const double e = d.y(t, k) - row(t, k).dot(theta_t[static_cast<std::size_t>(t - 1)]);
+      worst_e = std::max(worst_e, std::abs(errors[static_cast<std::size_t>(t)][static_cast<std::size_t>(k)] - e) / scale);
+    }
+    for (Index t = 0; t + T < N; ++t) {
+      double num = 0, den = 0;
+      for (Index s = 1; s <= T; ++s) {
+        const double y = d.y(t + s, k), r = y - row(t + s, k).dot(theta_t[static_cast<std::size_t>(t)]);
+        num += r * r;
+        den += y * y;
+      }
+      worst_eps = std::max(worst_eps, std::abs(eps[static_cast<std::size_t>(t)][static_cast<std::size_t>(k)] - num / den) /
+                                          (num / den));
+    }
+  }
+  CHECK(worst_e <= 1e-8);
+  CHECK(worst_eps <= 1e-7);
+  // Forgetting: every sample's weight (and the prior's, π's block included) decays by γ.
+  const nlohmann::json f = bayesid::Pipeline::build(model_spec + fixed + " | rls(forget=0.95)", reg).run(d).to_json();
+  const VectorXd want = naive(0.95).back();
+  CHECK((json_vector(f["outputs"][0]["rls"]["pi"]) - want.head(p)).norm() <= 1e-7 * want.head(p).norm());
+  CHECK((thetas(f)[2] - want.segment(p + 2 * c, c)).norm() <= 1e-7 * want.segment(p + 2 * c, c).norm());
+  // A Gaussian mean is learnt, not taken from samples.
+  try {
+    (void)bayesid::Pipeline::build(model_spec + fixed + " | rls(mean_samples=10)", reg).run(d);
+    FAIL("no error");
+  } catch (const bayesid::Error& e) {
+    CHECK(std::string(e.what()).find("learnt online") != std::string::npos);
+  }
 }
 
 TEST_CASE("rls updates P's one π with the six rows of every sample: eb's posterior, the weighted closed form, ε_t") {

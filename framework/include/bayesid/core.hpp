@@ -210,6 +210,9 @@ class Prior {
   [[nodiscard]] const Group& mean_prior_group() const;
   /// p (0: the data have zero mean).
   [[nodiscard]] Eigen::Index mean_dim() const noexcept { return mean_dim_; }
+  /// The index in η of β's first coefficient when the mean comes from hyperparameters
+  /// (set_mean_from_hyperparameters), else −1.
+  [[nodiscard]] Eigen::Index mean_offset() const noexcept { return mean_offset_; }
   /// β(η) and its Jacobian (see set_mean); throws std::logic_error without a mean.
   void mean(const Eigen::VectorXd& eta, Eigen::VectorXd& beta, Eigen::MatrixXd* jacobian) const;
 
@@ -247,7 +250,8 @@ class Prior {
   std::vector<Hyper> extra_;  // add_hyperparameters, names prefixed
   MeanFunction mean_;
   Eigen::Index mean_dim_ = 0;
-  int mean_prior_group_ = -1;  // index into groups_ of add_mean_prior's kernel (-1: none)
+  int mean_prior_group_ = -1;
+  Eigen::Index mean_offset_ = -1;  // index into groups_ of add_mean_prior's kernel (-1: none)
   Eigen::Index dim_ = 0;
   Eigen::Index hyper_count_ = 0;
   Eigen::VectorXd lower_, upper_;  // the boxes of η, cached for contains()
