@@ -46,7 +46,8 @@ positions="q1,q2,q3,q4"
 # P has one π for the six outputs (the thesis's model, one σ²); P-per-output, beside it, one π
 # per output channel (not one robot: each component of the wrench gets its own inertias).
 # SP2's π̂ (least squares) comes from the same first 1000 samples (rls(mean_samples=1000)); SPK
-# runs one channel per output. The derivative-free models (§6.4) read the positions only; M = 10
+# has one π for every output too (π ~ N(0, γ²I) integrated out, learnt online with α), and
+# SPK-ML-per-output, beside it, one channel per output ([π; α_k] each). The derivative-free models (§6.4) read the positions only; M = 10
 # lags and k = 3 features as the thesis, k = 2 and 4 for Fig. 6.8.
 fd="ts=0.05, lags=10"
 cat > "$work/models" <<EOS
@@ -58,6 +59,7 @@ SP-ML	$state	rff(d=$d, tau=3, rbd=mean, $robot) | ml(samples=1000) | rls(horizon
 SP2-ML	$state	rff(d=$d, tau=3, rbd=ls, $robot) | ml(samples=1000) | rls(horizon=25, mean_samples=1000)
 SP2-VS	$state	rff(d=$d, tau=3, rbd=ls, $robot) | vs(samples=1000) | rls(horizon=25, mean_samples=1000)
 SPK-ML	$state	rff(d=$d, tau=3, rbd=kernel, $robot) | ml(samples=1000) | rls(horizon=25)
+SPK-ML-per-output	$state	rff(d=$d, tau=3, rbd=kernel, pi=per_output, $robot) | ml(samples=1000) | rls(horizon=25)
 NP-ML-FVA	$positions	rff(d=$d, tau=3, locations=fva, $fd) | ml(samples=1000) | rls(horizon=25)
 NP-ML-FSF	$positions	rff(d=$d, tau=3, locations=fsf, features=3, $fd) | ml(samples=1000) | rls(horizon=25)
 NP-ML-FSF-k2	$positions	rff(d=$d, tau=3, locations=fsf, features=2, $fd) | ml(samples=1000) | rls(horizon=25)
@@ -83,8 +85,8 @@ run_one() {
 export -f run_one
 # Run 1 of every model first. The five records share their first 1000 samples, so
 # ml(samples=1000) finds the same η and σ² on each: runs 2–5 of a shared-output model take
-# them from run 1 through fixed(...) (the same bits of θ̂, 5× less tuning); SPK (one η per
-# output channel) tunes on every run.
+# them from run 1 through fixed(...) (the same bits of θ̂, 5× less tuning); the per-output
+# variants (one η per output channel) tune on every run.
 : > "$work/jobs"
 while IFS=$'\t' read -r name inputs spec; do printf '%s\t1\t%s\t%s\n' "$name" "$inputs" "$spec" >> "$work/jobs"; done < "$work/models"
 tr '\n' '\0' < "$work/jobs" | xargs -0 -P "$jobs" -I{} bash -c 'run_one "$1"' _ {}
@@ -115,7 +117,7 @@ specs = {l.split("\t")[0]: l.split("\t")[2] for l in open(f"{work}/models").read
 XY, T, RATE = 10000, 25, 20.0
 def epsilon(r):
     """ε_t per output: rows t = 1..N−T (one column per output)."""
-    if "outputs" in r and "diagnostics" not in r:  # one channel per output (SPK)
+    if "outputs" in r and "diagnostics" not in r:  # one channel per output (the per-output variants)
         cols = [o["diagnostics"]["rls"]["epsilon"] for o in r["outputs"]]
         return [[c[t][0] for c in cols] for t in range(len(cols[0]))]
     return r["diagnostics"]["rls"]["epsilon"]
@@ -161,7 +163,8 @@ with open(f"{out}/epsilon.csv", "w") as fh:
 def ok(x): return x == x  # not NaN
 t = table
 rel = []
-others = [m for m in t if not m.startswith("P")]  # §6.3's other models (P-per-output is P's variant)
+variants = ("P-per-output", "SPK-ML-per-output")  # one π per output channel: not the thesis' models
+others = [m for m in t if not m.startswith("P") and m not in variants]  # §6.3's other models
 if "P" in t and others:
     rel.append(("P is the worst (steady-state medians of ε^F and ε^T)",
                 all(t["P"][k] > t[m][k] for m in others for k in ("steady_F_median", "steady_T_median"))))
@@ -170,7 +173,7 @@ for a, b in (("NP-ML", "NP-VS"), ("SP2-ML", "SP2-VS")):
         rel.append((f"{a} better than {b} in the first 60 s (mean ε^F and ε^T)",
                     all(t[a][k] < t[b][k] for k in ("first60_F_mean", "first60_T_mean"))))
 best = [m for m in ("SP-ML", "SPK-ML") if m in t]
-rest = [m for m in t if m not in best and not m.startswith("NP-ML-F") and m != "P-per-output"]  # §6.3's models only
+rest = [m for m in t if m not in best and not m.startswith("NP-ML-F") and m not in variants]  # §6.3's models only
 if best and rest:
     rel.append(("SP-ML and SPK-ML are the best of §6.3's models (steady-state medians)",
                 all(t[b][k] <= min(t[m][k] for m in rest) for b in best for k in ("steady_F_median", "steady_T_median"))))
@@ -205,7 +208,7 @@ for m, r in t.items():
                  f"{r['stage1_T_median']:.4f} | {r['seconds_run1']:.1f} | {r['seconds_later_median']:.1f} |")
 lines += ["", "Run 1 of a model tunes η on its first 1000 samples (ml or vs) and runs rls; the five records "
           "share those samples, so runs 2–5 of a shared-output model take run 1's η and σ² through "
-          "fixed(...) and only run rls (SPK and P-per-output tune one η per output channel on every run; P has one π for every output). The derivative-free "
+          "fixed(...) and only run rls (the per-output variants tune one η per output channel on every run; P, SP, SP2 and SPK have one π for every output). The derivative-free "
           "models (§6.4) read the positions q1..q4 only.", "",
           "Spec strings (one per thesis label; FSF-k2/k4: FSF with k = 2, 4 features, Fig. 6.8):", ""]
 lines += [f"- {m}: `{s}`" for m, s in specs.items()]

@@ -461,7 +461,7 @@ TEST_CASE("Prior::add_hyperparameters: names, order, boxes, blocks first") {
   CHECK_THROWS_AS(prior.mean(eta, eta, nullptr), std::logic_error);
 }
 
-TEST_CASE("a Gaussian prior on the mean's coefficients (add_mean_prior; SPK with one π for every output)") {
+TEST_CASE("a Gaussian prior on the mean's coefficients (add_mean_prior, SPK with one π for every output)") {
   // y_k = Ψ_kβ + Φ(τ)α_k + e_k, α_k ~ N(0, ρ²I), β ~ N(0, γ²I) shared by the m outputs. The core's
   // value at (η, β) minimised over β is −2 log p(Y | η) of the joint N·m × N·m covariance
   //   I_m ⊗ (ρ²ΦΦᵀ + σ²I) + [Ψ_1; …; Ψ_m] γ² [Ψ_1; …; Ψ_m]ᵀ,

@@ -434,6 +434,32 @@ TEST_CASE("rls learns SPK's one π with α online: the joint posterior of [π; �
   const VectorXd want = naive(0.95).back();
   CHECK((json_vector(f["outputs"][0]["rls"]["pi"]) - want.head(p)).norm() <= 1e-7 * want.head(p).norm());
   CHECK((thetas(f)[2] - want.segment(p + 2 * c, c)).norm() <= 1e-7 * want.segment(p + 2 * c, c).norm());
+  // ml's optimum over (γ², ρ², τ, π, σ²) has π = E[π | Y] at its (γ², ρ², τ, σ²): the naive joint
+  // posterior there, with the rows at the tuned τ.
+  {
+    const nlohmann::json r = bayesid::Pipeline::build(model_spec + " | ml(starts=1, grid=1) | eb", reg).run(d).to_json();
+    const auto& o = r["outputs"][0];
+    VectorXd eta(3 + p);
+    for (Index j = 0; j < eta.size(); ++j)
+      eta(j) = o["hyperparameters"][o["hyperparameter_order"][static_cast<std::size_t>(j)].get<std::string>()].get<double>();
+    const double s2 = o["sigma2"].get<double>();
+    MatrixXd Mm = MatrixXd::Zero(n, n);
+    Mm.diagonal().head(p).setConstant(s2 / eta(0));
+    Mm.diagonal().tail(m * c).setConstant(s2 / eta(1));
+    VectorXd rhs = VectorXd::Zero(n);
+    for (Index k = 0; k < m; ++k) {
+      const bayesid::Regression rk = model->regression_at(d, k, eta);
+      MatrixXd rows = MatrixXd::Zero(N, n);
+      rows.leftCols(p) = rk.psi;
+      rows.middleCols(p + k * c, c) = rk.phi;
+      Mm += rows.transpose() * rows;
+      rhs += rows.transpose() * d.y.col(k);
+    }
+    const VectorXd post = Mm.ldlt().solve(rhs);
+    CAPTURE(o["hyperparameters"].dump());
+    CHECK((eta.tail(p) - post.head(p)).norm() <= 1e-4 * post.head(p).norm());
+    CHECK((json_vector(o["theta"]) - post.segment(p, c)).norm() <= 1e-4 * post.segment(p, c).norm());
+  }
   // A Gaussian mean is learnt, not taken from samples.
   try {
     (void)bayesid::Pipeline::build(model_spec + fixed + " | rls(mean_samples=10)", reg).run(d);

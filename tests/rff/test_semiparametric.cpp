@@ -85,7 +85,8 @@ TEST_CASE("Proposition 6.3.1: SPK's estimate tends to SP's as γ → ∞ (ρ, σ
   const Dataset data = pendulum(80, 3, dir / "p.urdf");
   const std::string robot = fmt::format("urdf='{}', d=15, seed=2, tau=1.5", (dir / "p.urdf").string());
   const auto sp = make_model("rff(rbd=mean, " + robot + ")");
-  const auto spk = make_model("rff(rbd=kernel, " + robot + ")");
+  const auto spk = make_model("rff(rbd=kernel, pi=per_output, " + robot + ")");
+  const auto spk1 = make_model("rff(rbd=kernel, " + robot + ")");  // one π for every output: π integrated out
   const double rho2 = 0.7, tau = 1.5, sigma2 = 0.05;
   // The naive quantities of the proof: R = ρ²ΦΦᵀ + σ²I (N × N), π̂_WLS (6.45).
   const bayesid::Regression reg = sp->regression(data, 0);
@@ -134,6 +135,37 @@ TEST_CASE("Proposition 6.3.1: SPK's estimate tends to SP's as γ → ∞ (ρ, σ
   }
   CHECK(last_pi < 1e-5);
   CHECK(last_alpha < 1e-5);
+  CHECK(last_gap < 1e-5);
+
+  // SPK with π in the prior's mean (pi=shared, Prior::add_mean_prior): on one output the same
+  // model as θ = [π; α]. At π = E[π | Y] (the per-output posterior's π block) its value is that
+  // evidence and its α the same posterior mean; as γ → ∞ it tends to SP in the same way.
+  const bayesid::Prior prior_1 = spk1->prior(data);
+  REQUIRE(prior_1.hyper_count() == 3 + p);  // rbd.lambda, lambda, tau, pi1..pip
+  REQUIRE(prior_1.has_mean_prior());
+  REQUIRE(spk1->dim(data) == c);
+  last_gap = HUGE_VAL;
+  for (const double gamma2 : {1.0, 1e2, 1e4, 1e6, 1e8}) {
+    CAPTURE(gamma2);
+    VectorXd eta(3);
+    eta << gamma2, rho2, tau;
+    const Stats s = spk->statistics_at(data, 0, eta, nullptr);
+    bayesid::MarginalLikelihood f(s, prior_k);
+    const VectorXd theta = f.posterior(eta, sigma2, false).mean;
+    VectorXd eta_1(3 + p);
+    eta_1 << gamma2, rho2, tau, theta.head(p);
+    const Stats s1 = spk1->statistics_at(data, 0, eta_1, nullptr);
+    bayesid::MarginalLikelihood f1(s1, prior_1);
+    const bayesid::Evidence e1 = f1.evaluate(eta_1, sigma2, true);
+    const double joint = f.evaluate(eta, sigma2, false).value;
+    CHECK(std::abs(e1.value - joint) <= 1e-9 * std::abs(joint));
+    CHECK(e1.d_eta.tail(p).norm() <= 1e-6 * (1.0 + std::abs(e1.value)));  // stationary in π there
+    const VectorXd alpha_1 = f1.posterior(eta_1, sigma2, false).mean;
+    CHECK((alpha_1 - theta.tail(c)).norm() <= 1e-8 * theta.tail(c).norm());
+    const double gap = std::abs(e1.value - e_sp.value - p * std::log(gamma2) - logdet_G);
+    if (gamma2 > 1.0) CHECK(gap < last_gap);
+    last_gap = gap;
+  }
   CHECK(last_gap < 1e-5);
 }
 
@@ -297,7 +329,9 @@ TEST_CASE("every thesis label of §6.3 is one spec string through the CLI on a s
                           {"NP-ML", "rff(d=10, tau=3) | ml | eb", true},
                           {"SP-ML", "rff(d=10, tau=3, rbd=mean, robot='icub-right-arm') | ml | eb", true},
                           {"SP2-ML", "rff(d=10, tau=3, rbd=ls, robot='icub-right-arm') | ml | eb", true},
-                          {"SPK-ML", "rff(d=10, tau=3, rbd=kernel, robot='icub-right-arm') | ml | eb", false}};
+                          {"SPK-ML", "rff(d=10, tau=3, rbd=kernel, robot='icub-right-arm') | ml | eb", true},
+                          {"SPK-ML per output", "rff(d=10, tau=3, rbd=kernel, pi=per_output, robot='icub-right-arm') | ml | eb",
+                           false}};
   std::map<std::string, double> evidence;
   for (const Label& label : labels) {
     CAPTURE(label.name);
