@@ -140,8 +140,8 @@ int main() {
   }
   // 3. The semiparametric models (§6.3.2) on 1000 samples of arm: the statistics of SP at τ
   // (random features plus the RBD regressor Ψ_k, rebuilt at every τ) against NP's, at d = 200,
-  // and one whole fit `… | ml | eb` (or `… | vs | eb`) of each thesis label at d = 50 (SPK: one
-  // channel per output; P: one π for all six, the stacked rows).
+  // and one whole fit `… | ml | eb` (or `… | vs | eb`) of each thesis label at d = 50 (P: one π
+  // for all six, the stacked rows; SPK: one π, integrated out; SPK per output: six channels).
   {
     auto gen = registry.create<DatasetGenerator>(*registry.bind_text("arm(samples=1000, seed=1)", Kind::dataset));
     Dataset data = gen->generate(0).data;
@@ -160,6 +160,7 @@ int main() {
              {"SP-ML", "rff(d=50, tau=3, rbd=mean) | ml | eb"},
              {"SP2-ML", "rff(d=50, tau=3, rbd=ls) | ml | eb"},
              {"SPK-ML", "rff(d=50, tau=3, rbd=kernel) | ml | eb"},
+             {"SPK-ML-per-output", "rff(d=50, tau=3, rbd=kernel, pi=per_output) | ml | eb"},
              {"NP-VS", "rff(d=50, tau=3) | vs | eb"},
              {"SP2-VS", "rff(d=50, tau=3, rbd=ls) | vs | eb"}}) {
       const Pipeline pipeline = Pipeline::build(spec, registry, data.slice(0, 0));
@@ -180,13 +181,24 @@ int main() {
   // 4. Streams (bayesid online): one PipelineStream::push of one row, after the stages before
   // rls have run — the rows at η (Φ of one sample; FVA: its M = 10 samples of past through
   // the filters), the RLS update of the factor shared by the 6 outputs (c = 400) and ε_t
-  // (T = 25) — over 3000 samples of arm, η fixed.
+  // (T = 25) — over 3000 samples of arm, η fixed. SPK (one π): the same factor with the
+  // m(1 + p) columns y_k, Ψ_k and π's p × p information matrix (its Cholesky every sample).
   {
     auto gen = registry.create<DatasetGenerator>(*registry.bind_text("arm(samples=3000, seed=1)", Kind::dataset));
     const Dataset all = gen->generate(0).data;
     nlohmann::json streams = nlohmann::json::object();
+    std::string spk = "rff(d=200, seed=1, tau=3, rbd=kernel) | fixed(rbd.lambda=1, lambda=1, tau=3";
+    {
+      Dataset state = all;
+      state.u = MatrixXd(all.u.leftCols(12));
+      state.input_names.resize(12);
+      auto model = registry.create<Model>(*registry.bind_text("rff(d=200, seed=1, tau=3, rbd=kernel)", Kind::model));
+      for (Index i = 0; i < model->prior(state.slice(0, 100)).mean_dim(); ++i) spk += ", pi" + std::to_string(i + 1) + "=0";
+      spk += ", sigma2=0.01) | rls(horizon=25)";
+    }
     for (const auto& [label, spec, inputs] :
          std::vector<std::tuple<std::string, std::string, Index>>{
+             {"SPK", spk, 12},
              {"NP", "rff(d=200, seed=1, tau=3) | fixed(lambda=1, tau=3, sigma2=0.01) | rls(horizon=25)", 12},
              {"NP-FVA",
               "rff(d=200, seed=1, tau=3, locations=fva, ts=0.05, lags=10) | fixed(lambda=1, tau=3, alpha1=10, "

@@ -249,6 +249,8 @@ TEST_CASE("NP-ML-FVA and NP-ML-FSF from one spec string through the CLI, and the
       {"rff(locations=fsf, lags=0) | ml | eb", "q1,q2,q3,q4", 2, "lags"},
       {"rff(locations=fva, rbd=ls, robot='icub-right-arm') | ml | eb", "q1,q2,q3,q4", 2, "nonparametric model"},
       {"rff(locations=fva) | ml | eb", "q1,q2,q3,q4,dq1", 3, "input 'dq1' looks like a numerical derivative"},
+      {"rff(rbd=mean, pi=per_output, robot='icub-right-arm') | ml | eb", "q1,q2,q3,q4", 2, "pi= applies to rbd=kernel"},
+      {"rff(rbd=kernel, pi=both, robot='icub-right-arm') | ml | eb", "q1,q2,q3,q4", 2, "pi"},
   };
   for (const Bad& b : bad) {
     CAPTURE(b.spec);
