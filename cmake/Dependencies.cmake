@@ -13,7 +13,7 @@ find_package(Threads REQUIRED)
 # libblas.so.3 alternative (which may be the reference BLAS or ATLAS, slower than Eigen).
 find_library(BAYESID_OPENBLAS NAMES openblas)
 if(NOT BAYESID_OPENBLAS)
-  message(FATAL_ERROR "OpenBLAS not found (Debian: libopenblas-serial-dev, or any libopenblas*-dev flavour)")
+  message(FATAL_ERROR "OpenBLAS not found (Debian: libopenblas-pthread-dev, or any libopenblas*-dev flavour)")
 endif()
 # MPI for distributed studies (`mpirun -np R bayesid study`): optional; without it a
 # study runs on threads in one process (and --shard/--merge spread it by hand).

@@ -26,6 +26,7 @@ void dlauum_(const char* uplo, const int* n, double* a, const int* lda, int* inf
 // OpenBLAS's own (every flavour has them).
 void openblas_set_num_threads(int threads);
 char* openblas_get_config(void);
+int openblas_get_parallel(void);  // 0: the sequential build, 1: pthreads, 2: OpenMP
 }
 
 namespace bayesid::dense {
@@ -37,13 +38,32 @@ namespace {
 
 // The kernels are called with c ≤ a few hundred, one estimate per thread (study workers,
 // hosts): OpenBLAS's own threads would only contend with those. A flavour with threads
-// (libopenblas0-pthread) is asked for one, unless the user chose through OpenBLAS's
-// environment variables.
-void single_threaded() {
+// (libopenblas0-pthread, the one cmake/debian-packages.txt installs) is asked for one, unless
+// the user chose through OpenBLAS's environment variables.
+//
+// Concurrent callers. OpenBLAS's sequential build (Debian's libopenblas0-serial 0.3.21) is
+// not safe to call from several threads at once: its level-3 routines share work buffers
+// without a lock, and four threads calling dsyrk, dpotrf or dgemm concurrently got other
+// bits than the same calls one after another in 8 to 60 of 80 trials (a race, not rounding:
+// the pthreads build gives the sequential bits every time). With that build every call
+// below holds one process-wide lock, so threads are correct and serialised in BLAS; with a
+// threaded build (pthreads, OpenMP: the library locks its own buffers) the lock is not taken.
+// (Configured when libbayesid is loaded, so that the plugins' own BLAS and LAPACK calls, Ipopt's
+// MUMPS and Ceres's, also run on one thread when OpenBLAS provides libblas.so.3.)
+bool configure() {
   static std::once_flag once;
+  static bool serial = false;
   std::call_once(once, [] {
     if (!std::getenv("OPENBLAS_NUM_THREADS") && !std::getenv("OMP_NUM_THREADS")) openblas_set_num_threads(1);
+    serial = openblas_get_parallel() == 0;
   });
+  return serial;
+}
+[[maybe_unused]] const bool configured_at_load = configure();
+
+[[nodiscard]] std::unique_lock<std::mutex> enter() {
+  static std::mutex lock;
+  return configure() ? std::unique_lock<std::mutex>(lock) : std::unique_lock<std::mutex>();
 }
 
 // LAPACK's dimensions are int: a c×c matrix with c ≥ 2³¹ would need 32 EiB.
@@ -78,7 +98,7 @@ bool cholesky_lower(Eigen::Ref<MatrixXd> A) noexcept {
   const Index n = A.rows();
   if (n != A.cols()) return false;
   if (n == 0) return true;
-  single_threaded();
+  const auto guard = enter();
   const int nn = lapack_int(n), ld = lapack_int(A.outerStride());
   int info = 0;
   dpotrf_("L", &nn, A.data(), &ld, &info);
@@ -94,7 +114,7 @@ bool cholesky_lower(Eigen::Ref<MatrixXd> A) noexcept {
 void lower_inverse_in_place(Eigen::Ref<MatrixXd> L) noexcept {
   const Index n = L.rows();
   if (n == 0) return;
-  single_threaded();
+  const auto guard = enter();
   L.triangularView<Eigen::StrictlyUpper>().setZero();
   inverse_block(L.data(), lapack_int(n), lapack_int(L.outerStride()));
 }
@@ -119,7 +139,7 @@ void triangular_solves(const Eigen::Ref<const MatrixXd>& L, Eigen::Ref<MatrixXd>
     }
     return;
   }
-  single_threaded();
+  const auto guard = enter();
   const int m = lapack_int(n), k = lapack_int(B.cols()), lda = lapack_int(L.outerStride()),
             ldb = lapack_int(B.outerStride());
   const double one = 1.0;
@@ -140,7 +160,7 @@ void lower_solve(const Eigen::Ref<const MatrixXd>& L, Eigen::Ref<MatrixXd> B) no
 void lower_gram(const Eigen::Ref<const MatrixXd>& L, Eigen::Ref<MatrixXd> Z) noexcept {
   const Index n = L.rows();
   if (n == 0) return;
-  single_threaded();
+  const auto guard = enter();
   Z.triangularView<Eigen::Lower>() = L.triangularView<Eigen::Lower>();
   const int nn = lapack_int(n), ld = lapack_int(Z.outerStride());
   int info = 0;
@@ -156,7 +176,7 @@ void gram_lower(const Eigen::Ref<const MatrixXd>& A, Eigen::Ref<MatrixXd> C, dou
     else C.triangularView<Eigen::Lower>() *= beta;
     return;
   }
-  single_threaded();
+  const auto guard = enter();
   const int nn = lapack_int(n), kk = lapack_int(k), lda = lapack_int(A.outerStride()), ldc = lapack_int(C.outerStride());
   dsyrk_("L", "T", &nn, &kk, &alpha, A.data(), &lda, &beta, C.data(), &ldc);
 }
@@ -170,7 +190,7 @@ void cross_product(const Eigen::Ref<const MatrixXd>& A, const Eigen::Ref<const M
     else C *= beta;
     return;
   }
-  single_threaded();
+  const auto guard = enter();
   const int mm = lapack_int(m), nn = lapack_int(n), kk = lapack_int(k), lda = lapack_int(A.outerStride()),
             ldb = lapack_int(B.outerStride()), ldc = lapack_int(C.outerStride());
   dgemm_("T", "N", &mm, &nn, &kk, &alpha, A.data(), &lda, B.data(), &ldb, &beta, C.data(), &ldc);
@@ -185,7 +205,7 @@ void symmetric_cross_lower(const Eigen::Ref<const MatrixXd>& A, const Eigen::Ref
     else C.triangularView<Eigen::Lower>() *= beta;
     return;
   }
-  single_threaded();
+  const auto guard = enter();
   const int nn = lapack_int(n), kk = lapack_int(k), lda = lapack_int(A.outerStride()), ldb = lapack_int(B.outerStride()),
             ldc = lapack_int(C.outerStride());
   dsyr2k_("L", "T", &nn, &kk, &alpha, A.data(), &lda, B.data(), &ldb, &beta, C.data(), &ldc);
@@ -199,7 +219,12 @@ void symmetrize_lower(Eigen::Ref<MatrixXd> C) noexcept {
 
 std::string backend() {
   const char* config = openblas_get_config();
-  return config ? std::string(config) : std::string("OpenBLAS");
+  std::string out = config ? std::string(config) : std::string("OpenBLAS");
+  const int parallel = openblas_get_parallel();
+  out += parallel == 0   ? " (sequential build: calls from several threads are serialised)"
+         : parallel == 1 ? " (pthreads build, one thread per call)"
+                         : " (OpenMP build, one thread per call)";
+  return out;
 }
 
 }  // namespace bayesid::dense

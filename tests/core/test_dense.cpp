@@ -6,8 +6,11 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
+#include <cstring>
 #include <limits>
 #include <random>
+#include <thread>
+#include <vector>
 
 #include "support.hpp"
 
@@ -109,4 +112,50 @@ TEST_CASE("dense: a matrix that is not positive definite, holds a NaN or is not 
   MatrixXd empty(0, 0);
   CHECK(bayesid::dense::cholesky_lower(empty));
   CHECK(bayesid::dense::backend().find("OpenBLAS") != std::string::npos);
+}
+
+TEST_CASE("dense: four threads calling every kernel at once get the bits of the calls one after another") {
+  // Debian's sequential OpenBLAS shares its level-3 work buffers between threads without a
+  // lock: concurrent dsyrk/dpotrf/dgemm gave other bits in 8–60 of 80 such trials, which is
+  // what `enter()` in framework/src/dense.cpp serialises (a threaded build locks them itself).
+  const auto work = [](std::uint64_t seed, Index n) {
+    std::mt19937_64 rng(seed);
+    std::normal_distribution<double> g;
+    MatrixXd A(300, n), B(300, n);
+    for (Index j = 0; j < n; ++j)
+      for (Index i = 0; i < 300; ++i) {
+        A(i, j) = g(rng);
+        B(i, j) = g(rng);
+      }
+    MatrixXd acc = MatrixXd::Zero(n, n), C(n, n), D(n, n), X(n, n);
+    for (int r = 0; r < 40; ++r) {
+      bayesid::dense::gram_lower(A, C);
+      bayesid::dense::symmetric_cross_lower(A, B, D);
+      bayesid::dense::symmetrize_lower(C);
+      C.diagonal().array() += static_cast<double>(n);
+      if (!bayesid::dense::cholesky_lower(C)) return MatrixXd(MatrixXd::Constant(n, n, std::nan("")));
+      bayesid::dense::lower_inverse(C, X);
+      bayesid::dense::lower_gram(X, D);
+      bayesid::dense::cross_product(A, B, X);
+      bayesid::dense::cholesky_solve(C, X);
+      acc += D + X;
+    }
+    return acc;
+  };
+  CAPTURE(bayesid::dense::backend());
+  for (Index n : {30, 120}) {
+    CAPTURE(n);
+    std::vector<MatrixXd> sequential, parallel(4);
+    for (std::uint64_t i = 0; i < 4; ++i) sequential.push_back(work(i, n));
+    for (const MatrixXd& m : sequential) REQUIRE(m.allFinite());
+    int differ = 0;
+    for (int trial = 0; trial < 10; ++trial) {
+      std::vector<std::thread> threads;
+      for (std::uint64_t i = 0; i < 4; ++i) threads.emplace_back([&, i] { parallel[i] = work(i, n); });
+      for (auto& t : threads) t.join();
+      for (std::size_t i = 0; i < 4; ++i)
+        differ += std::memcmp(sequential[i].data(), parallel[i].data(), sizeof(double) * static_cast<std::size_t>(n * n)) != 0;
+    }
+    CHECK(differ == 0);
+  }
 }
