@@ -250,8 +250,8 @@ class Prior {
   std::vector<Hyper> extra_;  // add_hyperparameters, names prefixed
   MeanFunction mean_;
   Eigen::Index mean_dim_ = 0;
-  int mean_prior_group_ = -1;
-  Eigen::Index mean_offset_ = -1;  // index into groups_ of add_mean_prior's kernel (-1: none)
+  int mean_prior_group_ = -1;       // index into groups_ of add_mean_prior's kernel (-1: none)
+  Eigen::Index mean_offset_ = -1;  // η index of β's first coefficient (set_mean_from_hyperparameters; -1: none)
   Eigen::Index dim_ = 0;
   Eigen::Index hyper_count_ = 0;
   Eigen::VectorXd lower_, upper_;  // the boxes of η, cached for contains()
