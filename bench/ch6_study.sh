@@ -43,6 +43,25 @@ PY
 robot="robot='icub-right-arm'"
 state="q1,q2,q3,q4,dq1,dq2,dq3,dq4,ddq1,ddq2,ddq3,ddq4"
 positions="q1,q2,q3,q4"
+# One τ serves every input of the features (6.14), and q, q̇, q̈ differ in scale by a factor of
+# about 25 on this arm. The thesis gives the features the raw inputs, and so does this study by
+# default. CH6_SCALE=std divides every input of the features by its standard deviation over the
+# initialisation samples (the first 1000, which the protocol may use; rff's scale=), the
+# derivative-free models' positions likewise; the RBD parts read the raw inputs, and a row
+# NP-ML-unscaled keeps NP-ML on the raw inputs beside them (left out of the relations).
+scales() {  # scales COLUMNS: "scale=[s1, ..., sn], " of the first 1000 rows of run1.csv
+  [ "${CH6_SCALE:-none}" = std ] || return 0
+  python3 - "$work/run1.csv" "$1" <<'PY'
+import csv, statistics, sys
+rows = csv.reader(open(sys.argv[1]))
+head = next(rows)
+cols = [head.index(c) for c in sys.argv[2].split(",")]
+data = [r for _, r in zip(range(1000), rows)]
+print("scale=[" + ", ".join(f"{statistics.stdev(float(r[c]) for r in data):.6g}" for c in cols) + "], ", end="")
+PY
+}
+xs="$(scales "$state")"
+qs="$(scales "$positions")"
 # P has one π for the six outputs (the thesis's model, one σ²); P-per-output, beside it, one π
 # per output channel (not one robot: each component of the wrench gets its own inertias).
 # SP2's π̂ (least squares) comes from the same first 1000 samples (rls(mean_samples=1000)); SPK
@@ -53,18 +72,19 @@ fd="ts=0.05, lags=10"
 cat > "$work/models" <<EOS
 P	$state	rbd($robot) | ml(samples=1000) | rls(horizon=25)
 P-per-output	$state	rbd($robot, pi=per_output) | ml(samples=1000) | rls(horizon=25)
-NP-ML	$state	rff(d=$d, tau=3) | ml(samples=1000) | rls(horizon=25)
-NP-VS	$state	rff(d=$d, tau=3) | vs(samples=1000) | rls(horizon=25)
-SP-ML	$state	rff(d=$d, tau=3, rbd=mean, $robot) | ml(samples=1000) | rls(horizon=25)
-SP2-ML	$state	rff(d=$d, tau=3, rbd=ls, $robot) | ml(samples=1000) | rls(horizon=25, mean_samples=1000)
-SP2-VS	$state	rff(d=$d, tau=3, rbd=ls, $robot) | vs(samples=1000) | rls(horizon=25, mean_samples=1000)
-SPK-ML	$state	rff(d=$d, tau=3, rbd=kernel, $robot) | ml(samples=1000) | rls(horizon=25)
-SPK-ML-per-output	$state	rff(d=$d, tau=3, rbd=kernel, pi=per_output, $robot) | ml(samples=1000) | rls(horizon=25)
-NP-ML-FVA	$positions	rff(d=$d, tau=3, locations=fva, $fd) | ml(samples=1000) | rls(horizon=25)
-NP-ML-FSF	$positions	rff(d=$d, tau=3, locations=fsf, features=3, $fd) | ml(samples=1000) | rls(horizon=25)
-NP-ML-FSF-k2	$positions	rff(d=$d, tau=3, locations=fsf, features=2, $fd) | ml(samples=1000) | rls(horizon=25)
-NP-ML-FSF-k4	$positions	rff(d=$d, tau=3, locations=fsf, features=4, $fd) | ml(samples=1000) | rls(horizon=25)
+NP-ML	$state	rff(d=$d, ${xs}tau=3) | ml(samples=1000) | rls(horizon=25)
+NP-VS	$state	rff(d=$d, ${xs}tau=3) | vs(samples=1000) | rls(horizon=25)
+SP-ML	$state	rff(d=$d, ${xs}tau=3, rbd=mean, $robot) | ml(samples=1000) | rls(horizon=25)
+SP2-ML	$state	rff(d=$d, ${xs}tau=3, rbd=ls, $robot) | ml(samples=1000) | rls(horizon=25, mean_samples=1000)
+SP2-VS	$state	rff(d=$d, ${xs}tau=3, rbd=ls, $robot) | vs(samples=1000) | rls(horizon=25, mean_samples=1000)
+SPK-ML	$state	rff(d=$d, ${xs}tau=3, rbd=kernel, $robot) | ml(samples=1000) | rls(horizon=25)
+SPK-ML-per-output	$state	rff(d=$d, ${xs}tau=3, rbd=kernel, pi=per_output, $robot) | ml(samples=1000) | rls(horizon=25)
+NP-ML-FVA	$positions	rff(d=$d, ${qs}tau=3, locations=fva, $fd) | ml(samples=1000) | rls(horizon=25)
+NP-ML-FSF	$positions	rff(d=$d, ${qs}tau=3, locations=fsf, features=3, $fd) | ml(samples=1000) | rls(horizon=25)
+NP-ML-FSF-k2	$positions	rff(d=$d, ${qs}tau=3, locations=fsf, features=2, $fd) | ml(samples=1000) | rls(horizon=25)
+NP-ML-FSF-k4	$positions	rff(d=$d, ${qs}tau=3, locations=fsf, features=4, $fd) | ml(samples=1000) | rls(horizon=25)
 EOS
+[ -n "$xs" ] && printf 'NP-ML-unscaled\t%s\t%s\n' "$state" "rff(d=$d, tau=3) | ml(samples=1000) | rls(horizon=25)" >> "$work/models"
 if [ -n "${CH6_MODELS:-}" ]; then  # a comma-separated subset, e.g. CH6_MODELS=P,NP-ML
   awk -F'\t' -v keep="$CH6_MODELS" 'BEGIN { n = split(keep, k, ","); for (i = 1; i <= n; i++) want[k[i]] = 1 } want[$1]' \
     "$work/models" > "$work/models.keep" && mv "$work/models.keep" "$work/models"
@@ -163,7 +183,8 @@ with open(f"{out}/epsilon.csv", "w") as fh:
 def ok(x): return x == x  # not NaN
 t = table
 rel = []
-variants = ("P-per-output", "SPK-ML-per-output")  # one π per output channel: not the thesis' models
+# One π per output channel, or the raw inputs: beside the thesis' models, not among them.
+variants = ("P-per-output", "SPK-ML-per-output", "NP-ML-unscaled")
 others = [m for m in t if not m.startswith("P") and m not in variants]  # §6.3's other models
 if "P" in t and others:
     rel.append(("P is the worst (steady-state medians of ε^F and ε^T)",

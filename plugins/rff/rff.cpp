@@ -52,6 +52,7 @@
 // which the mean's prior carries: the core's c×c factor and a p×p one). P stacks them (θ = π
 // alone). rff(rbd=kernel, pi=per_output) estimates one π per output channel instead.
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <bayesid/dense.hpp>
 #include <bayesid/plugin.hpp>
@@ -115,7 +116,7 @@ class RffModel final : public bayesid::Model {
  public:
   RffModel(RandomFeatures features, double tau, std::shared_ptr<const bayesid::Kernel> kernel, Rbd rbd,
            std::shared_ptr<const RbdRegressor> regressor, std::shared_ptr<const bayesid::Kernel> rbd_prior,
-           std::optional<Locations> locations, bool shared_pi = true)
+           std::optional<Locations> locations, bool shared_pi = true, VectorXd scale = {})
       : features_(std::move(features)),
         tau_(tau),
         kernel_(std::move(kernel)),
@@ -123,7 +124,8 @@ class RffModel final : public bayesid::Model {
         regressor_(std::move(regressor)),
         rbd_prior_(std::move(rbd_prior)),
         locations_(std::move(locations)),
-        coupled_(rbd == Rbd::kernel && !shared_pi) {}
+        coupled_(rbd == Rbd::kernel && !shared_pi),
+        scale_(std::move(scale)) {}
 
   Index dim(const Dataset& data) const override {
     return features_.dim() + (coupled_ ? regressor_->dim(layout(data)) : 0);
@@ -282,16 +284,22 @@ class RffModel final : public bayesid::Model {
                 std::vector<MatrixXd>* dloc) const {
     const Index t = tau_index();
     const double tau = eta(t);
+    // The angles (N × d) and their derivatives in buffers kept per thread, like Φ.
+    thread_local MatrixXd a, da;
     if (!locations_) {
-      features_.into(data.u, tau, phi, dtau);
+      if (scale_.size() == 0) {
+        features_.into(data.u, tau, phi, dtau);
+        return;
+      }
+      a.resize(data.samples(), features_.frequency_count());
+      a.noalias() = data.u * frequencies(data.u.cols()).transpose();
+      features_.angles_into(a, tau, phi, dtau);
       return;
     }
     const VectorXd h = eta.segment(t + 1, locations_->count());
     std::vector<MatrixXd> dc;
     const MatrixXd C = locations_->coefficients(h, dloc ? &dc : nullptr);
-    const MatrixXd omega = features_.frequencies(locations_->features() * data.u.cols());
-    // The angles (N × d) and their derivatives in buffers kept per thread, like Φ.
-    thread_local MatrixXd a, da;
+    const MatrixXd omega = frequencies(data.u.cols());
     a.resize(data.samples(), omega.rows());
     a.noalias() = locations_->map(data.u, C) * omega.transpose();
     features_.angles_into(a, tau, phi, dtau);
@@ -306,6 +314,17 @@ class RffModel final : public bayesid::Model {
         features_.along_into(phi, da, tau, (*dloc)[i]);
       }
     }
+  }
+  /// ω_1..ω_d (rows) for `inputs` record inputs, each feature's column j (of input j, or of
+  /// feature f of joint j with derivative-free locations) divided by scale_(j): the angles
+  /// ωᵀ(x ⊘ s) of the scaled inputs at no extra cost per row (the location maps are linear).
+  MatrixXd frequencies(Index inputs) const {
+    const Index k = locations_ ? locations_->features() : 1;
+    MatrixXd omega = features_.frequencies(k * inputs);
+    if (scale_.size() == inputs)
+      for (Index f = 0; f < k; ++f)
+        omega.middleCols(f * inputs, inputs).array().rowwise() /= scale_.transpose().array();
+    return omega;
   }
   Index tau_index() const {
     Index h = static_cast<Index>(kernel_->hyperparameters().size());
@@ -333,6 +352,11 @@ class RffModel final : public bayesid::Model {
       throw bayesid::DataError("rff needs at least one input column (the input locations x)", data.source);
     if (data.samples() < 1) throw bayesid::DataError("rff needs at least one sample; the record has none", data.source);
     if (regressor_) (void)layout(data);
+    if (scale_.size() != 0 && scale_.size() != data.inputs())
+      throw bayesid::DataError(fmt::format("rff(scale=[…]) divides {} inputs, but the record has {} ({}): give one "
+                                           "scale per input column, in the record's order",
+                                           scale_.size(), data.inputs(), fmt::join(data.input_names, ", ")),
+                               data.source);
     if (locations_)
       for (const std::string& name : data.input_names)
         if (is_derivative_name(name))
@@ -357,6 +381,7 @@ class RffModel final : public bayesid::Model {
   std::shared_ptr<const bayesid::Kernel> rbd_prior_;
   std::optional<Locations> locations_;
   bool coupled_;  ///< SPK with one π per output channel (θ_k = [π; α_k]); else π (if any) is one for every output
+  VectorXd scale_;  ///< per-input divisors of the features' inputs (empty: none); the RBD part reads the raw inputs
 };
 
 /// P (thesis eq. 6.6, 6.22–6.24): y_k = Ψ_kπ + e_k, π ~ N(0, K(η)) (diag: γ²I) — one π, the
@@ -465,7 +490,8 @@ void register_components(bayesid::Registry& registry) {
       "has α_k ~ N(0, ρ²I) with the prior `kernel` (diag: ρ² = lambda) and one noise variance, so `ml` tunes ρ², τ "
       "(and σ²) on the joint evidence from one factorisation, with the exact gradient through Φ(τ); NP-ML is "
       "'rff(d=200) | ml | eb'. `tau` is τ's starting value; ml searches it in [tau/1000, 1000·tau] from the grid "
-      "{tau/4, tau, 4·tau}. Give inputs of comparable scale (one τ serves every input). rbd=mean (SP): the RBD mean "
+      "{tau/4, tau, 4·tau}. One τ serves every input: give inputs of comparable scale, or scale=[s_1, …, s_n] (the "
+      "features see x_j/s_j; e.g. the inputs' standard deviations on the first samples). rbd=mean (SP): the RBD mean "
       "ψ(x)ᵀπ with the base parameters π as hyperparameters pi1..pip (start: least squares); rbd=ls (SP2): π by "
       "least squares first, the features on the residuals; rbd=kernel (SPK): the prior rbd_prior on π (diag: γ² "
       "= rbd.lambda) beside ρ²I on α, one π for every output (pi=shared): π ~ N(0, γ²I) is integrated out of the "
@@ -486,6 +512,12 @@ void register_components(bayesid::Registry& registry) {
                  .def(1.0)
                  .in(Range::above(0.0)));
   schema.add(param::boolean("bias", "add a constant regressor (prior variance from the same kernel)").def(false));
+  schema.add(param::list("scale", Type::real,
+                         "one positive divisor per input column: the features see x_j/s_j (e.g. each input's "
+                         "standard deviation on the training samples), so one τ can serve inputs of different "
+                         "units; the RBD part (rbd=) reads the raw inputs. Absent: the inputs as they are")
+                 .in(Range::closed(1, 10000))
+                 .opt());
   schema.add(param::component("kernel", Kind::kernel, "prior covariance of each α_k (diag: ρ²I)").def_spec("diag"));
   schema.add(param::enumeration("rbd", {"none", "mean", "ls", "kernel"},
                                 "the RBD part: none (NP), mean (SP, π a hyperparameter), ls (SP2, π by least squares), "
@@ -537,13 +569,24 @@ void register_components(bayesid::Registry& registry) {
     }
     if (c.has("pi") && rbd != Rbd::kernel) c.fail("pi", "pi= applies to rbd=kernel (SP and SP2 have one π for every output)");
     const bool shared_pi = !c.has("pi") || c.string("pi") == "shared";
+    VectorXd scale;
+    if (c.has("scale")) {
+      const auto& list = c.list("scale");
+      scale.resize(static_cast<Index>(list.size()));
+      for (std::size_t j = 0; j < list.size(); ++j) {
+        const double s = list[j].as_real();
+        if (!std::isfinite(s) || !(s > 0))
+          c.fail_at(list[j].where, fmt::format("every scale must be positive and finite, got {}", s));
+        scale(static_cast<Index>(j)) = s;
+      }
+    }
     std::shared_ptr<const RbdRegressor> regressor;
     if (rbd != Rbd::none) regressor = make_regressor(c);
     return std::make_unique<RffModel>(
         RandomFeatures(static_cast<Index>(c.integer("d")), static_cast<std::uint64_t>(c.integer("seed")),
                        c.boolean("bias")),
         tau, c.make<Kernel>("kernel"), rbd, std::move(regressor), c.make<Kernel>("rbd_prior"), std::move(locations),
-        shared_pi);
+        shared_pi, std::move(scale));
   });
 
   Schema p(Kind::model, "rbd",

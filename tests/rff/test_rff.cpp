@@ -11,6 +11,7 @@
 #include <bayesid/registry.hpp>
 #include <doctest/doctest.h>
 #include <nlohmann/json.hpp>
+#include <algorithm>
 #include <random>
 
 #include "pipeline_support.hpp"
@@ -315,4 +316,53 @@ TEST_CASE("bad rff parameters are one-line spec errors (exit 2) before any data 
   }
   CHECK_THROWS_AS((void)bayesid::Pipeline::build("rff(tau=1e999) | ml | eb", bayesid::Registry::instance()),
                   bayesid::SpecError);
+}
+
+TEST_CASE("rff(scale=[s]) is rff on the inputs x ⊘ s: Φ, the statistics and ∂Stats/∂τ, with and without locations") {
+  const Dataset data = static_map(50, 9);
+  Dataset divided = data;
+  const VectorXd s = (VectorXd(2) << 0.25, 3.0).finished();
+  for (Index j = 0; j < 2; ++j) divided.u.col(j) /= s(j);
+  for (const std::string extra : {"", ", locations=fva, lags=4, ts=0.1", ", locations=fsf, features=2, lags=3"}) {
+    CAPTURE(extra);
+    const auto scaled = make_model(fmt::format("rff(d=12, seed=5, tau=0.8, scale=[0.25, 3]{})", extra));
+    const auto plain = make_model(fmt::format("rff(d=12, seed=5, tau=0.8{})", extra));
+    VectorXd eta = plain->prior(divided).initial();
+    eta(1) = 1.1;  // τ
+    std::vector<Stats> ds, dp;
+    const Stats a = scaled->statistics_at(data, Model::all_outputs, eta, &ds);
+    const Stats b = plain->statistics_at(divided, Model::all_outputs, eta, &dp);
+    CHECK((a.R - b.R).norm() <= 1e-12 * b.R.norm());
+    CHECK((a.r_more - b.r_more).norm() <= 1e-12 * b.r_more.norm());
+    REQUIRE(ds.size() == dp.size());
+    for (std::size_t i = 1; i < ds.size(); ++i) {
+      CAPTURE(i);
+      CHECK((ds[i].R - dp[i].R).norm() <= 1e-11 * dp[i].R.norm());
+      CHECK((ds[i].r - dp[i].r).norm() <= 1e-11 * std::max(1.0, dp[i].r.norm()));
+    }
+    const auto ra = scaled->regression_at(data, 1, eta), rb = plain->regression_at(divided, 1, eta);
+    CHECK((ra.phi - rb.phi).norm() <= 1e-12 * rb.phi.norm());
+    // The scale changes the model: without it the same η gives other features.
+    const auto rc = plain->regression_at(data, 1, eta);
+    CHECK((ra.phi - rc.phi).norm() > 1e-3 * rc.phi.norm());
+  }
+}
+
+TEST_CASE("rff(scale=…): a bad scale is a spec error, one per input or a data error naming the record's inputs") {
+  for (const std::string spec : {"rff(scale=[1, 0]) | ml | eb", "rff(scale=[1, -2]) | ml | eb",
+                                 "rff(scale=[]) | ml | eb", "rff(scale=2) | ml | eb", "rff(scale=[1, 1e999]) | ml | eb"}) {
+    CAPTURE(spec);
+    const auto res = bayesid::test::run_cli({"fit", "--spec", spec, "--data", "/nonexistent/data.csv"});
+    CHECK(res.code == 2);
+    CHECK(res.err.find("scale") != std::string::npos);
+    CHECK(res.err.find("nonexistent") == std::string::npos);
+  }
+  const fs::path csv = bayesid::test::temp_dir("rff-scale") / "map.csv";
+  write_csv(csv, static_map(40, 2));
+  const auto res = bayesid::test::run_cli({"fit", "--spec", "rff(d=10, scale=[1, 2, 3]) | ml | eb", "--data", csv.string(),
+                                           "--input", "u1,u2", "--output", "y1,y2"});
+  CAPTURE(res.err);
+  CHECK(res.code == 3);
+  CHECK(res.err.find("divides 3 inputs, but the record has 2 (u1, u2)") != std::string::npos);
+  CHECK(std::count(res.err.begin(), res.err.end(), '\n') == 1);
 }
