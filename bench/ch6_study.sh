@@ -220,6 +220,11 @@ lines = [f"# Thesis §6.5 on the simulated iCub right arm, d = {d} features (gen
          "Initialisation on the first 1000 XY samples, rls over the other 9000 (stage 1), then 5 XZ subsets of "
          "2000 samples each from θ̂¹ (stage 2); ε_t of (6.61) with T = 25 (one circle), ε^F over the forces, ε^T over "
          "the moments, averaged over the 5 subsets. Steady state: after 30 s of the subset.", "",
+         ("Inputs of the features: each divided by its standard deviation over the first 1000 samples "
+          "(CH6_SCALE=std, rff scale=); the RBD parts read them raw; NP-ML-unscaled is NP-ML on the raw inputs."
+          if os.environ.get("CH6_SCALE", "none") == "std" else
+          "Inputs of the features: the raw q, q̇, q̈ (the thesis's; CH6_SCALE=std divides each by its standard "
+          "deviation, see docs/results/ch6-scaled)."), "",
          "| model | ε^F steady median [q25, q75] | ε^T steady median [q25, q75] | ε^F first 60 s | ε^T first 60 s | "
          "ε^F stage 1 | ε^T stage 1 | s, run 1 | s, runs 2–5 |", "|---|---|---|---|---|---|---|---|---|"]
 for m, r in t.items():

@@ -409,7 +409,7 @@ class OnlineStream final : public bayesid::StageStream {
   }
 
   // Algorithm 4 (with the scaling D of SGP; D = I for bb): α and τ ← 0.9τ / 1.1τ.
-  double bb_alpha(const VectorXd& r, const VectorXd& w, const VectorXd& dvec) {
+  double bb_alpha(Eigen::Ref<const VectorXd> r, Eigen::Ref<const VectorXd> w, Eigen::Ref<const VectorXd> dvec) {
     const auto dinv_r = r.cwiseQuotient(dvec);
     const auto d_w = w.cwiseProduct(dvec);
     const double rw = dinv_r.dot(w);  // rᵀD⁻¹w
@@ -429,6 +429,32 @@ class OnlineStream final : public bayesid::StageStream {
     }
     tau_ *= 1.1;
     return a1;
+  }
+
+  // Δγ of an estimated forgetting factor: the Newton step −g_γ/h on f's γ section through
+  // z, with h = ∂²f/∂γ² by central differences of ∂f/∂γ at γ ± δ (δ = 10⁻³(1 − γ), one-sided
+  // below 1; two evaluations of the same statistics that the step's trials use), or
+  // kGammaStep toward descent where h ≤ 0; at most kGammaStep and inside (γ_min, 1].
+  double gamma_step(const VectorXd& z, double g) {
+    const Index e = d_ - 1;
+    const double gamma = z(e);
+    const double delta = std::max(1e-3 * (1.0 - gamma), 1e-9);
+    const auto slope_at = [&](double at) {
+      probe_z_ = z;
+      probe_z_(e) = at;
+      (void)objective(probe_z_, &probe_g_, nullptr);
+      return probe_g_(e);
+    };
+    double h = std::numeric_limits<double>::quiet_NaN();
+    try {
+      h = gamma + delta <= 1.0 ? (slope_at(gamma + delta) - slope_at(gamma - delta)) / (2 * delta)
+                               : (g - slope_at(gamma - delta)) / delta;
+    } catch (const bayesid::NumericalError&) {
+      // where the evidence cannot be evaluated: the fixed step below
+    }
+    double step = std::isfinite(h) && h > 0 ? -g / h : (g > 0 ? -kGammaStep : kGammaStep);
+    step = clamp(step, -kGammaStep, kGammaStep);
+    return clamp(step, lower_(e) - gamma, 1.0 - gamma);
   }
 
   // One projected step (Algorithm 3) from z_ with gradient g (f = f0). Returns the accepted
@@ -461,8 +487,14 @@ class OnlineStream final : public bayesid::StageStream {
       VectorXd& dvec = dvec_;
       if (rule == Update::bb) dvec.setOnes(d_);
       else sgp_scaling(z, g, v, dvec);
-      alpha = have_pair && r.squaredNorm() > 0 ? bb_alpha(r, w, dvec) : alpha0_;
+      // An estimated γ is not in the Barzilai–Borwein pair: its gradient grows like k² with
+      // the stream (the − ln det Γ_k term) and changes with every chunk, so w's γ entry
+      // measures the new data, not curvature, and α from it sat on α_min (η frozen). The η
+      // block takes α from its own pair; γ takes a Newton step (gamma_step).
+      const Index e = o_.forget == Forget::estimate ? d_ - 1 : d_;
+      alpha = have_pair && r.head(e).squaredNorm() > 0 ? bb_alpha(r.head(e), w.head(e), dvec.head(e)) : alpha0_;
       direction = alpha * dvec.cwiseProduct(g);
+      if (e < d_) direction(e) = -gamma_step(z, g(e));
     }
     z_old_ = z;
     g_old_ = g;
@@ -884,7 +916,7 @@ class OnlineStream final : public bayesid::StageStream {
   bool has_prev_ = false, bfgs_scaled_ = false;
   VectorXd z_prev_, g_prev_;
   // scratch of a step (members: sized once, no allocation per update)
-  VectorXd z_, g_, v_, r_, w_, direction_, dvec_, z_old_, g_old_, target_, delta_, trial_z_, eta_before_, before_;
+  VectorXd z_, g_, v_, r_, w_, direction_, dvec_, z_old_, g_old_, target_, delta_, trial_z_, eta_before_, before_, probe_z_, probe_g_;
   MatrixXd B_;
   double tau_ = 0.5, alpha0_ = 1.0;
   // EM scratch

@@ -502,3 +502,29 @@ TEST_CASE("online: σ² at every update is the least-squares σ² of the samples
   }
   CHECK(compared == 3);
 }
+
+TEST_CASE("online(forget=estimate): one SGP step per chunk tracks OPT with γ estimated (γ is out of the BB pair)") {
+  // γ's gradient grows like k² with the stream (the − ln det Γ_k term): in one Barzilai–Borwein
+  // pair with η it pinned α to α_min, η hardly moved after the initial fit, and the fit at
+  // k = 1000 trailed OPT's by 2.8 points on this record. Now η takes α from its own pair and
+  // γ a Newton (or bounded) step.
+  const VectorXd g = damped(30, 0.85);
+  const bayesid::Dataset d = fir_record(g, 2000, 0.5, 33);
+  bayesid::RunOptions o;
+  o.truth = g;
+  const nlohmann::json sgp = online("every=10, init=300, update=sgp, forget=estimate, gamma=0.995", d, o);
+  const nlohmann::json opt = online("every=10, init=300, update=opt, forget=estimate, gamma=0.995", d, o);
+  const auto& last = sgp["updates"].back();
+  const auto& opt_last = opt["updates"].back();
+  CAPTURE(last.dump());
+  CAPTURE(opt_last.dump());
+  CHECK(std::abs(median_fit(sgp, 1000) - median_fit(opt, 1000)) < 1.0);
+  CHECK(std::abs(median_fit(sgp, 2000) - median_fit(opt, 2000)) < 1.0);
+  const auto lambda = [](const nlohmann::json& u) { return u["eta"]["lambda"].get<double>(); };
+  const auto beta = [](const nlohmann::json& u) { return u["eta"]["beta"].get<double>(); };
+  CHECK(std::abs(std::log(lambda(last) / lambda(opt_last))) < 0.2);
+  CHECK(std::abs(beta(last) - beta(opt_last)) < 0.02);
+  // A time-invariant system: the evidence keeps more data, γ rises from its start, with OPT's.
+  CHECK(last["gamma"].get<double>() > 0.995);
+  CHECK(std::abs(last["gamma"].get<double>() - opt_last["gamma"].get<double>()) < 2e-3);
+}
