@@ -42,7 +42,8 @@
 //   estimate  γ a hyperparameter, E_γ ~ N(0, σ²Γ_k⁻¹) (4.50): f(η, γ) = (4.52) with
 //             its − ln det Γ_k term, ∂f/∂γ from MarginalLikelihood::derivative along
 //             ∂S/∂γ (kept recursively: ∂S' = γ^T ∂S + Tγ^{T−1} S + ∂chunk). Trial γ in
-//             the step evaluates S + (γ' − γ)∂S (first order; |Δγ| ≤ 0.01 per update);
+//             the step evaluates S + (γ' − γ)∂S (first order; |Δγ| ≤ 0.01 per update); γ's
+//             step is Newton on f's γ section (gamma_step), η's α comes from η's own BB pair;
 //             an accepted γ weights the next chunks, the past rows keep the weights of
 //             the γ in force when they were added — the recursion of Algorithm 9.
 //   window    the last N_w rows, unweighted (Algorithm 10): add the chunk, remove the
