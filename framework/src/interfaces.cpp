@@ -121,10 +121,12 @@ Regression stream_rows(const Model& model, const Dataset& buffer, Eigen::Index o
   const Eigen::Index h = model.history(buffer);
   if (origin > 0 && (h < 0 || first - origin < h))
     throw std::invalid_argument("bayesid::stream_rows: the buffer does not reach back far enough for these rows");
-  // Only the h samples of past that the rows need (the whole buffer when h < 0): rls over a
-  // record pushed at once calls this per block, and the regression of the buffer from its start
-  // made that quadratic in the record's length (P over 12000 samples: 10 s, 6 Ψ per sample).
-  const Eigen::Index start = h >= 0 ? std::max<Eigen::Index>(0, first - origin - h) : 0;
+  // Only the h samples of past that the rows need, and at least the samples regression()
+  // accepts (ARX: na + nb + 1; the whole buffer when h < 0): rls over a record pushed at once
+  // calls this per block, and the regression of the buffer from its start made that quadratic
+  // in the record's length (P over 12000 samples: 10 s, 6 Ψ per sample).
+  const Eigen::Index need = std::max<Eigen::Index>(h + (end - first), model.min_samples(buffer));
+  const Eigen::Index start = h >= 0 ? std::max<Eigen::Index>(0, end - origin - need) : 0;
   Regression all = model.regression(buffer.slice(start, end - origin - start), output);
   const Eigen::Index m = std::min(end - first, all.y.size());
   Regression rows;

@@ -113,6 +113,26 @@ TEST_CASE("FIR append_statistics from a buffer that starts mid-stream equals the
   check_close(u, t, 1e-9);
 }
 
+TEST_CASE("stream_rows: short blocks of a long buffer are the full regression's rows (from history, and what regression needs)") {
+  // rls over a record pushed at once asks for 64-sample blocks of the whole record: the rows come
+  // from a slice that starts history(buffer) samples before the block, and holds at least the
+  // min_samples that regression() accepts (ARX: na + nb + 1, more than history + block).
+  const bayesid::Dataset d = fir_record(damped(12), 600, 0.1, 23);
+  for (const std::string spec : {"fir(n=12)", "fir(n=12, ic=drop)", "arx(na=40, nb=40)", "arx(na=3, nb=5, ic=drop)"}) {
+    CAPTURE(spec);
+    const auto model = make<bayesid::Model>(spec, bayesid::Kind::model);
+    const bayesid::Regression full = model->regression(d, 0);
+    const Index dropped = d.samples() - full.y.size();
+    for (const auto& [first, end] : {std::pair<Index, Index>{100, 110}, {300, 364}, {590, 600}, {81, 82}}) {
+      CAPTURE(first);
+      const bayesid::Regression rows = bayesid::stream_rows(*model, d, 0, 0, first, end);
+      REQUIRE(rows.y.size() == end - first);
+      CHECK((rows.phi - full.phi.middleRows(first - dropped, end - first)).norm() == 0.0);
+      CHECK((rows.y - full.y.segment(first - dropped, end - first)).norm() == 0.0);
+    }
+  }
+}
+
 TEST_CASE("ARX append_statistics (shift structure) equals the full record's and the materialising default") {
   const bayesid::Dataset d = fir_record(damped(12), 400, 0.1, 21);
   struct Case {
