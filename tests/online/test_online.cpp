@@ -525,8 +525,8 @@ TEST_CASE("online: σ² at every update is the least-squares σ² of the samples
 
 TEST_CASE("online(forget=estimate): one SGP step per chunk tracks OPT with γ estimated (γ is out of the BB pair)") {
   // γ's gradient grows like k² with the stream (the − ln det Γ_k term): in one Barzilai–Borwein
-  // pair with η it pinned α to α_min, η hardly moved after the initial fit, and the fit at
-  // k = 1000 trailed OPT's by 2.8 points on this record. Now η takes α from its own pair and
+  // pair with η it pinned α to α_min, η hardly moved after the initial fit, and the median
+  // fit over k ≥ 1000 trailed OPT's by 2.8 points on this record. Now η takes α from its own pair and
   // γ a Newton (or bounded) step.
   const VectorXd g = damped(30, 0.85);
   const bayesid::Dataset d = fir_record(g, 2000, 0.5, 33);
