@@ -14,8 +14,6 @@ class RandomFeatures {
  public:
   RandomFeatures(Eigen::Index d, std::uint64_t seed, bool bias) : d_(d), seed_(seed), bias_(bias) {}
 
-  /// d, the number of frequencies.
-  [[nodiscard]] Eigen::Index frequency_count() const noexcept { return d_; }
   /// c = 2d (+1 with the bias).
   [[nodiscard]] Eigen::Index dim() const noexcept { return 2 * d_ + (bias_ ? 1 : 0); }
 

@@ -286,21 +286,16 @@ class RffModel final : public bayesid::Model {
     const double tau = eta(t);
     // The angles (N × d) and their derivatives in buffers kept per thread, like Φ.
     thread_local MatrixXd a, da;
+    const MatrixXd omega = frequencies(data.u.cols());
+    a.resize(data.samples(), omega.rows());
     if (!locations_) {
-      if (scale_.size() == 0) {
-        features_.into(data.u, tau, phi, dtau);
-        return;
-      }
-      a.resize(data.samples(), features_.frequency_count());
-      a.noalias() = data.u * frequencies(data.u.cols()).transpose();
+      a.noalias() = data.u * omega.transpose();
       features_.angles_into(a, tau, phi, dtau);
       return;
     }
     const VectorXd h = eta.segment(t + 1, locations_->count());
     std::vector<MatrixXd> dc;
     const MatrixXd C = locations_->coefficients(h, dloc ? &dc : nullptr);
-    const MatrixXd omega = frequencies(data.u.cols());
-    a.resize(data.samples(), omega.rows());
     a.noalias() = locations_->map(data.u, C) * omega.transpose();
     features_.angles_into(a, tau, phi, dtau);
     if (!phi.allFinite())
