@@ -27,6 +27,10 @@ void dlauum_(const char* uplo, const int* n, double* a, const int* lda, int* inf
 void openblas_set_num_threads(int threads);
 char* openblas_get_config(void);
 int openblas_get_parallel(void);  // 0: the sequential build, 1: pthreads, 2: OpenMP
+// The pthreads build's: joins its worker threads (started when it loads, one per core but
+// one; it starts them again itself should a call ask for more than one thread). Weak: the
+// serial and OpenMP flavours have no such function.
+__attribute__((weak)) int blas_thread_shutdown_(void);
 }
 
 namespace bayesid::dense {
@@ -54,8 +58,14 @@ bool configure() {
   static std::once_flag once;
   static bool serial = false;
   std::call_once(once, [] {
-    if (!std::getenv("OPENBLAS_NUM_THREADS") && !std::getenv("OMP_NUM_THREADS")) openblas_set_num_threads(1);
     serial = openblas_get_parallel() == 0;
+    if (!std::getenv("OPENBLAS_NUM_THREADS") && !std::getenv("OMP_NUM_THREADS")) {
+      openblas_set_num_threads(1);
+      // The workers the pthreads build started at load would otherwise spin (sched_yield)
+      // for about 0.1 s of a second core before they sleep: in every process, a CLI
+      // call of 40 ms included.
+      if (openblas_get_parallel() == 1 && blas_thread_shutdown_ != nullptr) blas_thread_shutdown_();
+    }
   });
   return serial;
 }
