@@ -4,8 +4,9 @@
 # band-limited input [0, 0.8], SNR 5, N = 5000), T = 10, TC, n = 80: OPT and the 1-step
 # updates of λ and β (SGP, BB, BFGS, EM) and of λ only (SGP, BB, BFGS, EM2, EM1), through
 # `bayesid study`; written to docs/results/ch4/table41/ (summary.txt, summary.json,
-# study.json, boxplots). `time` is the whole run (initial fit included); the updates'
-# own cumulative time is in each result's online.cumulative_seconds (bench online).
+# study.json, boxplots). `update_seconds` is the thesis's Table 4.1 figure, the updates' own
+# cumulative time after the initial fit (online.cumulative_seconds); `time` is the whole
+# run (the initial fit on the first 300 samples included).
 #
 #   bench/ch4_table41.sh [BAYESID] [SYSTEMS] [JOBS]    (default: build/bin/bayesid, 200, 2)
 set -euo pipefail
@@ -25,7 +26,7 @@ on="fir(n=80, kernel=tc) | online(every=10, init=300"
   --estimator "SGP_l=$on, update=sgp, hyper=scale)" --estimator "BB_l=$on, update=bb, hyper=scale)" \
   --estimator "BFGS_l=$on, update=bfgs, hyper=scale)" --estimator "EM2_l=$on, update=em2, hyper=scale)" \
   --estimator "EM1_l=$on, update=em1, hyper=scale)" \
-  --metric fit --metric time \
+  --metric fit --metric update_seconds --metric time \
   --out "$work/study" || { rc=$?; [ "$rc" -eq 8 ] || exit "$rc"; }  # 8: some runs failed (kept, listed)
 mkdir -p "$out"
 for f in summary.txt summary.json study.json; do cp "$work/study/$f" "$out/$f"; done

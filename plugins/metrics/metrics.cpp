@@ -125,6 +125,29 @@ class EvaluationsMetric final : public bayesid::Metric {
   }
 };
 
+// The streaming stages' own time: the cumulative seconds of their updates after the
+// initial fit (online and rpem record it), summed over the channels.
+class UpdateSecondsMetric final : public bayesid::Metric {
+ public:
+  bool supports(const MetricInput& in) const override {
+    for (const json* c : channels(in.result))
+      if (!section(*c)) return false;
+    return true;
+  }
+  double score(const MetricInput& in) const override {
+    double total = 0.0;
+    for (const json* c : channels(in.result)) total += (*section(*c))["cumulative_seconds"].get<double>();
+    return total;
+  }
+
+ private:
+  static const json* section(const json& c) {
+    for (const char* name : {"online", "rpem"})
+      if (c.contains(name) && c[name].is_object() && c[name].contains("cumulative_seconds")) return &c[name];
+    return nullptr;
+  }
+};
+
 template <class M>
 void add(bayesid::Registry& registry, const char* name, const char* summary, const char* doc) {
   bayesid::Schema schema(bayesid::Kind::metric, name, summary);
@@ -144,6 +167,11 @@ void register_components(bayesid::Registry& registry) {
   add<TimeMetric>(registry, "time", "the run's total seconds (the pipeline's timing.total)",
                   "Wall-clock seconds of the pipeline run, statistics to estimate; the study's own overhead "
                   "(generating or reading the record, scoring, writing) is recorded apart in runs.jsonl.");
+  add<UpdateSecondsMetric>(registry, "update_seconds",
+                           "a stream's cumulative update seconds after its initial fit (thesis Tables 4.1, 4.3)",
+                           "online.cumulative_seconds (or rpem's) of the result: the updates' own time, without the "
+                           "initial fit on the first init samples and without reading the record; summed over "
+                           "channels. Needs a streaming stage (online, rpem).");
   add<EvaluationsMetric>(registry, "evaluations", "objective evaluations of the tuning stage",
                          "diagnostics.evaluations of the result (ml: every evaluation, multi-start grid included).");
 }

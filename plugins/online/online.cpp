@@ -27,8 +27,9 @@
 //       one evaluation per Armijo trial.
 //         em    one E step (posterior P = σ²(R + σ²K⁻¹)⁻¹, ĝ) and one M step: for each
 //               scale λ of K = λK_β the closed form λ = tr(K_β⁻¹(P + ĝĝᵀ)) / n (4.31),
-//               the shape hyperparameters by a golden-section search of the profile
-//               n log λ(β) + log det K_β (Algorithm 7, eq. 4.27–4.29).
+//               the shape hyperparameters by Brent's search of the profile
+//               n log λ(β) + log det K_β (Algorithm 7, eq. 4.27–4.29); with a
+//               tridiagonal K⁻¹ only the band of P + ĝĝᵀ is formed.
 //         em1   λ = ĝᵀK_β⁻¹ĝ / n, em2 = (4.31) (§4.2.3; hyper=scale only).
 //  7    θ = (R + σ²K⁻¹)⁻¹ r at the new η.
 //
@@ -56,6 +57,7 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <bayesid/dense.hpp>
+#include <boost/math/tools/minima.hpp>
 #include <bayesid/metrics.hpp>
 #include <bayesid/plugin.hpp>
 #include <cmath>
@@ -94,6 +96,8 @@ constexpr double kAlphaMin = 1e-5, kAlphaMax = 1e5;  // Algorithm 4's bounds on 
 constexpr double kDMin = 1e-10, kDMax = 1e10;        // SGP's bounds on the scaling (4.22)
 constexpr double kGammaLower = 0.5;                  // the box of an estimated γ: [0.5, 1]
 constexpr double kGammaStep = 0.01;                  // at most this change of γ per update
+constexpr int kEmBrentBits = 24;                     // EM's shape search: |Δx| ≈ 2⁻²³|x|
+constexpr std::uintmax_t kEmBrentIterations = 60;
 
 double clamp(double x, double lo, double hi) { return std::min(std::max(x, lo), hi); }
 
@@ -573,24 +577,89 @@ class OnlineStream final : public bayesid::StageStream {
 
   // ---------------------------------------------------------------- EM (Algorithm 7)
 
-  // Q(η) = log det K + tr(K⁻¹ C) over the prior (C = P + ĝĝᵀ or ĝĝᵀ): tridiagonal K⁻¹
-  // when the kernels have it (O(c)), else a Cholesky of K.
-  double em_q(const VectorXd& eta, const MatrixXd& C) {
+  // The E step's second moments C = P + ĝĝᵀ (em, em2) or ĝĝᵀ (em1), P = σ²M⁻¹, M = R + σ²K⁻¹.
+  // With a tridiagonal K⁻¹ the M step reads only C's band: tr(K⁻¹C) = Σ T_ii C_ii + 2 Σ
+  // T_{i+1,i} C_{i+1,i}; so em_moments forms the band alone (P's band from L⁻¹ as the
+  // evidence's gradient does, no c × c product), and `full` only when a kernel without that
+  // inverse asks for it (at the current η or at a trial point of the search).
+  struct Moments {
+    VectorXd diag, sub;  // C_ii, C_{i+1,i}
+    MatrixXd full;       // C, once formed
+    bool has_full = false;
+    bool second = true;  // P included
+  };
+
+  void em_moments(Update rule) {
+    Moments& C = mom_;
+    C.second = rule != Update::em1;
+    C.has_full = false;
+    C.diag.resize(c_);
+    C.sub.resize(std::max<Index>(c_ - 1, 0));
+    if (S_.mean_dim() == 0 && !prior_.has_mean_prior() && prior_.tridiagonal_inverse(eta_, tri_)) {
+      em_M_ = S_.R;
+      em_M_.diagonal() += sigma2_ * tri_.diag;
+      if (c_ > 1) em_M_.diagonal(-1) += sigma2_ * tri_.sub;
+      if (bayesid::dense::cholesky_lower(em_M_)) {
+        em_mean_ = S_.r;
+        bayesid::dense::cholesky_solve(em_M_, em_mean_);
+        const auto g = em_mean_.col(0);
+        C.diag = g.cwiseAbs2();
+        for (Index i = 0; i + 1 < c_; ++i) C.sub(i) = g(i + 1) * g(i);
+        if (C.second) {
+          em_Linv_.resize(c_, c_);
+          bayesid::dense::lower_inverse(em_M_, em_Linv_);  // Z = M⁻¹ = L⁻ᵀL⁻¹
+          for (Index i = 0; i < c_; ++i) C.diag(i) += sigma2_ * em_Linv_.col(i).tail(c_ - i).squaredNorm();
+          for (Index i = 0; i + 1 < c_; ++i)
+            C.sub(i) += sigma2_ * em_Linv_.col(i + 1).tail(c_ - i - 1).dot(em_Linv_.col(i).tail(c_ - i - 1));
+        }
+        if (!g.allFinite() || !C.diag.allFinite() || !C.sub.allFinite())
+          throw bayesid::NumericalError("a non-finite posterior in the EM step", "online");
+        return;
+      }
+    }
+    const bayesid::Posterior post = ml_->posterior(eta_, sigma2_, C.second);
+    C.full = post.mean * post.mean.transpose();
+    if (C.second) C.full += post.covariance;
+    C.has_full = true;
+    C.diag = C.full.diagonal();
+    if (c_ > 1) C.sub = C.full.diagonal(-1);
+  }
+
+  // C whole (for a kernel without a tridiagonal inverse): from the band path's factor.
+  const MatrixXd& em_full(Moments& C) {
+    if (!C.has_full) {
+      const auto g = em_mean_.col(0);
+      C.full.resize(c_, c_);
+      if (C.second) {
+        bayesid::dense::lower_gram(em_Linv_, C.full);
+        C.full *= sigma2_;
+      } else {
+        C.full.setZero();
+      }
+      C.full.noalias() += g * g.transpose();
+      C.has_full = true;
+    }
+    return C.full;
+  }
+
+  // Q(η) = log det K + tr(K⁻¹ C) over the prior: tridiagonal K⁻¹ when the kernels have it
+  // (O(c), C's band), else a Cholesky of K.
+  double em_q(const VectorXd& eta, Moments& C) {
     if (prior_.tridiagonal_inverse(eta, tri_)) {
-      double t = tri_.diag.dot(C.diagonal());
-      if (c_ > 1) t += 2.0 * tri_.sub.dot(C.diagonal(-1));
+      double t = tri_.diag.dot(C.diag);
+      if (c_ > 1) t += 2.0 * tri_.sub.dot(C.sub);
       return tri_.logdet + t;
     }
     prior_.matrix(eta, K_);
     Eigen::LLT<MatrixXd> llt(K_);
     if (llt.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
     const MatrixXd& L = llt.matrixLLT();
-    return 2.0 * L.diagonal().array().log().sum() + llt.solve(C).trace();
+    return 2.0 * L.diagonal().array().log().sum() + llt.solve(em_full(C)).trace();
   }
 
   // For each free scale hyperparameter, its closed form given the rest: with K = λK_β,
   // Q is minimised at λ = tr(K_β⁻¹ C_group) / n_group = λ₀ · tr(K(λ₀)⁻¹ C) / n over the group.
-  void em_scales(VectorXd& eta, const MatrixXd& C) {
+  void em_scales(VectorXd& eta, Moments& C) {
     for (std::size_t gi = 0; gi < prior_.groups().size(); ++gi) {
       const auto& grp = prior_.groups()[gi];
       for (Index j = grp.first; j < grp.first + grp.count; ++j) {
@@ -614,25 +683,25 @@ class OnlineStream final : public bayesid::StageStream {
   // tr(K⁻¹ C_g), C_g = C on the blocks of prior group g and zero elsewhere. With a
   // tridiagonal K⁻¹ (block diagonal: no coupling across blocks) O(c) over the group's
   // blocks; else a Cholesky of K against the masked C.
-  double em_trace(const VectorXd& eta, const MatrixXd& C, int group) {
+  double em_trace(const VectorXd& eta, Moments& C, int group) {
     if (prior_.tridiagonal_inverse(eta, tri_)) return group_trace(C, group);
+    const MatrixXd& full = em_full(C);
     MatrixXd Cg = MatrixXd::Zero(c_, c_);
     for (const auto& b : prior_.blocks())
-      if (b.group == group) Cg.block(b.offset, b.offset, b.size, b.size) = C.block(b.offset, b.offset, b.size, b.size);
+      if (b.group == group) Cg.block(b.offset, b.offset, b.size, b.size) = full.block(b.offset, b.offset, b.size, b.size);
     prior_.matrix(eta, K_);
     Eigen::LLT<MatrixXd> llt(K_);
     if (llt.info() != Eigen::Success) throw bayesid::NumericalError("the kernel is singular in the EM step", "online");
     return llt.solve(Cg).trace();
   }
 
-  // tr(K⁻¹C) over the blocks of prior group g, from the tridiagonal K⁻¹ in tri_.
-  double group_trace(const MatrixXd& C, int group) const {
+  // tr(K⁻¹C) over the blocks of prior group g, from the tridiagonal K⁻¹ in tri_ and C's band.
+  double group_trace(const Moments& C, int group) const {
     double t = 0.0;
     for (const auto& b : prior_.blocks()) {
       if (b.group != group) continue;
-      t += tri_.diag.segment(b.offset, b.size).dot(C.diagonal().segment(b.offset, b.size));
-      if (b.size > 1)
-        t += 2.0 * tri_.sub.segment(b.offset, b.size - 1).dot(C.diagonal(-1).segment(b.offset, b.size - 1));
+      t += tri_.diag.segment(b.offset, b.size).dot(C.diag.segment(b.offset, b.size));
+      if (b.size > 1) t += 2.0 * tri_.sub.segment(b.offset, b.size - 1).dot(C.sub.segment(b.offset, b.size - 1));
     }
     return t;
   }
@@ -664,10 +733,10 @@ class OnlineStream final : public bayesid::StageStream {
 
   // The profile Q(β) = Q at the scales' closed form: em_scales, then em_q. With a
   // tridiagonal K⁻¹ and one free scale per group, one K⁻¹ at the current scales λ⁰ serves
-  // both (half the kernel evaluations of the golden section): λ_g = λ⁰_g t_g / n_g with
-  // t_g = tr(K(λ⁰)⁻¹C) over group g, log det K(λ) = log det K(λ⁰) + Σ_g n_g log(λ_g/λ⁰_g)
-  // and tr(K(λ)⁻¹C) = tr(K(λ⁰)⁻¹C) + Σ_g t_g (λ⁰_g/λ_g − 1). Otherwise the two steps.
-  double em_profile(VectorXd& e, const MatrixXd& C, const std::optional<std::vector<EmScale>>& scales) {
+  // both (half the kernel evaluations): λ_g = λ⁰_g t_g / n_g with t_g = tr(K(λ⁰)⁻¹C) over
+  // group g, log det K(λ) = log det K(λ⁰) + Σ_g n_g log(λ_g/λ⁰_g) and
+  // tr(K(λ)⁻¹C) = tr(K(λ⁰)⁻¹C) + Σ_g t_g (λ⁰_g/λ_g − 1). Otherwise the two steps.
+  double em_profile(VectorXd& e, Moments& C, const std::optional<std::vector<EmScale>>& scales) {
     bool closed = scales.has_value();
     if (closed)
       for (const EmScale& sc : *scales) closed = closed && e(sc.j) > 0;
@@ -676,8 +745,8 @@ class OnlineStream final : public bayesid::StageStream {
       return em_q(e, C);
     }
     double logdet = tri_.logdet;
-    double trace = tri_.diag.dot(C.diagonal());
-    if (c_ > 1) trace += 2.0 * tri_.sub.dot(C.diagonal(-1));
+    double trace = tri_.diag.dot(C.diag);
+    if (c_ > 1) trace += 2.0 * tri_.sub.dot(C.sub);
     for (const EmScale& sc : *scales) {
       const auto& hy = hypers_[static_cast<std::size_t>(sc.j)];
       const double t = group_trace(C, sc.group), lam0 = e(sc.j);
@@ -690,12 +759,13 @@ class OnlineStream final : public bayesid::StageStream {
   }
 
   void em_step(Update rule) {
-    const bayesid::Posterior post = ml_->posterior(eta_, sigma2_, rule != Update::em1);
-    MatrixXd C = post.mean * post.mean.transpose();
-    if (rule != Update::em1) C += post.covariance;
+    em_moments(rule);
+    Moments& C = mom_;
     VectorXd eta = eta_;
     const std::optional<std::vector<EmScale>> scales = em_scale_list();
-    // Shape hyperparameters (em, hyper=all): golden section of the profile, coordinate-wise.
+    // Shape hyperparameters (em, hyper=all): Brent's minimisation of the profile on the
+    // box (Boost.Math; about 12 profile evaluations where a golden section took 40),
+    // coordinate-wise; the minimiser is kept only when it does not raise Q.
     if (rule == Update::em)
       for (Index j : free_) {
         const auto& hy = hypers_[static_cast<std::size_t>(j)];
@@ -710,18 +780,10 @@ class OnlineStream final : public bayesid::StageStream {
           }
         };
         const double span = hy.upper - hy.lower;
-        double a = hy.lower + 1e-6 * span, b = hy.upper - 1e-6 * span;
-        const double phi = (std::sqrt(5.0) - 1.0) / 2.0;
-        double x1 = b - phi * (b - a), x2 = a + phi * (b - a), f1 = profile(x1), f2 = profile(x2);
-        for (int it = 0; it < 40 && b - a > 1e-7 * span; ++it) {
-          if (f1 <= f2) {
-            b = x2, x2 = x1, f2 = f1, x1 = b - phi * (b - a), f1 = profile(x1);
-          } else {
-            a = x1, x1 = x2, f1 = f2, x2 = a + phi * (b - a), f2 = profile(x2);
-          }
-        }
-        const double best = f1 <= f2 ? x1 : x2;
-        if (profile(best) <= profile(eta(j))) eta(j) = best;
+        std::uintmax_t iterations = kEmBrentIterations;
+        const auto [best, f_best] = boost::math::tools::brent_find_minima(profile, hy.lower + 1e-6 * span,
+                                                                           hy.upper - 1e-6 * span, kEmBrentBits, iterations);
+        if (std::isfinite(f_best) && f_best <= profile(eta(j))) eta(j) = best;
       }
     em_scales(eta, C);
     if (!eta.allFinite() || !prior_.contains(eta)) throw bayesid::NumericalError("the EM step left the box", "online");
@@ -922,7 +984,8 @@ class OnlineStream final : public bayesid::StageStream {
   double tau_ = 0.5, alpha0_ = 1.0;
   // EM scratch
   bayesid::TridiagonalInverse tri_;
-  MatrixXd K_;
+  MatrixXd K_, em_M_, em_mean_, em_Linv_;
+  Moments mom_;
   bool initialised_ = false;
   int init_iterations_ = 0;
   long rejected_ = 0;

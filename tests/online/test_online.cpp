@@ -523,6 +523,101 @@ TEST_CASE("online: σ² at every update is the least-squares σ² of the samples
   CHECK(compared == 3);
 }
 
+TEST_CASE("online(update=em, em1, em2): one EM step is the M step of Q on the E step's moments, formed densely (Alg. 7)") {
+  // The stage forms only the band of C = P + ĝĝᵀ (TC's K⁻¹ is tridiagonal) and searches β
+  // by Brent; here C is the whole c × c matrix from an explicit inverse, λ(β) = tr(K_β⁻¹C)/n
+  // (4.31) and β by a grid and a golden section on the profile Q(λ(β), β).
+  const Index n = 30;
+  const bayesid::Dataset d = fir_record(damped(n, 0.8), 310, 0.3, 29);
+  const auto fir = make<bayesid::Model>("fir(n=30, kernel=tc)", bayesid::Kind::model);
+  const bayesid::Regression reg = fir->regression(d, 0);
+  const MatrixXd R = reg.phi.transpose() * reg.phi;
+  const VectorXd r = reg.phi.transpose() * reg.y;
+  const bayesid::Prior prior = tc_prior(n);
+  const auto& hy = prior.hyperparameters();
+  REQUIRE(hy.size() == 2);
+  const Index jl = hy[0].magnitude ? 0 : 1, jb = 1 - jl;
+  const auto at = [&](double lambda, double beta) {
+    VectorXd e(2);
+    e(jl) = lambda, e(jb) = beta;
+    return e;
+  };
+  // Q(λ, β) = log det K + tr(K⁻¹C), and its minimiser in λ for a given β.
+  const auto q_of = [&](const VectorXd& e, const MatrixXd& C) {
+    MatrixXd K;
+    prior.matrix(e, K);
+    const Eigen::LLT<MatrixXd> llt(K);
+    return 2.0 * llt.matrixLLT().diagonal().array().log().sum() + llt.solve(C).trace();
+  };
+  const auto lambda_of = [&](double beta, const MatrixXd& C) {
+    MatrixXd K;
+    prior.matrix(at(1.0, beta), K);
+    return Eigen::LLT<MatrixXd>(K).solve(C).trace() / static_cast<double>(n);
+  };
+  for (const std::string args : {"update=em", "update=em2, hyper=scale", "update=em1, hyper=scale"}) {
+    CAPTURE(args);
+    const nlohmann::json res = online("every=10, init=300, " + args, d);
+    const auto& ups = res["updates"];
+    REQUIRE(ups.size() == 2);
+    const auto eta_of = [&](const nlohmann::json& u) {
+      return at(u["eta"][hy[static_cast<std::size_t>(jl)].name].get<double>(), u["eta"][hy[static_cast<std::size_t>(jb)].name].get<double>());
+    };
+    const VectorXd eta0 = eta_of(ups[0]), eta1 = eta_of(ups[1]);
+    const double sigma2 = ups[1]["sigma2"].get<double>();  // step 5 on the 310 samples
+    // E step at η⁽⁰⁾: M = R + σ²K⁻¹, ĝ = M⁻¹r, P = σ²M⁻¹.
+    MatrixXd K0;
+    prior.matrix(eta0, K0);
+    const MatrixXd I = MatrixXd::Identity(n, n);
+    const MatrixXd K0inv = Eigen::LLT<MatrixXd>(K0).solve(I);
+    const MatrixXd Minv = Eigen::LLT<MatrixXd>(R + sigma2 * K0inv).solve(I);
+    const VectorXd g = Minv * r;
+    MatrixXd C = g * g.transpose();
+    if (args.find("em1") == std::string::npos) C += sigma2 * Minv;
+    double beta = eta0(jb);
+    if (args == "update=em") {
+      const double lo = hy[static_cast<std::size_t>(jb)].lower, hi = hy[static_cast<std::size_t>(jb)].upper;
+      const auto profile = [&](double b) { return q_of(at(lambda_of(b, C), b), C); };
+      double best = lo, fbest = std::numeric_limits<double>::infinity();
+      for (int i = 1; i < 2000; ++i) {
+        const double b = lo + (hi - lo) * i / 2000.0, f = profile(b);
+        if (f < fbest) fbest = f, best = b;
+      }
+      double a = best - (hi - lo) / 2000.0, z = best + (hi - lo) / 2000.0;
+      for (int it = 0; it < 200 && z - a > 1e-12; ++it) {
+        const double x1 = z - 0.618033988749895 * (z - a), x2 = a + 0.618033988749895 * (z - a);
+        if (profile(x1) <= profile(x2)) z = x2;
+        else a = x1;
+      }
+      beta = (a + z) / 2;
+      CHECK(eta1(jb) == doctest::Approx(beta).epsilon(1e-5));
+      CHECK(profile(eta1(jb)) <= profile(eta0(jb)));
+    } else {
+      CHECK(eta1(jb) == eta0(jb));
+    }
+    CHECK(eta1(jl) == doctest::Approx(lambda_of(eta1(jb), C)).epsilon(1e-9));
+    CHECK(eta1(jl) == doctest::Approx(lambda_of(beta, C)).epsilon(1e-4));
+  }
+}
+
+TEST_CASE("update_seconds: a stream's cumulative update time, without its initial fit (Tables 4.1, 4.3)") {
+  const bayesid::Dataset d = fir_record(damped(30, 0.8), 600, 0.3, 5);
+  const auto metric = make<bayesid::Metric>("update_seconds", bayesid::Kind::metric);
+  const MatrixXd none;
+  const nlohmann::json r = online("every=10, init=300, update=sgp", d);
+  const bayesid::MetricInput in{r, d, none};
+  REQUIRE(metric->supports(in));
+  CHECK(metric->score(in) == r["online"]["cumulative_seconds"].get<double>());
+  CHECK(metric->score(in) == r["updates"].back()["cumulative_seconds"].get<double>());
+  CHECK(metric->score(in) > 0);
+  CHECK(metric->score(in) < r["timing"]["total"].get<double>());
+  const nlohmann::json p = run("oe(orders=[1, 3]) | rpem(forget=0.998, select=bic)", d);
+  const bayesid::MetricInput pin{p, d, none};
+  REQUIRE(metric->supports(pin));
+  CHECK(metric->score(pin) == p["rpem"]["cumulative_seconds"].get<double>());
+  const nlohmann::json batch = run("fir(n=30, kernel=tc) | ml | eb", d);
+  CHECK_FALSE(metric->supports(bayesid::MetricInput{batch, d, none}));
+}
+
 TEST_CASE("online(forget=estimate): one SGP step per chunk tracks OPT with γ estimated (γ is out of the BB pair)") {
   // γ's gradient grows like k² with the stream (the − ln det Γ_k term): in one Barzilai–Borwein
   // pair with η it pinned α to α_min, η hardly moved after the initial fit, and the median
