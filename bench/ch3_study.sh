@@ -81,4 +81,5 @@ for f in summary.txt summary.json study.json fit.svg coverage.svg size.svg; do c
   echo "workers: $jobs on $(nproc) cores (load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)); wall time: ${seconds} s (of the last part when run in parts, CH3_WORK)"
   echo "thesis Table 3.1 (mean fit, 200 systems): OR 71.4/78.3/88.8, BIC 56.3/67.1/74.8, EB 69.9/77.6/87.1, FBS 68.3/76.8/85.9"
 } > "$out/run.txt"
+if [ "$half" = "all six sets" ]; then python3 "$root/bench/ch3_relations.py" "$out/summary.json"; fi  # → relations.md
 echo "wrote $out" >&2
