@@ -371,6 +371,7 @@ struct StudyKit::Impl {
   std::vector<Pipeline> pipelines;
   std::vector<std::shared_ptr<DatasetGenerator>> generators;  // null for folders
   std::vector<std::pair<std::string, std::shared_ptr<Metric>>> metrics;
+  std::vector<std::string> metric_summaries;  // each metric's one line (what it scores, so what it needs)
   bool every_supported = false;  // the study named no metrics
 };
 
@@ -385,8 +386,11 @@ StudyKit::StudyKit(const StudyPlan& plan) : impl_(std::make_unique<Impl>()), pla
     impl_->every_supported = true;
     names = registry.names(Kind::metric);
   }
-  for (const auto& m : names)
-    impl_->metrics.emplace_back(m, registry.create<Metric>(*registry.bind_text(m, Kind::metric)));
+  for (const auto& m : names) {
+    const auto bound = registry.bind_text(m, Kind::metric);
+    impl_->metrics.emplace_back(m, registry.create<Metric>(*bound));
+    impl_->metric_summaries.push_back(bound->schema ? bound->schema->summary : std::string());
+  }
 }
 
 StudyKit::~StudyKit() = default;
@@ -472,11 +476,14 @@ json StudyKit::run(const StudyPlan::RunKey& key, const StudyRecord& record, json
     const json result = impl_->pipelines[key.estimator].run(record.data, options).to_json();
     const MetricInput input{result, record.data, record.truth, options.validate_from};
     json metrics = json::object();
-    for (const auto& [name, metric] : impl_->metrics) {
+    for (std::size_t mi = 0; mi < impl_->metrics.size(); ++mi) {
+      const auto& [name, metric] = impl_->metrics[mi];
       if (!metric->supports(input)) {
         if (impl_->every_supported) continue;
-        throw DataError(fmt::format("metric '{}' does not apply to this run (no truth, or no validation part: "
-                                    "--split)", name), record.source);
+        throw DataError(fmt::format("metric '{}' does not apply to this run of {} ({}): the record or the "
+                                    "estimator lacks what it scores",
+                                    name, s.estimators[key.estimator].name, impl_->metric_summaries[mi]),
+                        record.source);
       }
       double v = 0;
       try {

@@ -385,6 +385,26 @@ TEST_CASE("study: an estimator failing on some records is recorded and the study
   CHECK(svg.find("</svg>") != std::string::npos);
 }
 
+TEST_CASE("study: a metric the run lacks fails that run, naming the metric, the estimator and what it scores") {
+  const fs::path out = bayesid::test::temp_dir("study-metric-lacks") / "s";
+  const auto r = run_cli({"study", "--data", "bank(systems=1, N=320, seed=3)", "--estimator", "EB=fir(n=15) | ml | eb",
+                          "--estimator", "SGP=fir(n=15) | online(every=10, init=300)", "--metric", "update_seconds",
+                          "--seed", "1", "--out", out.string(), "--plot", "none"});
+  CHECK(r.code == 8);  // completed, with failed runs
+  for (const auto& run : runs_of(out)) {
+    CAPTURE(run.dump());
+    if (run["estimator"] == "EB") {
+      CHECK(run["status"] == "data");
+      const std::string error = run["error"].get<std::string>();
+      CHECK(error.find("metric 'update_seconds' does not apply to this run of EB") != std::string::npos);
+      CHECK(error.find("cumulative update seconds") != std::string::npos);
+    } else {
+      CHECK(run["status"] == "ok");
+      CHECK(run["metrics"]["update_seconds"].get<double>() > 0);
+    }
+  }
+}
+
 TEST_CASE("study: boxplots are valid PNG files") {
   const fs::path out = bayesid::test::temp_dir("study-png") / "s";
   auto args = small_study(out);
