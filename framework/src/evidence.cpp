@@ -436,6 +436,26 @@ void MarginalLikelihood::generic(const VectorXd& eta, double sigma2, bool gradie
   mean_gradient(b.vp, sigma2, out);
 }
 
+// With a Gaussian prior on the mean's coefficients β (Prior::add_mean_prior) the posterior
+// of θ_k given β is N(Ξ(r_k − C_kβ), σ²Ξ) and β | Y ~ N(β̂, H⁻¹), so integrating β out
+//   Cov(θ_k | Y) = σ²Ξ + Z_kH⁻¹Z_kᵀ,   Z_k = ΞC_k   (the slope of the mean in β is −Z_k),
+// which differs per output: `cov` (σ²Ξ on entry, from the path just taken) becomes that one
+// for m = 1 and the m blocks stacked (mc × c) for m > 1. Z_k and H⁻¹ are mean_prior()'s.
+void MarginalLikelihood::mean_prior_covariance(const VectorXd& eta, double sigma2, bool fast_path, MatrixXd& cov) {
+  Buffers& b = *buffers_;
+  const Index c = stats_->dim(), m = stats_->outputs(), p = stats_->mean_dim();
+  Evidence scratch;
+  mean_prior(eta, sigma2, false, fast_path, scratch);  // b.mpZ = [Z_k], b.mpW = [Z_kH⁻¹]
+  const MatrixXd conditional = cov;
+  cov.resize(c * m, c);
+  for (Index k = 0; k < m; ++k) {
+    auto block = cov.middleRows(k * c, c);
+    block = conditional;
+    block.noalias() += b.mpW.middleCols(k * p, p) * b.mpZ.middleCols(k * p, p).transpose();
+    block = (0.5 * (block + block.transpose())).eval();
+  }
+}
+
 Posterior MarginalLikelihood::posterior(const VectorXd& eta, double sigma2, bool covariance) {
   check(eta, sigma2);
   Buffers& b = *buffers_;
@@ -458,6 +478,7 @@ Posterior MarginalLikelihood::posterior(const VectorXd& eta, double sigma2, bool
         post.covariance.resize(c, c);
         dense::lower_gram(b.Linv, post.covariance);  // M⁻¹ = L⁻ᵀL⁻¹
         post.covariance *= sigma2;                   // σ² M⁻¹
+        if (prior_->has_mean_prior()) mean_prior_covariance(eta, sigma2, true, post.covariance);
       }
       if (!post.mean.allFinite()) throw NumericalError("the posterior mean is not finite", "posterior");
       return post;
@@ -473,6 +494,7 @@ Posterior MarginalLikelihood::posterior(const VectorXd& eta, double sigma2, bool
     MatrixXd A = b.Lt.transpose();
     dense::lower_solve(b.S, A);  // C⁻¹ L̃ᵀ
     post.covariance.noalias() = sigma2 * (A.transpose() * A);
+    if (prior_->has_mean_prior()) mean_prior_covariance(eta, sigma2, false, post.covariance);
   }
   if (!post.mean.allFinite()) throw NumericalError("the posterior mean is not finite", "posterior");
   return post;

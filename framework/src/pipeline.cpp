@@ -368,10 +368,16 @@ nlohmann::json shared_output_channel(const std::shared_ptr<const Model>& model, 
   if (ws.theta) {
     out.theta = one_theta ? *ws.theta : Eigen::VectorXd(ws.theta->segment(k * c, c));
     std::optional<Eigen::VectorXd> theta_std;
-    if (ws.covariance && ws.covariance->rows() == c) {
+    if (ws.covariance && ws.covariance->cols() == c && ws.covariance->rows() == c) {
       out.covariance = *ws.covariance;
-      theta_std = ws.covariance->diagonal().cwiseMax(0.0).cwiseSqrt();
+    } else if (ws.covariance && !one_theta && ws.covariance->cols() == c && ws.covariance->rows() == c * m) {
+      out.covariance = Eigen::MatrixXd(ws.covariance->middleRows(k * c, c));  // output k's own (API 11)
+    } else if (ws.covariance) {
+      throw std::logic_error(fmt::format("bayesid::Pipeline: a stage left a {} × {} covariance for {} outputs of "
+                                         "dimension {} (c × c, or m·c × c per output)",
+                                         ws.covariance->rows(), ws.covariance->cols(), m, c));
     }
+    if (out.covariance) theta_std = out.covariance->diagonal().cwiseMax(0.0).cwiseSqrt();
     publish_estimate(out, channel, theta_std);
   } else {
     publish_hyperparameters(out, channel);

@@ -217,7 +217,24 @@ class RlsStream final : public bayesid::StageStream {
     const MatrixXd& L = rls_->factor();
     ws.theta = (random_ ? alpha_ : rls_->theta()).reshaped();  // θ_1..θ_m stacked
     MatrixXd P = L.triangularView<Eigen::Lower>() * L.transpose();
-    ws.covariance = sigma2_ * P;
+    if (random_) {
+      // α̂_k = u_k − X_kπ̂ with π | samples ~ N(π̂, σ²S⁻¹): π integrated out, each output has its
+      // own Cov(α_k) = σ²(P + X_kS⁻¹X_kᵀ) — the m blocks stacked (m·c × c) for m > 1 (API 11).
+      const Index m = outputs_, p = pi_.size(), c = P.rows();
+      const MatrixXd Sinv = info_.llt().solve(MatrixXd::Identity(p, p));
+      const MatrixXd& theta = rls_->theta();
+      MatrixXd cov(c * m, c);
+      for (Index k = 0; k < m; ++k) {
+        const auto X = theta.middleCols(m + k * p, p);
+        auto block = cov.middleRows(k * c, c);
+        block = P;
+        block.noalias() += X * Sinv * X.transpose();
+        block = (0.5 * sigma2_ * (block + block.transpose())).eval();
+      }
+      ws.covariance = std::move(cov);
+    } else {
+      ws.covariance = sigma2_ * P;
+    }
     ws.uncertainty.reset();
     const double unit = ws.scaling.output;  // errors in the user's units
     const VectorXd rms = (sse_ / static_cast<double>(samples_)).cwiseSqrt() * unit;

@@ -544,6 +544,39 @@ TEST_CASE("a Gaussian prior on the mean's coefficients (add_mean_prior, SPK with
                 ml.derivative(directions[static_cast<std::size_t>(tau_index)], eta, sigma2)) <= 1e-10);
     }
     ml.force_generic(false);
+    // The posterior of α_1..α_m with β integrated out (API 11): the α blocks of the joint
+    // posterior of [β; α_1; …; α_m] under the prior blockdiag(γ²I, ρ²I, …, ρ²I), each output
+    // its own covariance σ²Ξ + Z_kH⁻¹Z_kᵀ (at β = E[β | Y] the means are the marginal ones).
+    {
+      const MatrixXd phi = feat.phi(tau);
+      const Index D = p + m * d;
+      MatrixXd A = MatrixXd::Zero(N * m, D);
+      VectorXd y(N * m), prior_var(D);
+      for (Index k = 0; k < m; ++k) {
+        A.block(k * N, 0, N, p) = psi[static_cast<std::size_t>(k)];
+        A.block(k * N, p + k * d, N, d) = phi;
+        y.segment(k * N, N) = Y.col(k);
+      }
+      prior_var.head(p).setConstant(gamma2);
+      prior_var.tail(m * d).setConstant(rho2);
+      MatrixXd H = A.transpose() * A / sigma2;
+      H.diagonal() += prior_var.cwiseInverse();
+      const MatrixXd joint = Eigen::LLT<MatrixXd>(H).solve(MatrixXd::Identity(D, D));
+      const VectorXd joint_mean = joint * A.transpose() * y / sigma2;
+      for (bool generic : {false, true}) {
+        CAPTURE(generic);
+        ml.force_generic(generic);
+        const Posterior post = ml.posterior(eta, sigma2, true);
+        REQUIRE(post.covariance.rows() == m * d);
+        REQUIRE(post.covariance.cols() == d);
+        for (Index k = 0; k < m; ++k) {
+          CHECK((post.mean.segment(k * d, d) - joint_mean.segment(p + k * d, d)).norm() <= 1e-8 * joint_mean.norm());
+          CHECK((post.covariance.middleRows(k * d, d) - joint.block(p + k * d, p + k * d, d, d)).norm() <=
+                1e-8 * joint.norm());
+        }
+      }
+      ml.force_generic(false);
+    }
     // The mean prior must have a mean; a second prior is refused; it comes before extras.
     Prior bad;
     bad.add_mean_prior(std::make_shared<ScaledIdentity>("gamma2"));

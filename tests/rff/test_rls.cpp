@@ -401,8 +401,25 @@ TEST_CASE("rls learns SPK's one π with α online: the joint posterior of [π; �
   M.diagonal().tail(m * c).setConstant(sigma2 / rho2);
   for (Index t = 0; t < N; ++t)
     for (Index k = 0; k < m; ++k) M += row(t, k) * row(t, k).transpose();
-  const VectorXd sd = (sigma2 * M.ldlt().solve(MatrixXd::Identity(n, n))).diagonal().head(p).cwiseSqrt();
+  const MatrixXd joint_cov = sigma2 * M.ldlt().solve(MatrixXd::Identity(n, n));
+  const VectorXd sd = joint_cov.diagonal().head(p).cwiseSqrt();
   CHECK((json_vector(a["outputs"][0]["rls"]["pi_std"]) - sd).norm() <= 1e-8 * sd.norm());
+  // Each output's α_k standard deviations, π integrated out (API 11): the α_k block of the
+  // same inverse, its own per output through Ψ_k (σ²P alone is π-conditional and shared).
+  for (Index k = 0; k < m; ++k) {
+    CAPTURE(k);
+    const VectorXd want = joint_cov.block(p + k * c, p + k * c, c, c).diagonal().cwiseSqrt();
+    const VectorXd got = json_vector(a["outputs"][static_cast<std::size_t>(k)]["theta_std"]);
+    CHECK((got - want).norm() <= 1e-7 * want.norm());
+  }
+  // The batch posterior (eb, the core's Posterior with β integrated out) has the same ones.
+  const nlohmann::json batch = bayesid::Pipeline::build(model_spec + fixed + " | eb", reg).run(d).to_json();
+  for (Index k = 0; k < m; ++k) {
+    CAPTURE(k);
+    const VectorXd want = joint_cov.block(p + k * c, p + k * c, c, c).diagonal().cwiseSqrt();
+    const VectorXd got = json_vector(batch["outputs"][static_cast<std::size_t>(k)]["theta_std"]);
+    CHECK((got - want).norm() <= 1e-7 * want.norm());
+  }
   // Every one-step error y_k(t) − [ψ_k(t); φ(t)]ᵀθ̂_{t−1} and every ε_t of (6.61).
   const auto errors = a["diagnostics"]["rls"]["errors"].get<std::vector<std::vector<double>>>();
   const auto eps = a["diagnostics"]["rls"]["epsilon"].get<std::vector<std::vector<double>>>();

@@ -281,8 +281,12 @@ struct Evidence {
 /// for r) the mean stacks θ̂_1..θ̂_m (c·m) and the covariance, the same for every output
 /// (they are independent a posteriori), is c × c.
 struct Posterior {
-  Eigen::VectorXd mean;
-  Eigen::MatrixXd covariance;  ///< empty unless requested
+  Eigen::VectorXd mean;  ///< θ̂_1..θ̂_m stacked (c·m)
+  /// Empty unless requested; else the c × c covariance every θ_k has, σ²(R + σ²K⁻¹)⁻¹. With a
+  /// Gaussian prior on the mean's coefficients (Prior::add_mean_prior, API 11) β is integrated
+  /// out and each output has its own, σ²Ξ + Z_kH⁻¹Z_kᵀ: c × c for one output, the m blocks
+  /// [Cov(θ_1 | Y); …; Cov(θ_m | Y)] stacked (m·c × c) for m > 1.
+  Eigen::MatrixXd covariance;
 };
 
 /// Evaluates the marginal likelihood of one Stats/Prior pair many times (an
@@ -360,6 +364,7 @@ class MarginalLikelihood {
   void mean_gradient(const Eigen::MatrixXd& theta, double sigma2, Evidence& out);
   double direction_term(const Stats& direction, double sigma2);
   void mean_prior(const Eigen::VectorXd& eta, double sigma2, bool gradient, bool fast_path, Evidence& out);
+  void mean_prior_covariance(const Eigen::VectorXd& eta, double sigma2, bool fast_path, Eigen::MatrixXd& cov);
   [[nodiscard]] double mean_prior_direction(const Stats& direction, double sigma2) const;
 
   const Stats* stats_;

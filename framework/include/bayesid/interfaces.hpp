@@ -356,8 +356,10 @@ class OutputErrorModel {
 /// regression and statistics, the current hyperparameters and estimate, and the
 /// result being assembled. One workspace per output channel — or one for every output
 /// (output() == Model::all_outputs) when the model shares_outputs(): θ then stacks
-/// θ_1..θ_m and the covariance is the c × c one every θ_k has; or when it
-/// stacks_outputs() (API 9): one θ and its covariance serve every output.
+/// θ_1..θ_m and the covariance is the c × c one every θ_k has, or (API 11) the m blocks
+/// [Cov(θ_1); …; Cov(θ_m)] stacked (m·c × c) when they differ (a Gaussian prior on a
+/// shared mean: Posterior::covariance); or when it stacks_outputs() (API 9): one θ and its
+/// covariance serve every output.
 class Workspace {
  public:
   Workspace(const Dataset& data, Eigen::Index output, std::uint64_t seed);
