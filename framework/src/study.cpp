@@ -370,8 +370,12 @@ bool StudyPlan::in_shard(std::size_t index) const noexcept { return index % shar
 struct StudyKit::Impl {
   std::vector<Pipeline> pipelines;
   std::vector<std::shared_ptr<DatasetGenerator>> generators;  // null for folders
-  std::vector<std::pair<std::string, std::shared_ptr<Metric>>> metrics;
-  std::vector<std::string> metric_summaries;  // each metric's one line (what it scores, so what it needs)
+  struct NamedMetric {
+    std::string name;
+    std::shared_ptr<Metric> metric;
+    std::string summary;  // the schema's one line: what it scores, so what a run needs for it
+  };
+  std::vector<NamedMetric> metrics;
   bool every_supported = false;  // the study named no metrics
 };
 
@@ -388,8 +392,7 @@ StudyKit::StudyKit(const StudyPlan& plan) : impl_(std::make_unique<Impl>()), pla
   }
   for (const auto& m : names) {
     const auto bound = registry.bind_text(m, Kind::metric);
-    impl_->metrics.emplace_back(m, registry.create<Metric>(*bound));
-    impl_->metric_summaries.push_back(bound->schema ? bound->schema->summary : std::string());
+    impl_->metrics.push_back({m, registry.create<Metric>(*bound), bound->schema ? bound->schema->summary : std::string()});
   }
 }
 
@@ -476,13 +479,12 @@ json StudyKit::run(const StudyPlan::RunKey& key, const StudyRecord& record, json
     const json result = impl_->pipelines[key.estimator].run(record.data, options).to_json();
     const MetricInput input{result, record.data, record.truth, options.validate_from};
     json metrics = json::object();
-    for (std::size_t mi = 0; mi < impl_->metrics.size(); ++mi) {
-      const auto& [name, metric] = impl_->metrics[mi];
+    for (const auto& [name, metric, summary] : impl_->metrics) {
       if (!metric->supports(input)) {
         if (impl_->every_supported) continue;
         throw DataError(fmt::format("metric '{}' does not apply to this run of {} ({}): the record or the "
                                     "estimator lacks what it scores",
-                                    name, s.estimators[key.estimator].name, impl_->metric_summaries[mi]),
+                                    name, s.estimators[key.estimator].name, summary),
                         record.source);
       }
       double v = 0;

@@ -57,9 +57,9 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <bayesid/dense.hpp>
-#include <boost/math/tools/minima.hpp>
 #include <bayesid/metrics.hpp>
 #include <bayesid/plugin.hpp>
+#include <boost/math/tools/minima.hpp>
 #include <cmath>
 #include <limits>
 #include <optional>
