@@ -2,18 +2,26 @@
 # Thesis ch. 6 estimators on real robots (issue 12), generated (never typed) into
 # docs/results/robots/:
 #   SARCOS (batch)   the standard IAS split (13922 training, 5569 test rows; about half of the
-#                    test rows also occur in the training rows): NP-ML `rff(d=D) | ml | eb` on the
-#                    training rows, the normalised MSE per joint on the test rows (nMSE = MSE/var).
+#                    test rows also occur in the training rows): NP-ML `rff(d=D) | ml | eb` and NP-VS
+#                    on the training rows, the normalised MSE per joint on the test rows
+#                    (nMSE = MSE/var). No description of the SARCOS arm is bundled, so the models
+#                    with an RBD part do not apply.
 #   Panda (online)   the measured trajectory (1 kHz, 21 s) taken every 10th sample (100 Hz):
 #                    η on the first 600 samples, rls over the rest, ε_t (6.61) with T = 25 (0.25 s)
-#                    averaged over the 7 torques — NP-ML on x = [q, q̇, q̈] (q̈ differentiated) vs the
-#                    derivative-free NP-ML-FVA and NP-ML-FSF on q alone (§6.4).
+#                    averaged over the 7 torques.
 #   UR10 (online)    the 2000 tuning samples (urPicknPlaceHyper) then the pick-and-place record
 #                    (12349): η on the tuning samples, rls over everything, ε_t over the
-#                    pick-and-place part; the same three estimators.
-# Signals are standardised with the tuning (training) part's statistics: inputs to zero mean and
-# unit variance (one τ serves every input), outputs divided by their RMS (one σ² serves every
-# output); nMSE and ε_t are invariant to that per-output scale.
+#                    pick-and-place part.
+# On the Panda and the UR10 every estimator of §6.3.2 and §6.4 that applies: P, NP-ML, NP-VS,
+# SP-ML, SP2-ML, SP2-VS, SPK-ML on x = [q, q̇, q̈] (q̈ differentiated; the RBD parts with the bundled
+# robots franka-panda and ur10, joint torques: sensor='none') and the derivative-free NP-ML-FVA and
+# NP-ML-FSF on q alone, on the measured signals in their units (the thesis's convention: one σ² for
+# the joint torques in N·m), the features' inputs divided by their standard deviations over the
+# tuning part (rff's scale=; one τ serves every input, the RBD parts read the raw signals). Beside
+# them NP-ML, NP-ML-FVA and NP-ML-FSF once more on records standardised with the tuning part's
+# statistics (inputs z-scored, outputs divided by their RMS: one σ² that weighs every joint alike;
+# ε_t and nMSE are invariant to a per-output scale of the record, not to how one σ² weighs them).
+# SARCOS's records are standardised that way.
 #
 #   bench/robots_study.sh [BAYESID] [D] [JOBS]    (default: build/bin/bayesid, 200 features, 2)
 #   ROBOTS_WORK=DIR keeps the runs in DIR (a rerun does only the missing ones).
@@ -75,6 +83,19 @@ write(f"{work}/ur10.csv", names(6, 6), hyper + main, 18, hyper)
 _, panda = read(f"{work}/panda/001.csv")
 panda = panda[::10]
 write(f"{work}/panda.csv", names(7, 7), panda, 21, panda[:600])
+# The same records in their units, and rff's scale= of the tuning part (all inputs; positions).
+def write_raw(path, names, rows, nin, ref):
+    with open(path, "w") as f:
+        f.write(",".join(names) + "\n")
+        for r in rows:
+            f.write(",".join(f"{x:.17g}" for x in r) + "\n")
+    _, std, _ = stats(ref, list(range(nin)))
+    dof = nin // 3
+    with open(path + ".scales", "w") as f:
+        f.write("scale=[" + ", ".join(f"{x:.6g}" for x in std) + "]\n")
+        f.write("scale=[" + ", ".join(f"{x:.6g}" for x in std[:dof]) + "]\n")
+write_raw(f"{work}/ur10-raw.csv", names(6, 6), hyper + main, 18, hyper)
+write_raw(f"{work}/panda-raw.csv", names(7, 7), panda, 21, panda[:600])
 open(f"{work}/sizes", "w").write(f"{len(train)} {len(test)} {len(hyper)} {len(main)} {len(panda)}\n")
 PY
 read -r n_train n_test n_hyper n_main n_panda < "$work/sizes"
@@ -84,16 +105,38 @@ all6="q1,q2,q3,q4,q5,q6,dq1,dq2,dq3,dq4,dq5,dq6,ddq1,ddq2,ddq3,ddq4,ddq5,ddq6"
 q6="q1,q2,q3,q4,q5,q6"
 tau7="tau1,tau2,tau3,tau4,tau5,tau6,tau7"
 tau6="tau1,tau2,tau3,tau4,tau5,tau6"
+{ read -r panda_x; read -r panda_q; } < "$work/panda-raw.csv.scales"
+{ read -r ur10_x; read -r ur10_q; } < "$work/ur10-raw.csv.scales"
+# SP-ML's and SPK-ML's π (about 40–50 base parameters) is among ml's hyperparameters: room for more
+# than Ceres's default 200 iterations.
+many="optimizer=ceres(max_iterations=1000)"
 # name, record, inputs, outputs, extra fit options ('-': none), spec
-cat > "$work/jobs" <<EOS
-SARCOS NP-ML	sarcos-train.csv	$all7	$tau7	--validate $work/sarcos-test.csv	rff(d=$d, tau=3) | ml | eb
-Panda NP-ML	panda.csv	$all7	$tau7	-	rff(d=$d, tau=3) | ml(samples=600) | rls(horizon=25)
-Panda NP-ML-FVA	panda.csv	$q7	$tau7	-	rff(d=$d, tau=3, locations=fva, lags=10, ts=0.01) | ml(samples=600) | rls(horizon=25)
-Panda NP-ML-FSF	panda.csv	$q7	$tau7	-	rff(d=$d, tau=3, locations=fsf, features=3, lags=10, ts=0.01) | ml(samples=600) | rls(horizon=25)
-UR10 NP-ML	ur10.csv	$all6	$tau6	-	rff(d=$d, tau=3) | ml(samples=$n_hyper) | rls(horizon=25)
-UR10 NP-ML-FVA	ur10.csv	$q6	$tau6	-	rff(d=$d, tau=3, locations=fva, lags=10) | ml(samples=$n_hyper) | rls(horizon=25)
-UR10 NP-ML-FSF	ur10.csv	$q6	$tau6	-	rff(d=$d, tau=3, locations=fsf, features=3, lags=10) | ml(samples=$n_hyper) | rls(horizon=25)
+{
+  printf '%s\t%s\t%s\t%s\t%s\t%s\n' \
+    "SARCOS NP-ML" sarcos-train.csv "$all7" "$tau7" "--validate $work/sarcos-test.csv" "rff(d=$d, tau=3) | ml | eb" \
+    "SARCOS NP-VS" sarcos-train.csv "$all7" "$tau7" "--validate $work/sarcos-test.csv" "rff(d=$d, tau=3) | vs | eb"
+  # robot label, bundled robot, raw record, standardised record, tuning samples, x scales, q scales,
+  # all inputs, positions, outputs, FVA/FSF filter options
+  while IFS='|' read -r R robot raw std n xs qs x q y fd; do
+    rb="robot='$robot', sensor='none'"
+    printf '%s\t%s\t%s\t%s\t-\t%s\n' \
+      "$R P" "$raw" "$x" "$y" "rbd($rb) | ml(samples=$n) | rls(horizon=25)" \
+      "$R NP-ML" "$raw" "$x" "$y" "rff(d=$d, $xs, tau=3) | ml(samples=$n) | rls(horizon=25)" \
+      "$R NP-VS" "$raw" "$x" "$y" "rff(d=$d, $xs, tau=3) | vs(samples=$n) | rls(horizon=25)" \
+      "$R SP-ML" "$raw" "$x" "$y" "rff(d=$d, $xs, tau=3, rbd=mean, $rb) | ml(samples=$n, $many) | rls(horizon=25)" \
+      "$R SP2-ML" "$raw" "$x" "$y" "rff(d=$d, $xs, tau=3, rbd=ls, $rb) | ml(samples=$n) | rls(horizon=25, mean_samples=$n)" \
+      "$R SP2-VS" "$raw" "$x" "$y" "rff(d=$d, $xs, tau=3, rbd=ls, $rb) | vs(samples=$n) | rls(horizon=25, mean_samples=$n)" \
+      "$R SPK-ML" "$raw" "$x" "$y" "rff(d=$d, $xs, tau=3, rbd=kernel, $rb) | ml(samples=$n, $many) | rls(horizon=25)" \
+      "$R NP-ML-FVA" "$raw" "$q" "$y" "rff(d=$d, $qs, tau=3, locations=fva, $fd) | ml(samples=$n) | rls(horizon=25)" \
+      "$R NP-ML-FSF" "$raw" "$q" "$y" "rff(d=$d, $qs, tau=3, locations=fsf, features=3, $fd) | ml(samples=$n) | rls(horizon=25)" \
+      "$R NP-ML-RMS" "$std" "$x" "$y" "rff(d=$d, tau=3) | ml(samples=$n) | rls(horizon=25)" \
+      "$R NP-ML-FVA-RMS" "$std" "$q" "$y" "rff(d=$d, tau=3, locations=fva, $fd) | ml(samples=$n) | rls(horizon=25)" \
+      "$R NP-ML-FSF-RMS" "$std" "$q" "$y" "rff(d=$d, tau=3, locations=fsf, features=3, $fd) | ml(samples=$n) | rls(horizon=25)"
+  done <<EOS
+Panda|franka-panda|panda-raw.csv|panda.csv|600|$panda_x|$panda_q|$all7|$q7|$tau7|lags=10, ts=0.01
+UR10|ur10|ur10-raw.csv|ur10.csv|$n_hyper|$ur10_x|$ur10_q|$all6|$q6|$tau6|lags=10
 EOS
+} > "$work/jobs"
 export cli work
 run_one() {
   IFS=$'\t' read -r name record inputs outputs extra spec <<< "$1"
@@ -130,57 +173,71 @@ PUBLISHED_SMSE_JOINT1 = {"linear regression": 0.075, "GP regression": 0.011}
 lines = [f"# Chapter 6 estimators on real robots, d = {d} features (generated by bench/robots_study.sh)", ""]
 summary = {"d": d}
 # SARCOS: nMSE per joint = (1 − fit/100)² of the validation's NRMSE fit (MSE over the variance).
-r = res.get("SARCOS NP-ML")
-if r:
-    nmse = [(1 - o["validation"]["prediction_fit"] / 100) ** 2 for o in r["outputs"]]
-    summary["sarcos"] = {"nmse": nmse, "mean_nmse": statistics.fmean(nmse), "seconds": secs["SARCOS NP-ML"],
-                         "hyperparameters": r["outputs"][0]["hyperparameters"],
-                         "published_smse_joint1_gpml_split": PUBLISHED_SMSE_JOINT1,
-                         "published_source": "Rasmussen & Williams 2006, GPML, §2.5 p. 24"}
+sarcos = {label: res[f"SARCOS {label}"] for label in ("NP-ML", "NP-VS") if f"SARCOS {label}" in res}
+if sarcos:
     lines += ["## SARCOS (IAS split: 13922 training rows, 5569 test rows)", "",
-              "NP-ML trained on the training rows (η by ml on all of them), scored on the test rows. "
-              "About half of the test rows also occur among the training rows, which flatters every "
-              "method on this split.", "",
-              "| joint | " + " | ".join(str(j) for j in range(1, 8)) + " | mean |",
-              "|---|" + "---|" * 8,
-              "| nMSE, NP-ML | " + " | ".join(f"{x:.4f}" for x in nmse) + f" | {statistics.fmean(nmse):.4f} |", "",
-              f"Fit time {secs['SARCOS NP-ML']:.0f} s; τ̂ = {r['outputs'][0]['hyperparameters']['tau']:.3g} "
-              "(standardised inputs).", "",
-              "Published, for orientation only (another split, so not the same test): Rasmussen & Williams, "
+              "NP-ML and NP-VS trained on the training rows (η by ml, or by vs's grid on a 70/30 split of "
+              "them), scored on the test rows. About half of the test rows also occur among the training "
+              "rows, which flatters every method on this split. No description of the SARCOS arm is "
+              "bundled, so P, SP, SP2 and SPK do not apply.", "",
+              "| joint | " + " | ".join(str(j) for j in range(1, 8)) + " | mean | s | τ̂ |",
+              "|---|" + "---|" * 10]
+    for label, r in sarcos.items():
+        nmse = [(1 - o["validation"]["prediction_fit"] / 100) ** 2 for o in r["outputs"]]
+        s_ = secs[f"SARCOS {label}"]
+        tau = r["outputs"][0]["hyperparameters"]["tau"]
+        summary.setdefault("sarcos", {})[label] = {"nmse": nmse, "mean_nmse": statistics.fmean(nmse), "seconds": s_,
+                                                   "hyperparameters": r["outputs"][0]["hyperparameters"]}
+        lines.append(f"| nMSE, {label} | " + " | ".join(f"{x:.4f}" for x in nmse) +
+                     f" | {statistics.fmean(nmse):.4f} | {s_:.0f} | {tau:.3g} |")
+    summary["sarcos"]["published_smse_joint1_gpml_split"] = PUBLISHED_SMSE_JOINT1
+    summary["sarcos"]["published_source"] = "Rasmussen & Williams 2006, GPML, §2.5 p. 24"
+    lines += ["", "τ̂ in standardised inputs. Published, for orientation only (another split, so not the same "
+              "test): Rasmussen & Williams, "
               "*Gaussian Processes for Machine Learning* (MIT Press, 2006), §2.5, p. 24, on the GPML split of "
               "SARCOS (44 484 training, 4 449 test rows; inputs standardised, outputs centred on the training "
               "set), the torque of joint 1 only: standardised MSE (MSE over the training variance) "
               f"{PUBLISHED_SMSE_JOINT1['linear regression']} for linear regression and "
-              f"{PUBLISHED_SMSE_JOINT1['GP regression']} for full GP regression. NP-ML's joint 1 here: "
-              f"{nmse[0]:.4f} (MSE over the test variance, on the IAS split whose test rows half recur in "
-              "training).", ""]
+              f"{PUBLISHED_SMSE_JOINT1['GP regression']} for full GP regression (NP-ML's and NP-VS's joint 1 "
+              "above: MSE over the test variance, on the IAS split whose test rows half recur in training).", ""]
 def eps(r):
     e = r["diagnostics"]["rls"]["epsilon"]
     return [statistics.fmean(row) for row in e]
+LABELS = (("P", "q, q̇, q̈", "as measured"), ("NP-ML", "q, q̇, q̈", "as measured"), ("NP-VS", "q, q̇, q̈", "as measured"),
+          ("SP-ML", "q, q̇, q̈", "as measured"), ("SP2-ML", "q, q̇, q̈", "as measured"),
+          ("SP2-VS", "q, q̇, q̈", "as measured"), ("SPK-ML", "q, q̇, q̈", "as measured"),
+          ("NP-ML-FVA", "q", "as measured"), ("NP-ML-FSF", "q", "as measured"),
+          ("NP-ML-RMS", "q, q̇, q̈", "÷ RMS"), ("NP-ML-FVA-RMS", "q", "÷ RMS"), ("NP-ML-FSF-RMS", "q", "÷ RMS"))
 for robot, start, note in (("Panda", 600, "100 Hz (every 10th sample of the 1 kHz record), η on the first 600 samples "
                                            "(6 s), ε over the remaining samples"),
                            ("UR10", n_hyper, f"η on the {n_hyper} tuning samples, ε over the pick-and-place samples")):
     rows = []
-    for label in ("NP-ML", "NP-ML-FVA", "NP-ML-FSF"):
+    for label, inputs, outputs in LABELS:
         name = f"{robot} {label}"
         if name not in res:
             continue
         e = eps(res[name])[start - 1:]
         tenth = len(e) // 10
         q = statistics.quantiles(e, n=4)
-        rows.append((label, statistics.median(e), q[0], q[2], statistics.median(e[:tenth]), statistics.fmean(e),
-                     secs[name]))
+        rows.append((label, inputs, outputs, statistics.median(e), q[0], q[2], statistics.median(e[:tenth]),
+                     statistics.fmean(e), secs[name]))
         summary.setdefault(robot.lower(), {})[label] = {
-            "median": rows[-1][1], "q25": rows[-1][2], "q75": rows[-1][3], "first_tenth_median": rows[-1][4],
-            "mean": rows[-1][5], "seconds": rows[-1][6]}
+            "median": rows[-1][3], "q25": rows[-1][4], "q75": rows[-1][5], "first_tenth_median": rows[-1][6],
+            "mean": rows[-1][7], "seconds": rows[-1][8]}
     lines += [f"## {robot} (online: rls with ε_t of (6.61), T = 25, the mean over the joints)", "", note + ".", "",
-              "| model | inputs | ε median [q25, q75] | ε median, first tenth | ε mean | s |", "|---|---|---|---|---|---|"]
-    for label, med, q25, q75, first, mean, s in rows:
-        inputs = "q, q̇, q̈" if label == "NP-ML" else "q (positions only)"
-        lines.append(f"| {label} | {inputs} | {med:.4f} [{q25:.4f}, {q75:.4f}] | {first:.4f} | {mean:.4f} | {s:.1f} |")
-    lines += ["", "ε_t divides by the horizon's Σy² of each joint, so a horizon where a joint's torque passes near "
-              "zero gives a large value: the median and quartiles are the robust summary, the mean is shown for "
-              "completeness.", ""]
+              "| model | inputs | torques | ε median [q25, q75] | ε median, first tenth | ε mean | s |",
+              "|---|---|---|---|---|---|---|"]
+    for label, inputs, outputs, med, q25, q75, first, mean, s_ in rows:
+        lines.append(f"| {label.removesuffix('-RMS')} | {inputs} | {outputs} | {med:.4f} [{q25:.4f}, {q75:.4f}] | "
+                     f"{first:.4f} | {mean:.4f} | {s_:.1f} |")
+    lines += ["", "Torques as measured: the record in its units, one σ² for every joint torque in N·m (the thesis's "
+              "convention), the features' inputs divided by their standard deviations over the tuning samples "
+              "(rff's scale=); the RBD parts (P, SP, SP2, SPK) read the raw signals with the bundled robot. "
+              "÷ RMS: the record standardised with the tuning samples' statistics (inputs z-scored, each torque "
+              "divided by its RMS), so that one σ² weighs every joint alike (the RBD models need the physical "
+              "units and are not run so). ε_t divides by the horizon's Σy² of each joint, so a horizon where a "
+              "joint's torque passes near zero gives a large value: the median and quartiles are the robust "
+              "summary, the mean is shown for completeness.", ""]
 lines += ["Spec strings:", ""] + [f"- {n}: `{s}`" for n, s in specs.items()]
 if failed:
     lines += ["", "Failed runs:", ""] + [f"- {n}: {e}" for n, e in failed.items()]
