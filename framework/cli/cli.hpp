@@ -34,6 +34,10 @@ inline po::positional_options_description one_positional(const char* name) {
 /// (a sign, "-1", "1e3", overflow) is a UsageError. Declare the option as a string.
 std::uint64_t parse_seed(const std::string& text);
 
+/// --input and --output: each column chosen once (a UsageError otherwise), checked before
+/// any data are read. fit, online and explain share it.
+void check_columns(const std::vector<std::string>& inputs, const std::vector<std::string>& outputs);
+
 Command fit_command();
 Command explain_command();
 Command plugins_command();

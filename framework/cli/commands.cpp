@@ -21,7 +21,9 @@ const std::vector<Command>& commands();
 po::variables_map parse(const Command& cmd, const std::vector<std::string>& args) {
   po::variables_map vm;
   try {
-    po::store(po::command_line_parser(args).options(cmd.options()).positional(cmd.positional()).run(), vm);
+    // No guessing of abbreviated options: `online --out r.json` must not become --output.
+    const int style = po::command_line_style::default_style & ~po::command_line_style::allow_guessing;
+    po::store(po::command_line_parser(args).options(cmd.options()).positional(cmd.positional()).style(style).run(), vm);
     po::notify(vm);
   } catch (const po::error& e) {
     throw UsageError(fmt::format("{} (see 'bayesid help {}')", e.what(), cmd.name));

@@ -31,17 +31,6 @@ int explain_main(const po::variables_map& vm) {
   return 0;
 }
 
-// Input and output names: each chosen once (checked before any data are read).
-void check_columns(const std::vector<std::string>& inputs, const std::vector<std::string>& outputs) {
-  std::set<std::string> used;
-  for (const auto& n : inputs)
-    if (!used.insert(n).second) throw UsageError(fmt::format("--input names column '{}' twice", escape_control(n)));
-  for (const auto& n : outputs)
-    if (!used.insert(n).second)
-      throw UsageError(fmt::format("column '{}' is chosen twice (as input and output, or twice in --output)",
-                                   escape_control(n)));
-}
-
 // --- fit ----------------------------------------------------------------------
 
 std::string milliseconds(const nlohmann::json& timing, const char* key) {
@@ -206,6 +195,16 @@ int fit_main(const po::variables_map& vm) {
 }
 
 }  // namespace
+
+void check_columns(const std::vector<std::string>& inputs, const std::vector<std::string>& outputs) {
+  std::set<std::string> used;
+  for (const auto& n : inputs)
+    if (!used.insert(n).second) throw UsageError(fmt::format("--input names column '{}' twice", escape_control(n)));
+  for (const auto& n : outputs)
+    if (!used.insert(n).second)
+      throw UsageError(fmt::format("column '{}' is chosen twice (as input and output, or twice in --output)",
+                                   escape_control(n)));
+}
 
 Command explain_command() {
   return {"explain", "explain SPEC [--input u] [--output y]", "print the canonical spec and each stage with its resolved parameters",

@@ -29,6 +29,7 @@ int online_main(const po::variables_map& vm) {
   options.seed = parse_seed(vm["seed"].as<std::string>());
   const auto inputs = split_names(vm["input"].as<std::string>());
   const auto outputs = split_names(vm["output"].as<std::string>());
+  check_columns(inputs, outputs);
   ReadOptions read;
   if (vm.count("columns")) read.columns = split_names(vm["columns"].as<std::string>());
   Registry& registry = Registry::instance();
@@ -62,7 +63,7 @@ int online_main(const po::variables_map& vm) {
   // table parser (the same rules as every reader), with its line number in messages.
   std::string header;
   std::string line;
-  std::size_t line_no = 0;
+  std::size_t line_no = 0, header_no = 0;
   std::vector<std::string> names;
   std::vector<Eigen::Index> u_col, y_col;
   const auto resolve = [&](const Table& t) {
@@ -81,6 +82,7 @@ int online_main(const po::variables_map& vm) {
     if (lead == trimmed.size() || trimmed[lead] == '#') continue;
     if (header.empty() && read.columns.empty()) {
       header = std::string(trimmed);
+      header_no = line_no;
       continue;
     }
     Table t;
@@ -89,7 +91,9 @@ int online_main(const po::variables_map& vm) {
       t = header.empty() ? parse_table(std::string(trimmed) + "\n", source, one)
                          : parse_table(header + "\n" + std::string(trimmed) + "\n", source, one);
     } catch (const DataError& e) {
-      throw DataError(e.message(), source, line_no, e.column());
+      // Line 1 of the parsed text is the header's line when there is one (a duplicate name, a
+      // header of numbers), else this row's.
+      throw DataError(e.message(), source, !header.empty() && e.row() == 1 ? header_no : line_no, e.column());
     }
     if (u_col.empty()) resolve(t);
     Dataset rows;

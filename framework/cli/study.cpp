@@ -6,6 +6,7 @@
 
 #include <atomic>
 #include <bayesid/error.hpp>
+#include <bayesid/io.hpp>
 #include <bayesid/pipeline.hpp>
 #include <bayesid/registry.hpp>
 #include <bayesid/study.hpp>
@@ -48,6 +49,7 @@ Study study_from_options(const po::variables_map& vm) {
     const std::string file = vm["study"].as<std::string>();
     std::ifstream in(file);
     if (!in) throw DataError("cannot read the study file", file);
+    note_input(file);  // no result may replace it
     nlohmann::json j;
     try {
       j = nlohmann::json::parse(in);
@@ -115,6 +117,17 @@ class Progress {
 
 int only_main(const StudyPlan& plan, const po::variables_map& vm) {
   const auto key = plan.parse_id(vm["only"].as<std::string>());
+  if (vm.count("result")) {
+    // A study folder's files (study.json, runs.jsonl, the summaries and plots) are the study's
+    // record, read by --resume and --merge: the full result of one run goes elsewhere.
+    const fs::path target = fs::absolute(fs::path(vm["result"].as<std::string>()));
+    std::error_code ec;
+    if (fs::exists(target.parent_path() / "study.json", ec))
+      throw OutputError(fmt::format("is inside the study folder '{}', whose files --resume and --merge read: "
+                                    "refusing to write a run's result there (choose a path outside it)",
+                                    target.parent_path().string()),
+                        vm["result"].as<std::string>());
+  }
   const StudyKit kit(plan);
   nlohmann::json full;
   const nlohmann::json line = kit.run(key, &full);

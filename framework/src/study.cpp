@@ -248,10 +248,16 @@ StudyPlan StudyPlan::prepare(Study study, Registry& registry) {
   // Sources: bind generators (canonical specs), list folders, read the first record.
   std::vector<std::shared_ptr<const Config>> configs(study.data.size());
   plan.files_.resize(study.data.size());
+  // A folder's absolute, normal name without a trailing separator (its last part labels it).
+  const auto folder_name = [](const std::string& text) {
+    fs::path p = fs::absolute(text).lexically_normal();
+    if (!p.has_filename() && p.has_parent_path()) p = p.parent_path();
+    return p.string();
+  };
   for (std::size_t i = 0; i < study.data.size(); ++i) {
     StudySource& s = study.data[i];
     if (!s.folder.empty()) {
-      s.folder = fs::absolute(s.folder).lexically_normal().string();
+      s.folder = folder_name(s.folder);
       plan.files_[i] = record_files(s.folder);
       (void)read_folder_record(plan.files_[i].front());  // a bad folder fails now, not at run 1
       plan.records_.push_back(plan.files_[i].size());
@@ -260,13 +266,19 @@ StudyPlan StudyPlan::prepare(Study study, Registry& registry) {
     // A source that names an existing folder is a folder; anything else is a generator spec.
     std::error_code ec;
     if (s.spec.find('(') == std::string::npos && fs::is_directory(s.spec, ec)) {
-      s.folder = fs::absolute(s.spec).lexically_normal().string();
+      s.folder = folder_name(s.spec);
       s.spec.clear();
       plan.files_[i] = record_files(s.folder);
       (void)read_folder_record(plan.files_[i].front());
       plan.records_.push_back(plan.files_[i].size());
       continue;
     }
+    // No spec has a '/' outside a quoted argument: a path, then, and one that is no folder.
+    if (s.spec.find('(') == std::string::npos && s.spec.find('/') != std::string::npos)
+      throw DataError(fs::exists(s.spec, ec) ? "is not a folder: --data takes a folder of records (one CSV file each) "
+                                                "or a generator spec"
+                                              : "no such folder (--data takes a folder of records or a generator spec)",
+                      s.spec);
     configs[i] = registry.bind_text(s.spec, Kind::dataset);
     s.spec = configs[i]->canonical();
     const auto generator = registry.create<DatasetGenerator>(*configs[i]);

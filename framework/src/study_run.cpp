@@ -197,11 +197,11 @@ Folder::Folder(const StudyPlan& plan, const StudyOptions& options)
       for (const auto& entry : fs::directory_iterator(out, ec))
         if (entry.path().filename().string().front() != '.') used = true;
     if (used || (fs::exists(out, ec) && !fs::is_directory(out, ec)))
-      throw UsageError(fmt::format("'{}' exists and is not a study folder (no study.json); give an empty or new "
-                                   "folder",
-                                   out.string()));
+      throw OutputError("exists and is not a study folder (no study.json): its files would be mixed with the "
+                        "study's; give an empty or new folder",
+                        out.string());
     fs::create_directories(out, ec);
-    if (ec) throw DataError(fmt::format("cannot create the folder: {}", ec.message()), out.string());
+    if (ec) throw OutputError(fmt::format("cannot create the folder: {}", ec.message()), out.string());
     json file = canonical;
     file["runs"] = plan.total_runs();
     write_json_atomically(study_file, file);

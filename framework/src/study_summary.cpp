@@ -363,7 +363,7 @@ StudyOutcome merge_studies(const std::vector<fs::path>& shards, const fs::path& 
   if (fs::exists(out / "study.json", ec) || (fs::exists(out, ec) && !fs::is_empty(out, ec)))
     throw UsageError(fmt::format("--out '{}' must be a new or empty folder for the merged study", out.string()));
   fs::create_directories(out, ec);
-  if (ec) throw DataError(fmt::format("cannot create the folder: {}", ec.message()), out.string());
+  if (ec) throw OutputError(fmt::format("cannot create the folder: {}", ec.message()), out.string());
   std::set<std::string> seen;
   std::string lines;
   StudyOutcome outcome;

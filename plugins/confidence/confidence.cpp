@@ -35,10 +35,19 @@ class ConfidenceStage final : public bayesid::Stage {
 
   void run(bayesid::Workspace& ws) const override {
     const auto start = std::chrono::steady_clock::now();
-    if (!ws.uncertainty)
+    if (!ws.uncertainty) {
+      if (ws.model().impulse_length() <= 0)
+        throw bayesid::UsageError(
+            "confidence: the model has no impulse response, and the sets of §3.4 live in impulse-response space "
+            "(use a model with one: fir, arx, oe, ...)");
+      if (ws.output() == bayesid::Model::all_outputs)
+        throw bayesid::UsageError(
+            "confidence: the outputs share one estimate (θ stacks every output's), which has no single impulse "
+            "response to build a set for");
       throw bayesid::UsageError(
           "confidence: the estimate before it left no distribution to build a set from (eb(covariance=false) keeps no "
-          "posterior covariance; use eb, fbs or pem)");
+          "posterior covariance, and eb warns when its covariance is not positive definite; use eb, fbs or pem)");
+    }
     const std::vector<std::string> methods = ws.uncertainty->methods();
     std::string method = method_;
     if (method == "auto") {
@@ -140,6 +149,10 @@ class ConfidenceMetric final : public bayesid::Metric {
   std::string key_;
 };
 
+// The most draws a set may need (particles/α; fbs keeps each draw's θ until it ranks them): the
+// default 2000 particles down to α = 1e-3.
+constexpr double kMaxDraws = 2e6;
+
 void register_components(bayesid::Registry& registry) {
   using namespace bayesid;
   Schema schema(Kind::stage, "confidence",
@@ -153,14 +166,20 @@ void register_components(bayesid::Registry& registry) {
       "lower) (3.29); with --truth also 'coverage' = min over the set of ‖g⁽ⁱ⁾ − g‖/‖g‖ (3.28; lower is better). "
       "diagnostics.confidence has the construction's figures (draws made, kept, χ² quantile, ...).");
   schema.add(param::real("alpha", "the probability level α of the set").def(0.95).in(Range{0.0, 1.0, true, true}));
-  schema.add(param::integer("particles", "impulse responses in the set").def(2000).in(Range::closed(2, 1e7)));
+  schema.add(param::integer("particles", "impulse responses in the set").def(2000).in(Range::closed(2, 1e6)));
   schema.add(param::enumeration("method", {"auto", "asymp", "lik", "eb", "fbs"},
                                 "set construction: auto = the estimate's default; asymp, lik (pem), eb, fbs")
                  .def_spec("auto"));
   schema.need("model").need("estimate").need("uncertainty");
   registry.add<Stage>(schema, [](const Config& c) -> std::unique_ptr<Stage> {
-    return std::make_unique<ConfidenceStage>(c.real("alpha"), static_cast<Index>(c.integer("particles")),
-                                             c.string("method"));
+    // Every construction keeps about the α fraction of what it draws (eb: the χ² ellipsoid; fbs,
+    // lik: the highest densities), so it draws about particles/α: bound that before any work.
+    const double alpha = c.real("alpha"), particles = static_cast<double>(c.integer("particles"));
+    if (particles / alpha > kMaxDraws)
+      c.fail("alpha", fmt::format("alpha={:g} with particles={:g} would draw about {:.2g} impulse responses "
+                                  "(particles/alpha; at most {:.0e}): raise alpha or lower particles",
+                                  alpha, particles, particles / alpha, kMaxDraws));
+    return std::make_unique<ConfidenceStage>(alpha, static_cast<Index>(particles), c.string("method"));
   });
 
   Schema coverage(Kind::metric, "coverage", "coverage index I₁ of the confidence set, eq. (3.28): lower is better");

@@ -795,6 +795,20 @@ class OnlineStream final : public bayesid::StageStream {
   void initialise(bayesid::Workspace& ws, Index end = -1) {
     const auto start = std::chrono::steady_clock::now();
     if (end < 0) end = o_.init;
+    // As the batch path refuses (the pipeline's estimation-row checks): a signal that is zero
+    // over the initial fit's rows.
+    for (Index i = 0; i < buffer_.inputs(); ++i)
+      if (buffer_.u.col(i).head(end).cwiseAbs().maxCoeff() == 0.0)
+        throw bayesid::DataError(fmt::format("input '{}' is zero in each of the first {} samples (the initial fit's): "
+                                             "the data carry no information about the system",
+                                             buffer_.input_names[static_cast<std::size_t>(i)], end),
+                                 buffer_.source);
+    for (Index i = 0; i < buffer_.outputs(); ++i)
+      if (buffer_.y.col(i).head(end).cwiseAbs().maxCoeff() == 0.0)
+        throw bayesid::DataError(fmt::format("output '{}' is zero in each of the first {} samples (the initial fit's): "
+                                             "there is nothing to identify",
+                                             buffer_.output_names[static_cast<std::size_t>(i)], end),
+                                 buffer_.source);
     add_rows(0, end);
     forget_slots();
     k_ = end;
@@ -1090,6 +1104,19 @@ void register_components(bayesid::Registry& registry) {
       o.gamma = c.real("gamma");
     } else {
       o.gamma = o.forget == Forget::estimate ? 0.995 : 0.998;
+    }
+    if (o.forget == Forget::estimate && o.gamma < kGammaLower)
+      c.fail("gamma", fmt::format("forget=estimate starts γ at gamma={:g}, outside the box [{:g}, 1] of the estimated "
+                                  "forgetting factor",
+                                  o.gamma, kGammaLower));
+    if (o.forget == Forget::ff || o.forget == Forget::estimate) {
+      // The statistics scale by γ^m for a block of m rows (the initial fit's, then each chunk's):
+      // a factor below the smallest double would erase them.
+      const double rows = static_cast<double>(std::max(o.every, o.init));
+      if (rows * std::log(o.gamma) < std::log(std::numeric_limits<double>::min()))
+        c.fail("gamma", fmt::format("gamma={:g} weighs the statistics by γ^{:g} ≈ 1e{:.0f} over a block of {:g} rows "
+                                    "(max of every and init), below the smallest double: choose γ nearer 1",
+                                    o.gamma, rows, rows * std::log10(o.gamma), rows));
     }
     o.window = c.integer("window");
     o.tol = c.real("tol");

@@ -262,7 +262,13 @@ class RlsStream final : public bayesid::StageStream {
       if (!epsilon_.empty()) mean /= static_cast<double>(epsilon_.size());
       summary["horizon"] = o_.horizon;
       summary["epsilon_count"] = epsilon_.size();
-      summary["epsilon_mean"] = std::vector<double>(mean.data(), mean.data() + mean.size());
+      // A mean over no horizon is no score (not 0): absent, and said.
+      if (!epsilon_.empty())
+        summary["epsilon_mean"] = std::vector<double>(mean.data(), mean.data() + mean.size());
+      else
+        ws.warn(fmt::format("rls(horizon={}): the stream ended before a whole horizon after a prediction ({} samples): "
+                            "no ε_t",
+                            o_.horizon, samples_));
       diag["epsilon"] = epsilon_;
     }
     if (random_) {

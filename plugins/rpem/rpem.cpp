@@ -278,10 +278,21 @@ class RpemStage final : public bayesid::Stage {
       config_.fail("select", fmt::format("the model is a family of {} orders: choose one with select=bic or oracle (or "
                                          "give oe(nb=.., nf=..))",
                                          oe->orders().size()));
+    // The first update scores every order (BIC, the fit) on the samples so far: no fewer
+    // than the largest order's ARX regression needs, as online(init) and pem ask.
+    const Index need = model.min_samples(shape);
+    if (o_.init < need)
+      config_.fail("init", fmt::format("init = {} is too small for the model: its largest order needs at least {} "
+                                       "samples",
+                                       o_.init, need));
   }
 
   void run(Workspace& ws) const override {
     const Dataset& data = ws.data();
+    if (data.samples() < o_.init)
+      throw bayesid::DataError(fmt::format("rpem(init={}) needs at least {} samples; the record has {}", o_.init,
+                                           o_.init, data.samples()),
+                               data.source);
     auto s = stream(ws);
     s->push(ws, data.output(ws.output()));
     s->finish(ws);

@@ -238,10 +238,6 @@ class StabilizeStage final : public bayesid::Stage {
   Outcome lmi(Workspace& ws) const {
     const VectorXd wt = ws.theta->head(na_);
     const double radius = config_.real("radius"), threshold = config_.real("threshold");
-    if (config_.string("scope") == "factor" && !(threshold < radius))
-      config_.fail_at(config_.where, fmt::format("stabilize(method=lmi, scope=factor): threshold {} must lie below radius {} "
-                                                 "(the roots kept, |z| < threshold, must stay inside the region)",
-                                                 threshold, radius));
     const int max_iterations = static_cast<int>(config_.integer("max_iterations"));
     const bayesid_stabilize::LmiResult r =
         config_.string("scope") == "factor"
@@ -257,9 +253,10 @@ class StabilizeStage final : public bayesid::Stage {
     out.diagnostics = r.diagnostics;
     out.diagnostics["distance"] = (r.wy - wt).norm();
     if (!stable(out.dominant_pole))
-      throw NumericalError(fmt::format("lmi: DSDP reported '{}' but w^y = P̂⁻¹ψ̂ has ρ̄ = {:.9g} ≥ 1 (a P̂ too close "
-                                       "to singular; lower 'radius')",
-                                       r.diagnostics["status"].get<std::string>(), out.dominant_pole));
+      throw NumericalError(fmt::format("lmi: DSDP reported '{}' but w^y = P̂⁻¹ψ̂ has ρ̄ = {:.9g}, not below 1 − margin "
+                                       "= {:.9g} (a P̂ too close to singular; lower 'radius')",
+                                       r.diagnostics["status"].get<std::string>(), out.dominant_pole,
+                                       1.0 - config_.real("margin")));
     return out;
   }
 
@@ -678,6 +675,19 @@ void register_components(bayesid::Registry& registry) {
   registry.add<Stage>(schema, [](const Config& c) -> std::unique_ptr<Stage> {
     const std::string m = c.string("method");
     const Method method = m == "lmi" ? Method::lmi : m == "penalty" ? Method::penalty : Method::mcmc;
+    if (method == Method::lmi) {
+      // The LMI region must lie inside what the stage then calls stable (ρ̄ < 1 − margin), and
+      // scope=factor keeps the roots below threshold: they must lie inside the region too.
+      const double radius = c.real("radius"), margin = c.real("margin"), threshold = c.real("threshold");
+      if (!(radius < 1.0 - margin))
+        c.fail("radius", fmt::format("stabilize(method=lmi): the region |z| ≤ radius = {:g} reaches beyond what "
+                                     "margin={:g} calls stable (ρ̄ < 1 − margin = {:g}): give a radius below {:g}",
+                                     radius, margin, 1.0 - margin, 1.0 - margin));
+      if (c.string("scope") == "factor" && !(threshold < radius))
+        c.fail("threshold", fmt::format("stabilize(method=lmi, scope=factor): threshold {:g} must lie below radius "
+                                        "{:g} (the roots kept, |z| < threshold, must stay inside the region)",
+                                        threshold, radius));
+    }
     std::shared_ptr<const Optimizer> optimizer;
     std::shared_ptr<const Sampler> sampler;
     if (method == Method::penalty) optimizer = c.make<Optimizer>("optimizer");

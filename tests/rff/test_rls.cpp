@@ -251,6 +251,21 @@ TEST_CASE("rls(horizon=T): ε_t of (6.61) equals the naive sums over θ̂_t's pr
   }
 }
 
+TEST_CASE("rls(horizon=T) on a record of T samples or fewer: no ε_t, no mean of it, and a warning that says so") {
+  const Dataset data = static_map(40, 6);
+  const nlohmann::json r = bayesid::Pipeline::build(
+                               "rff(d=10, seed=3, tau=1.2) | fixed(lambda=0.5, tau=1.2, sigma2=0.01) | rls(horizon=40)",
+                               registry())
+                               .run(data).to_json();
+  const nlohmann::json& out = r["outputs"][0]["rls"];
+  CHECK(out["epsilon_count"] == 0);
+  CHECK_FALSE(out.contains("epsilon_mean"));  // a mean over nothing is no score (it was printed as 0)
+  CHECK(r["diagnostics"]["rls"]["epsilon"].empty());
+  bool warned = false;
+  for (const auto& w : r["diagnostics"]["warnings"]) warned |= w.get<std::string>().find("no ε_t") != std::string::npos;
+  CHECK(warned);
+}
+
 TEST_CASE("rls: the stage rules and bad parameters are spec errors") {
   for (const std::string spec : {"rff | rls", "rff | ml | eb | rls", "rff | ml | rls(forget=0)",
                                  "rff | ml | rls(forget=1.5)", "rff | ml | rls(forget=-0.5)",

@@ -439,7 +439,7 @@ TEST_CASE("study: a folder holding a different study, or no study, is refused") 
   CHECK(r.err.find("holds a different study (seed: 11 in the folder, 12 now)") != std::string::npos);
   bayesid::test::write_file(base / "junk" / "notes.txt", "mine\n");
   const auto junk = run_cli(small_study(base / "junk"));
-  CHECK(junk.code == 2);
+  CHECK(junk.code == 6);  // an output error, as simulate's: the folder's files would be mixed with the study's
   CHECK(junk.err.find("is not a study folder") != std::string::npos);
   const auto resume = run_cli({"study", "--resume", "--out", (base / "nothing").string()});
   CHECK(resume.code == 2);
@@ -461,7 +461,8 @@ TEST_CASE("study: spec, data and metric errors are found before the first run") 
   auto data = small_study(base / "c");
   data[2] = (base / "missing-folder").string();
   r = run_cli(data);
-  CHECK(r.code == 2);  // not a folder and not a spec: the spec parser says so
+  CHECK(r.code == 3);  // a path (no spec has a '/'), and no folder there: a data error that says so
+  CHECK(r.err.find("no such folder") != std::string::npos);
   auto dup = small_study(base / "d");
   dup[4] = "bank(systems=4, N=120, seed=3)";
   r = run_cli(dup);
