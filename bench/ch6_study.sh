@@ -37,20 +37,14 @@ work = sys.argv[1]
 xy = open(f"{work}/xy/001.csv").read().splitlines()
 xz = open(f"{work}/xz/001.csv").read().splitlines()
 if os.environ.get("CH6_OUTPUTS", "raw") == "rms":
-    # Each output divided by its RMS over the first 1000 samples (what the protocol may use).
+    # Each output's RMS over the first 1000 samples (what the protocol may use): the models'
+    # output_scale= (below).
     head = xy[0].split(",")
     outs = [head.index(c) for c in ("fx", "fy", "fz", "mx", "my", "mz")]
     first = [[float(x) for x in r.split(",")] for r in xy[1:1001]]
     rms = {c: math.sqrt(sum(r[c] ** 2 for r in first) / len(first)) for c in outs}
     with open(f"{work}/output_rms", "w") as f:
         f.write(" ".join(f"{rms[c]:.6g}" for c in outs) + "\n")
-    def scaled(line):
-        v = line.split(",")
-        for c in outs:
-            v[c] = repr(float(v[c]) / rms[c])
-        return ",".join(v)
-    xy = [xy[0]] + [scaled(l) for l in xy[1:]]
-    xz = [xz[0]] + [scaled(l) for l in xz[1:]]
 for i in range(5):
     with open(f"{work}/run{i + 1}.csv", "w") as f:
         f.write("\n".join(xy + xz[1 + 2000 * i:1 + 2000 * (i + 1)]) + "\n")
@@ -100,12 +94,14 @@ NP-ML-FSF-k2	$positions	rff(d=$d, ${qs}tau=3, locations=fsf, features=2, $fd) | 
 NP-ML-FSF-k4	$positions	rff(d=$d, ${qs}tau=3, locations=fsf, features=4, $fd) | ml(samples=1000) | rls(horizon=25)
 EOS
 [ -n "$xs" ] && printf 'NP-ML-unscaled\t%s\t%s\n' "$state" "rff(d=$d, tau=3) | ml(samples=1000) | rls(horizon=25)" >> "$work/models"
-# CH6_OUTPUTS=rms divides each output by its RMS over the first 1000 samples (the forces' are
-# 6–17 N, the moments' 0.6–1.2 N·m, and one σ² serves the six outputs): only the models without
-# an RBD part run, since Y = Ψπ needs the outputs in their units (ε_t is per-output scale
-# invariant, so the figures compare with the raw run's).
+# CH6_OUTPUTS=rms gives every model output_scale=[s_1, …, s_6], each output's RMS over the first
+# 1000 samples (the forces' are 6–17 N, the moments' 0.6–1.2 N·m, and one σ² serves the six
+# outputs): the models of y_k/s_k, an RBD part's rows Ψ_k/s_k (π stays the robot's; plugin API 12).
+# ε_t is per-output scale invariant, so the figures compare with the raw run's.
 if [ "${CH6_OUTPUTS:-raw}" = rms ]; then
-  awk -F'\t' 'index($3, "rbd") == 0' "$work/models" > "$work/models.keep" && mv "$work/models.keep" "$work/models"
+  os="output_scale=[$(sed 's/ /, /g' "$work/output_rms")], "
+  awk -F'\t' -v OFS='\t' -v os="$os" '{ sub(/^(rbd|rff)\(/, "&" os, $3); print }' "$work/models" > "$work/models.keep" &&
+    mv "$work/models.keep" "$work/models"
 fi
 if [ -n "${CH6_MODELS:-}" ]; then  # a comma-separated subset, e.g. CH6_MODELS=P,NP-ML
   awk -F'\t' -v keep="$CH6_MODELS" 'BEGIN { n = split(keep, k, ","); for (i = 1; i <= n; i++) want[k[i]] = 1 } want[$1]' \
@@ -247,9 +243,10 @@ lines = [f"# Thesis §6.5 on the simulated iCub right arm, d = {d} features (gen
           if os.environ.get("CH6_SCALE", "none") == "std" else
           "Inputs of the features: the raw q, q̇, q̈ (the thesis's; CH6_SCALE=std divides each by its standard "
           "deviation, see docs/results/ch6-scaled)."), "",
-         ("Outputs: each divided by its RMS over the first 1000 samples (CH6_OUTPUTS=rms: "
-          + open(os.path.join(sys.argv[1], "output_rms")).read().strip() + " for fx fy fz mx my mz), so that one σ² "
-          "weighs forces and moments alike; the models with an RBD part need the physical units and are left out."
+         ("Outputs: every model is of y_k/s_k with s_k each output's RMS over the first 1000 samples "
+          "(CH6_OUTPUTS=rms, the models' output_scale=[" + ", ".join(open(os.path.join(sys.argv[1], "output_rms")).read().split())
+          + "] for fx fy fz mx my mz), so that one σ² weighs forces and moments alike; an RBD part's rows are divided "
+          "by the same s_k (π stays the robot's)."
           if os.environ.get("CH6_OUTPUTS", "raw") == "rms" else
           "Outputs: as measured, N and N·m under one σ² (CH6_OUTPUTS=rms divides each by its RMS, see "
           "docs/results/ch6-outputs-rms)."), "",

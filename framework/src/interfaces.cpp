@@ -108,6 +108,7 @@ Eigen::Index Model::impulse_length() const { return 0; }
 
 void Model::report(const Eigen::VectorXd&, const Dataset&, nlohmann::json&) const {}
 bool Model::theta_scale(const Dataset&, const Eigen::VectorXd&, double, Eigen::VectorXd&) const { return false; }
+Eigen::VectorXd Model::output_scales(const Dataset&) const { return {}; }
 void Stage::check(const Model&, const Dataset&) const {}
 std::unique_ptr<StageStream> Stage::stream(Workspace&) const { return nullptr; }
 StageStream::~StageStream() = default;

@@ -124,10 +124,13 @@ double to_user_units(double x, std::initializer_list<double> parts, const std::s
 nlohmann::json validate(const Model& model, const Eigen::VectorXd& theta, const Dataset& record, Eigen::Index from,
                         Eigen::Index output, Workspace& estimate) {
   const Eigen::Index rows = record.samples() - from;
-  const Eigen::VectorXd y = record.y.col(output).tail(rows);
+  Eigen::VectorXd y = record.y.col(output).tail(rows);
   Eigen::VectorXd pred, sim;
   if (model.regressors_depend_on_hyperparameters() && estimate.eta) {
     const Regression reg = model.regression_at(record, output, *estimate.eta);
+    // The rows' outputs, as the model sees them (y_k/s_k with Model::output_scales): the
+    // scores are ratios, the same in either unit.
+    y = reg.y.tail(rows);
     pred = (reg.phi * theta).tail(rows);
     const Prior& prior = estimate.prior();
     if (reg.psi.cols() > 0 && prior.mean_dim() == reg.psi.cols()) {

@@ -112,11 +112,35 @@ void direction_into(const MatrixXd& phi, const MatrixXd& dphi, const MatrixXd& Y
   }
 }
 
+/// output_scale=[…] has one divisor per output column of the record.
+void check_output_scale(const VectorXd& out_scale, const Dataset& data, const char* who) {
+  if (out_scale.size() != 0 && out_scale.size() != data.outputs())
+    throw bayesid::DataError(fmt::format("{}(output_scale=[…]) divides {} outputs, but the run has {} ({}): give one "
+                                         "divisor per output column, in --output's order",
+                                         who, out_scale.size(), data.outputs(), fmt::join(data.output_names, ", ")),
+                             data.source);
+}
+
+/// A `list` of positive finite reals (scale=, output_scale=), or empty when absent.
+VectorXd positive_list(const bayesid::Config& c, const char* name) {
+  VectorXd v;
+  if (!c.has(name)) return v;
+  const auto& list = c.list(name);
+  v.resize(static_cast<Index>(list.size()));
+  for (std::size_t j = 0; j < list.size(); ++j) {
+    const double s = list[j].as_real();
+    if (!std::isfinite(s) || !(s > 0))
+      c.fail_at(list[j].where, fmt::format("every {} must be positive and finite, got {}", name, s));
+    v(static_cast<Index>(j)) = s;
+  }
+  return v;
+}
+
 class RffModel final : public bayesid::Model {
  public:
   RffModel(RandomFeatures features, double tau, std::shared_ptr<const bayesid::Kernel> kernel, Rbd rbd,
            std::shared_ptr<const RbdRegressor> regressor, std::shared_ptr<const bayesid::Kernel> rbd_prior,
-           std::optional<Locations> locations, bool shared_pi = true, VectorXd scale = {})
+           std::optional<Locations> locations, bool shared_pi = true, VectorXd scale = {}, VectorXd out_scale = {})
       : features_(std::move(features)),
         tau_(tau),
         kernel_(std::move(kernel)),
@@ -125,7 +149,8 @@ class RffModel final : public bayesid::Model {
         rbd_prior_(std::move(rbd_prior)),
         locations_(std::move(locations)),
         coupled_(rbd == Rbd::kernel && !shared_pi),
-        scale_(std::move(scale)) {}
+        scale_(std::move(scale)),
+        out_scale_(std::move(out_scale)) {}
 
   Index dim(const Dataset& data) const override {
     return features_.dim() + (coupled_ ? regressor_->dim(layout(data)) : 0);
@@ -148,10 +173,12 @@ class RffModel final : public bayesid::Model {
     check(data);
     check_eta(eta);
     MatrixXd phi = phi_at(data, eta, nullptr, nullptr);
-    if (rbd_ == Rbd::none) return {std::move(phi), data.y.col(output), {}};
+    VectorXd y = data.y.col(output);
+    if (out_scale_.size() > 0) y /= out_scale_(output);
+    if (rbd_ == Rbd::none) return {std::move(phi), std::move(y), {}};
     auto psi = rbd_psi(data, output);
-    if (coupled_) return {joined(psi.front(), phi), data.y.col(output), {}};
-    return {std::move(phi), data.y.col(output), std::move(psi.front())};
+    if (coupled_) return {joined(psi.front(), phi), std::move(y), {}};
+    return {std::move(phi), std::move(y), std::move(psi.front())};
   }
   bayesid::Stats statistics(const Dataset& data, Index output) const override {
     return statistics_at(data, output, prior(data).initial(), nullptr);
@@ -170,7 +197,7 @@ class RffModel final : public bayesid::Model {
     thread_local MatrixXd phi, dphi;
     thread_local std::vector<MatrixXd> dlocations;
     phi_into(data, eta, phi, derivatives ? &dphi : nullptr, derivatives ? &dlocations : nullptr);
-    const MatrixXd Y = output == all_outputs ? data.y : MatrixXd(data.y.col(output));
+    const MatrixXd Y = scaled_outputs(data, output);
     std::vector<MatrixXd> psi;
     if (rbd_ != Rbd::none) psi = rbd_psi(data, output);
     if (coupled_) {
@@ -235,10 +262,16 @@ class RffModel final : public bayesid::Model {
   // predict/simulate use the spec's τ and, for SP and SP2, no mean (predict sees neither η
   // nor the estimation record; validation uses regression_at and the prior's mean).
   VectorXd predict(const VectorXd& theta, const Dataset& data, Index output) const override {
-    return regression(data, output).phi * theta;
+    VectorXd y = regression(data, output).phi * theta;
+    if (out_scale_.size() > 0) y *= out_scale_(output);  // the record's units
+    return y;
   }
   VectorXd simulate(const VectorXd& theta, const Dataset& data, Index output) const override {
     return predict(theta, data, output);
+  }
+  VectorXd output_scales(const Dataset& data) const override {
+    check_output_scale(out_scale_, data, "rff");  // (a stream asks it of an empty shape)
+    return out_scale_;
   }
   void report(const VectorXd&, const Dataset& data, nlohmann::json& out) const override {
     if (rbd_ == Rbd::ls) {
@@ -248,7 +281,9 @@ class RffModel final : public bayesid::Model {
   }
 
   /// π̂_LS of SP2 (and SP's start): least squares of every output on its Ψ_k.
-  VectorXd least_squares(const Dataset& data) const { return RbdRegressor::least_squares(rbd_psi(data, all_outputs), data.y); }
+  VectorXd least_squares(const Dataset& data) const {
+    return RbdRegressor::least_squares(rbd_psi(data, all_outputs), scaled_outputs(data, all_outputs));
+  }
 
  private:
   /// η's τ is positive and finite (and η has the coordinates the model reads).
@@ -333,10 +368,24 @@ class RffModel final : public bayesid::Model {
   }
   RbdRegressor::Layout layout(const Dataset& data) const { return regressor_->layout(data, who()); }
   /// Ψ_k of output `output`, or of every output for all_outputs.
+  /// With output_scale, Ψ_k / s_k (π stays in the robot's units).
   std::vector<MatrixXd> rbd_psi(const Dataset& data, Index output) const {
+    check_output_scale(out_scale_, data, "rff");
     auto psi = regressor_->psi(data, layout(data));
+    if (out_scale_.size() > 0)
+      for (std::size_t k = 0; k < psi.size(); ++k) psi[k] /= out_scale_(static_cast<Index>(k));
     if (output == all_outputs) return psi;
     return {std::move(psi[static_cast<std::size_t>(output)])};
+  }
+  /// The outputs the model is of: y_k / s_k (every column for all_outputs, else column `output`).
+  MatrixXd scaled_outputs(const Dataset& data, Index output) const {
+    check_output_scale(out_scale_, data, "rff");
+    MatrixXd Y = output == all_outputs ? data.y : MatrixXd(data.y.col(output));
+    if (out_scale_.size() > 0) {
+      if (output == all_outputs) Y.array().rowwise() /= out_scale_.transpose().array();
+      else Y /= out_scale_(output);
+    }
+    return Y;
   }
   std::string who() const {
     static const char* names[] = {"rff", "rff(rbd=mean)", "rff(rbd=ls)", "rff(rbd=kernel)"};
@@ -352,6 +401,7 @@ class RffModel final : public bayesid::Model {
                                            "scale per input column, in the record's order",
                                            scale_.size(), data.inputs(), fmt::join(data.input_names, ", ")),
                                data.source);
+    check_output_scale(out_scale_, data, "rff");
     if (locations_)
       for (const std::string& name : data.input_names)
         if (is_derivative_name(name))
@@ -377,6 +427,7 @@ class RffModel final : public bayesid::Model {
   std::optional<Locations> locations_;
   bool coupled_;  ///< SPK with one π per output channel (θ_k = [π; α_k]); else π (if any) is one for every output
   VectorXd scale_;  ///< per-input divisors of the features' inputs (empty: none); the RBD part reads the raw inputs
+  VectorXd out_scale_;  ///< per-output divisors s_k (empty: none): the model is of y_k/s_k, Ψ_k/s_k
 };
 
 /// P (thesis eq. 6.6, 6.22–6.24): y_k = Ψ_kπ + e_k, π ~ N(0, K(η)) (diag: γ²I) — one π, the
@@ -387,25 +438,31 @@ class RffModel final : public bayesid::Model {
 class RbdModel final : public bayesid::Model {
  public:
   RbdModel(std::shared_ptr<const RbdRegressor> regressor, std::shared_ptr<const bayesid::Kernel> kernel, bool shared_pi,
-           bool bias)
-      : regressor_(std::move(regressor)), kernel_(std::move(kernel)), shared_pi_(shared_pi), bias_(bias) {}
+           bool bias, VectorXd out_scale = {})
+      : regressor_(std::move(regressor)),
+        kernel_(std::move(kernel)),
+        shared_pi_(shared_pi),
+        bias_(bias),
+        out_scale_(std::move(out_scale)) {}
 
   bool stacks_outputs(const Dataset&) const override { return shared_pi_; }
   // The stacked statistics from one pass of the regressor (the default would build Ψ m times).
   bayesid::Stats statistics(const Dataset& data, Index output) const override {
     auto psi = rows(data);
     if (output != all_outputs) {
-      return bayesid::Stats::from_regression(
-          {std::move(psi[static_cast<std::size_t>(output)]), data.y.col(output), {}});
+      return bayesid::Stats::from_regression({std::move(psi[static_cast<std::size_t>(output)]), y_of(data, output), {}});
     }
     if (!shared_pi_) throw std::logic_error("rbd(pi=per_output) has no statistics of every output at once");
     bayesid::Stats s(psi.front().cols());
+    double yy = 0.0;
     for (std::size_t k = 0; k < psi.size(); ++k) {
+      const VectorXd y = y_of(data, static_cast<Index>(k));
       bayesid::dense::gram_lower(psi[k], s.R, 1.0, 1.0);  // R += Ψ_kᵀΨ_k
-      s.r.noalias() += psi[k].transpose() * data.y.col(static_cast<Index>(k));
+      s.r.noalias() += psi[k].transpose() * y;
+      yy += y.squaredNorm();
     }
     bayesid::dense::symmetrize_lower(s.R);
-    s.yy = data.y.squaredNorm();
+    s.yy = yy;
     s.n = static_cast<double>(data.y.size());
     return s;
   }
@@ -420,7 +477,7 @@ class RbdModel final : public bayesid::Model {
   Index history(const Dataset&) const override { return 0; }
   bayesid::Regression regression(const Dataset& data, Index output) const override {
     auto psi = rows(data);
-    return {std::move(psi[static_cast<std::size_t>(output)]), data.y.col(output), {}};
+    return {std::move(psi[static_cast<std::size_t>(output)]), y_of(data, output), {}};
   }
   bayesid::Prior prior(const Dataset& data) const override {
     bayesid::Prior p;
@@ -428,7 +485,13 @@ class RbdModel final : public bayesid::Model {
     return p;
   }
   VectorXd predict(const VectorXd& theta, const Dataset& data, Index output) const override {
-    return regression(data, output).phi * theta;
+    VectorXd y = regression(data, output).phi * theta;
+    if (out_scale_.size() > 0) y *= out_scale_(output);  // the record's units
+    return y;
+  }
+  VectorXd output_scales(const Dataset& data) const override {
+    check_output_scale(out_scale_, data, "rbd");
+    return out_scale_;
   }
   VectorXd simulate(const VectorXd& theta, const Dataset& data, Index output) const override {
     return predict(theta, data, output);
@@ -436,25 +499,47 @@ class RbdModel final : public bayesid::Model {
 
  private:
   RbdRegressor::Layout layout(const Dataset& data) const { return regressor_->layout(data, "rbd"); }
-  /// Every output's rows: Ψ_k, and with bias its constant (column p + k, or p per output).
+  /// Every output's rows: Ψ_k, and with bias its constant (column p + k, or p per output);
+  /// with output_scale the whole row over s_k (θ = [π; b] stays in the record's units).
   std::vector<MatrixXd> rows(const Dataset& data) const {
+    check_output_scale(out_scale_, data, "rbd");
     auto psi = regressor_->psi(data, layout(data));
-    if (!bias_) return psi;
-    const Index extra = shared_pi_ ? data.outputs() : 1;
+    const Index extra = bias_ ? (shared_pi_ ? data.outputs() : 1) : 0;
     for (std::size_t k = 0; k < psi.size(); ++k) {
       MatrixXd& P = psi[k];
-      const Index p = P.cols();
-      P.conservativeResize(Eigen::NoChange, p + extra);
-      P.rightCols(extra).setZero();
-      P.col(p + (shared_pi_ ? static_cast<Index>(k) : 0)).setOnes();
+      if (bias_) {
+        const Index p = P.cols();
+        P.conservativeResize(Eigen::NoChange, p + extra);
+        P.rightCols(extra).setZero();
+        P.col(p + (shared_pi_ ? static_cast<Index>(k) : 0)).setOnes();
+      }
+      if (out_scale_.size() > 0) P /= out_scale_(static_cast<Index>(k));
     }
     return psi;
+  }
+  /// Output k as the model sees it: y_k / s_k.
+  VectorXd y_of(const Dataset& data, Index k) const {
+    VectorXd y = data.y.col(k);
+    if (out_scale_.size() > 0) y /= out_scale_(k);
+    return y;
   }
   std::shared_ptr<const RbdRegressor> regressor_;
   std::shared_ptr<const bayesid::Kernel> kernel_;
   bool shared_pi_;
   bool bias_;
+  VectorXd out_scale_;  ///< per-output divisors s_k (empty: none)
 };
+
+void add_output_scale(bayesid::Schema& schema) {
+  using namespace bayesid;
+  schema.add(param::list("output_scale", Type::real,
+                         "one positive divisor s_k per output column: the model is of y_k/s_k (one σ² then weighs "
+                         "outputs of different units alike, e.g. each output's RMS on the tuning samples), an RBD "
+                         "part's rows Ψ_k/s_k (π stays in the robot's units); θ, σ² and the variances are those of "
+                         "y_k/s_k, predictions and rls's errors in the record's units. Absent: the outputs as they are")
+                 .in(Range::closed(1, 10000))
+                 .opt());
+}
 
 void add_robot_params(bayesid::Schema& schema) {
   using namespace bayesid;
@@ -486,7 +571,9 @@ void register_components(bayesid::Registry& registry) {
       "(and σ²) on the joint evidence from one factorisation, with the exact gradient through Φ(τ); NP-ML is "
       "'rff(d=200) | ml | eb'. `tau` is τ's starting value; ml searches it in [tau/1000, 1000·tau] from the grid "
       "{tau/4, tau, 4·tau}. One τ serves every input: give inputs of comparable scale, or scale=[s_1, …, s_n] (the "
-      "features see x_j/s_j; e.g. the inputs' standard deviations on the first samples). rbd=mean (SP): the RBD mean "
+      "features see x_j/s_j; e.g. the inputs' standard deviations on the first samples). One σ² serves every output: "
+      "give outputs of comparable scale, or output_scale=[s_1, …, s_m] (the model of y_k/s_k; e.g. each output's RMS "
+      "on the tuning samples). rbd=mean (SP): the RBD mean "
       "ψ(x)ᵀπ with the base parameters π as hyperparameters pi1..pip (start: least squares); rbd=ls (SP2): π by "
       "least squares first, the features on the residuals; rbd=kernel (SPK): the prior rbd_prior on π (diag: γ² "
       "= rbd.lambda) beside ρ²I on α, one π for every output (pi=shared): π ~ N(0, γ²I) is integrated out of the "
@@ -513,6 +600,7 @@ void register_components(bayesid::Registry& registry) {
                          "units; the RBD part (rbd=) reads the raw inputs. Absent: the inputs as they are")
                  .in(Range::closed(1, 10000))
                  .opt());
+  add_output_scale(schema);
   schema.add(param::component("kernel", Kind::kernel, "prior covariance of each α_k (diag: ρ²I)").def_spec("diag"));
   schema.add(param::enumeration("rbd", {"none", "mean", "ls", "kernel"},
                                 "the RBD part: none (NP), mean (SP, π a hyperparameter), ls (SP2, π by least squares), "
@@ -564,24 +652,14 @@ void register_components(bayesid::Registry& registry) {
     }
     if (c.has("pi") && rbd != Rbd::kernel) c.fail("pi", "pi= applies to rbd=kernel (SP and SP2 have one π for every output)");
     const bool shared_pi = !c.has("pi") || c.string("pi") == "shared";
-    VectorXd scale;
-    if (c.has("scale")) {
-      const auto& list = c.list("scale");
-      scale.resize(static_cast<Index>(list.size()));
-      for (std::size_t j = 0; j < list.size(); ++j) {
-        const double s = list[j].as_real();
-        if (!std::isfinite(s) || !(s > 0))
-          c.fail_at(list[j].where, fmt::format("every scale must be positive and finite, got {}", s));
-        scale(static_cast<Index>(j)) = s;
-      }
-    }
+    VectorXd scale = positive_list(c, "scale");
     std::shared_ptr<const RbdRegressor> regressor;
     if (rbd != Rbd::none) regressor = make_regressor(c);
     return std::make_unique<RffModel>(
         RandomFeatures(static_cast<Index>(c.integer("d")), static_cast<std::uint64_t>(c.integer("seed")),
                        c.boolean("bias")),
         tau, c.make<Kernel>("kernel"), rbd, std::move(regressor), c.make<Kernel>("rbd_prior"), std::move(locations),
-        shared_pi, std::move(scale));
+        shared_pi, std::move(scale), positive_list(c, "output_scale"));
   });
 
   Schema p(Kind::model, "rbd",
@@ -593,7 +671,8 @@ void register_components(bayesid::Registry& registry) {
       "One π serves every output (pi=shared, the default): the rows Ψ_k(x)ᵀ of the m outputs are stacked into one "
       "regression with one σ², so every output's channel reports the same θ = π̂ and the joint evidence; "
       "pi=per_output fits each output channel on its own. One σ² serves the stacked rows, so give outputs of "
-      "comparable scale (forces and moments in N and N·m are not: the forces then decide π). bias=true adds a "
+      "comparable scale (forces and moments in N and N·m are not: the forces then decide π), or output_scale=[s_1, …, "
+      "s_m]: the rows of output k over s_k (π stays the robot's, σ² is that of y_k/s_k). bias=true adds a "
       "constant per output (an F/T sensor's offset) to θ. P is 'rbd | ml | eb' (γ² and σ² by ML, π̂ the posterior "
       "mean), 'rbd | ls', or online 'rbd | ml(samples=1000) | rls' (the m rows of a sample update one factor).");
   add_robot_params(p);
@@ -604,10 +683,11 @@ void register_components(bayesid::Registry& registry) {
             .def_spec("shared"));
   p.add(param::boolean("bias", "a constant per output beside ψᵀπ (an F/T sensor's offset), with the prior of π").def(
       false));
+  add_output_scale(p);
   p.provide("model");
   registry.add<Model>(p, [](const Config& c) -> std::unique_ptr<Model> {
     return std::make_unique<RbdModel>(make_regressor(c), c.make<Kernel>("kernel"), c.string("pi") == "shared",
-                                      c.boolean("bias"));
+                                      c.boolean("bias"), positive_list(c, "output_scale"));
   });
 }
 

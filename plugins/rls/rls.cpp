@@ -80,6 +80,14 @@ class RlsStream final : public bayesid::StageStream {
     mean_beta(ws);
     if (stacked_ && (mean_ || random_)) throw std::logic_error("rls: a model that stacks its outputs has no prior mean (API 9)");
     outputs_ = shared_ ? data.outputs() : 1;
+    // A model of y_k/s_k (Model::output_scales, API 12): the record's outputs read here are
+    // divided the same way, and the errors go back to the record's units.
+    out_scale_ = VectorXd::Ones(outputs_);
+    if (const VectorXd s = model.output_scales(data); s.size() > 0) {
+      if (s.size() != data.outputs() || !(s.array() > 0).all())
+        throw std::logic_error("rls: the model's output scales do not match the record's outputs");
+      out_scale_ = shared_ ? s : VectorXd::Constant(1, s(ws.output()));
+    }
     history_ = model.history(data);
     model_min_ = model.min_samples(data);
     sigma2_ = *ws.sigma2;
@@ -197,7 +205,7 @@ class RlsStream final : public bayesid::StageStream {
     // (user units) and ε_t, and the times (a stream's live view; the series are in the result).
     nlohmann::json update = {{"samples", samples_}, {"rows", b}, {"seconds", seconds}, {"cumulative_seconds", seconds_}};
     if (samples_ > before) {
-      const VectorXd user = e * ws.scaling.output;
+      const VectorXd user = e.cwiseProduct(out_scale_) * ws.scaling.output;
       update["errors"] = std::vector<double>(user.data(), user.data() + user.size());
     }
     if (!epsilon_.empty() && epsilon_.size() > epsilon_before) update["epsilon"] = epsilon_.back();
@@ -236,8 +244,8 @@ class RlsStream final : public bayesid::StageStream {
       ws.covariance = sigma2_ * P;
     }
     ws.uncertainty.reset();
-    const double unit = ws.scaling.output;  // errors in the user's units
-    const VectorXd rms = (sse_ / static_cast<double>(samples_)).cwiseSqrt() * unit;
+    const VectorXd unit = out_scale_ * ws.scaling.output;  // errors in the user's units
+    const VectorXd rms = (sse_ / static_cast<double>(samples_)).cwiseSqrt().cwiseProduct(unit);
     // The summary goes with the estimate (every output's channel); the per-sample series
     // go once into diagnostics.rls, one column per output in order — a shared run copies
     // the stages' result fields into each of its m output channels, and m copies of an
@@ -251,9 +259,9 @@ class RlsStream final : public bayesid::StageStream {
                            {"outputs", outputs_},
                            {"regressors_at_eta", moving_}};
     if (o_.errors) {
-      if (unit != 1.0)
+      if (!unit.isOnes())
         for (auto& row : errors_)
-          for (double& x : row) x *= unit;
+          for (std::size_t k = 0; k < row.size(); ++k) row[k] *= unit(static_cast<Index>(k));
       diag["errors"] = errors_;
     }
     if (o_.horizon > 0) {
@@ -309,7 +317,7 @@ class RlsStream final : public bayesid::StageStream {
       rows = reg.phi.rows();
       phi[static_cast<std::size_t>(k)] = reg.phi.transpose();
     }
-    const MatrixXd Yt = work.y.middleRows(end - rows, rows).transpose();
+    const MatrixXd Yt = outputs_t(work, end - rows, rows);
     VectorXd stacked(m * c), scratch(1);
     MatrixXd blocks = MatrixXd::Zero(m * c, m);
     for (Index i = 0; i < rows; ++i) {
@@ -356,7 +364,7 @@ class RlsStream final : public bayesid::StageStream {
       if (k == 0) {
         rows = reg.phi.rows();
         phit = reg.phi.transpose();
-        Yt = shared_ ? MatrixXd(work.y.middleRows(end - rows, rows).transpose()) : MatrixXd(reg.y.transpose());
+        Yt = shared_ ? outputs_t(work, end - rows, rows) : MatrixXd(reg.y.transpose());
       }
       psit[static_cast<std::size_t>(k)] = reg.psi.transpose();
     }
@@ -457,6 +465,14 @@ class RlsStream final : public bayesid::StageStream {
     mean_ = true;
   }
 
+  // Every output of rows [from, from + rows) of `work`, one column per sample, as the model
+  // sees them (y_k/s_k): a shared or stacked model's outputs beside its rows.
+  MatrixXd outputs_t(const Dataset& work, Index from, Index rows) const {
+    MatrixXd Yt = work.y.middleRows(from, rows).transpose();
+    if (!out_scale_.isOnes()) Yt.array().colwise() /= out_scale_.array();
+    return Yt;
+  }
+
   // The regression rows of samples [first, end) of `work` for output column `col`: at η from
   // the block with `history` samples of past before it, or the stream's rows.
   bayesid::Regression regression_rows(const Model& model, const Dataset& work, Index origin, Index first, Index end,
@@ -489,7 +505,7 @@ class RlsStream final : public bayesid::StageStream {
         // Samples without a regressor (ic=drop's first n) are the earliest ones.
         rows = reg.phi.rows();
         phit = reg.phi.transpose();
-        Yt = shared_ ? MatrixXd(work.y.middleRows(end - rows, rows).transpose()) : MatrixXd(reg.y.transpose());
+        Yt = shared_ ? outputs_t(work, end - rows, rows) : MatrixXd(reg.y.transpose());
         Pt = Yt;
       }
       if (mean_) {
@@ -516,6 +532,7 @@ class RlsStream final : public bayesid::StageStream {
   std::optional<SqrtRls> rls_;
   Dataset buffer_;
   VectorXd sse_ = VectorXd::Zero(0);
+  VectorXd out_scale_;  // s_k of the model's outputs (ones: none)
   std::vector<std::vector<double>> errors_;
   std::optional<bayesid::rls::HorizonIndex> horizon_;
   std::vector<std::vector<double>> epsilon_;  // ε_t of t = 1..samples − T

@@ -5,6 +5,7 @@
 // against central differences, P on noise-free simulated data, every thesis label from one
 // spec string through the CLI on a short `arm` record, and the one-line data errors.
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
@@ -470,4 +471,108 @@ TEST_CASE("P has one π for every output: the stacked regression's posterior, ev
     CHECK((got - tk).norm() <= 1e-9 * tk.norm());
     CHECK((got - theta).norm() > 1e-3 * theta.norm());
   }
+}
+
+TEST_CASE("output_scale=[s_k] (plugin API 12): the models of y_k/s_k — P's weighted stacked posterior, SP2's weighted "
+          "least squares, NP on the divided record, rls's ε_t and errors in the record's units, validation") {
+  const Dataset d = arm_record("arm(samples=60, seed=3)");
+  const Index m = 6, N = d.samples();
+  // Forces about 10 N, moments about 1 N·m: divisors of that order.
+  const std::vector<double> s = {8.0, 4.0, 16.0, 0.5, 1.0, 0.25};
+  const VectorXd sv = Eigen::Map<const VectorXd>(s.data(), m);
+  const std::string list = fmt::format("[{}]", fmt::join(s, ", "));
+  const double lambda = 4.0, sigma2 = 0.02;
+
+  // P: θ̂ = (Σ_k Ψ_kᵀΨ_k/s_k² + σ²/λ I)⁻¹ Σ_k Ψ_kᵀy_k/s_k², the rows of the stacked regression over s_k.
+  const auto plain = make_model("rbd(robot='icub-right-arm')");
+  const Index p = plain->dim(d);
+  MatrixXd A(N * m, p);
+  VectorXd y(N * m);
+  for (Index k = 0; k < m; ++k) {
+    A.middleRows(k * N, N) = plain->regression(d, k).phi / s[static_cast<std::size_t>(k)];
+    y.segment(k * N, N) = d.y.col(k) / s[static_cast<std::size_t>(k)];
+  }
+  MatrixXd M = A.transpose() * A;
+  M.diagonal().array() += sigma2 / lambda;
+  const VectorXd theta = M.ldlt().solve(A.transpose() * y);
+  const nlohmann::json r =
+      bayesid::Pipeline::build(fmt::format("rbd(robot='icub-right-arm', output_scale={}) | fixed(lambda={}, sigma2={}) | eb",
+                                           list, lambda, sigma2),
+                               bayesid::Registry::instance())
+          .run(d)
+          .to_json();
+  const VectorXd got = bayesid::test::json_vector(r["outputs"][0]["theta"]);
+  CHECK((got - theta).norm() <= 1e-9 * theta.norm());
+  // Its predictions are in the record's units: Ψ_kθ̂ (π is the robot's, not scaled).
+  const auto scaled = make_model(fmt::format("rbd(robot='icub-right-arm', output_scale={})", list));
+  CHECK(scaled->output_scales(d) == sv);
+  for (Index k = 0; k < m; ++k) {
+    const VectorXd pred = scaled->predict(got, d, k);
+    CHECK((pred - plain->regression(d, k).phi * got).norm() <= 1e-12 * pred.norm());
+  }
+
+  // SP2's π̂: least squares of the weighted stacked rows.
+  const VectorXd pi_ls = A.colPivHouseholderQr().solve(y);
+  const auto sp2 = make_model(fmt::format("rff(d=10, rbd=ls, output_scale={})", list));
+  VectorXd beta;
+  const bayesid::Prior prior = sp2->prior(d);
+  prior.mean(prior.initial(), beta, nullptr);
+  CHECK((A * beta - A * pi_ls).norm() <= 1e-8 * (A * pi_ls).norm());
+  // SP2's statistics are of y_k/s_k with Ψ_k/s_k: the mean's cross products.
+  const Stats st = sp2->statistics(d, Model::all_outputs);
+  const Stats st_plain = make_model("rff(d=10, rbd=ls)")->statistics(d, Model::all_outputs);
+  CHECK(st.yy == doctest::Approx(st_plain.yy / (s[0] * s[0])).epsilon(1e-12));
+  CHECK((st.mean_gram.leftCols(p) - st_plain.mean_gram.leftCols(p) / (s[0] * s[0])).norm() <=
+        1e-12 * st_plain.mean_gram.leftCols(p).norm());
+
+  // NP: the model of y_k/s_k on the record is NP on the record with each output divided by s_k —
+  // ml's η, σ², θ and evidence; rls's ε_t the same, its errors s_k times the divided run's.
+  Dataset divided = d;
+  for (Index k = 0; k < m; ++k) divided.y.col(k) /= s[static_cast<std::size_t>(k)];
+  const std::string tail = " | ml(samples=40) | rls(horizon=5, errors=true)";
+  const nlohmann::json a = bayesid::Pipeline::build(fmt::format("rff(d=10, seed=2, tau=3, output_scale={}){}", list, tail),
+                                                    bayesid::Registry::instance())
+                               .run(d)
+                               .to_json();
+  const nlohmann::json b =
+      bayesid::Pipeline::build("rff(d=10, seed=2, tau=3)" + tail, bayesid::Registry::instance()).run(divided).to_json();
+  const auto& ca = a["outputs"][0];
+  const auto& cb = b["outputs"][0];
+  CHECK(ca["sigma2"].get<double>() == doctest::Approx(cb["sigma2"].get<double>()).epsilon(1e-9));
+  CHECK(ca["hyperparameters"]["tau"].get<double>() == doctest::Approx(cb["hyperparameters"]["tau"].get<double>()).epsilon(1e-9));
+  for (Index k = 0; k < m; ++k) {
+    CAPTURE(k);
+    const auto& ra = a["outputs"][static_cast<std::size_t>(k)]["rls"];
+    const auto& rb = b["outputs"][static_cast<std::size_t>(k)]["rls"];
+    CHECK(ra["epsilon_mean"][static_cast<std::size_t>(k)].get<double>() ==
+          doctest::Approx(rb["epsilon_mean"][static_cast<std::size_t>(k)].get<double>()).epsilon(1e-9));
+    CHECK(ra["rms_error"][static_cast<std::size_t>(k)].get<double>() ==
+          doctest::Approx(s[static_cast<std::size_t>(k)] * rb["rms_error"][static_cast<std::size_t>(k)].get<double>())
+              .epsilon(1e-9));
+  }
+  const auto ea = a["diagnostics"]["rls"]["errors"].get<std::vector<std::vector<double>>>();
+  const auto eb = b["diagnostics"]["rls"]["errors"].get<std::vector<std::vector<double>>>();
+  REQUIRE(ea.size() == eb.size());
+  for (Index k = 0; k < m; ++k)
+    CHECK(ea.back()[static_cast<std::size_t>(k)] ==
+          doctest::Approx(s[static_cast<std::size_t>(k)] * eb.back()[static_cast<std::size_t>(k)]).epsilon(1e-8));
+  // Validation scores are ratios: the same on the record with output_scale as on the divided record.
+  bayesid::RunOptions split;
+  split.validate_from = 42;
+  const nlohmann::json va = bayesid::Pipeline::build(fmt::format("rff(d=10, seed=2, tau=3, output_scale={}) | ml | eb", list),
+                                                     bayesid::Registry::instance())
+                                .run(d, split)
+                                .to_json();
+  const nlohmann::json vb =
+      bayesid::Pipeline::build("rff(d=10, seed=2, tau=3) | ml | eb", bayesid::Registry::instance()).run(divided, split).to_json();
+  for (Index k = 0; k < m; ++k)
+    CHECK(va["outputs"][static_cast<std::size_t>(k)]["validation"]["prediction_fit"].get<double>() ==
+          doctest::Approx(vb["outputs"][static_cast<std::size_t>(k)]["validation"]["prediction_fit"].get<double>())
+              .epsilon(1e-8));
+
+  // One divisor per output, positive: a data error naming the outputs, a spec error.
+  CHECK_THROWS_AS((void)make_model("rff(d=10, output_scale=[1, 2])")->statistics(d, Model::all_outputs),
+                  bayesid::DataError);
+  CHECK_THROWS_AS((void)make_model("rbd(output_scale=[1, 2, 3])")->statistics(d, Model::all_outputs), bayesid::DataError);
+  CHECK_THROWS_AS((void)make_model("rff(d=10, output_scale=[1, 0, 1, 1, 1, 1])"), bayesid::SpecError);
 }

@@ -118,6 +118,13 @@ class Model {
   /// equal this at prior(data).initial(). The default returns regression(data, output).
   [[nodiscard]] virtual Regression regression_at(const Dataset& data, Eigen::Index output,
                                                  const Eigen::VectorXd& eta) const;
+  /// Per-output divisors s_1..s_m of the model's own outputs (plugin API 12): the model is
+  /// one of y_k/s_k, and every regression, statistic and prior it gives reads y_k/s_k (its
+  /// regressors of output k, Φ_k and the mean's Ψ_k, divided by s_k where they carry y_k's
+  /// units, as an RBD regressor does). A stage that reads the record's outputs itself beside
+  /// the model's rows (rls) divides them the same way and reports errors in the record's units
+  /// (× s_k); predict() and simulate() give the record's units. Empty (the default): none.
+  [[nodiscard]] virtual Eigen::VectorXd output_scales(const Dataset& data) const;
   /// The prior on θ.
   [[nodiscard]] virtual Prior prior(const Dataset& data) const = 0;
   /// One-step-ahead predictions of output `output` over `data` (length N).
