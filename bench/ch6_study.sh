@@ -100,7 +100,9 @@ EOS
 # ε_t is per-output scale invariant, so the figures compare with the raw run's.
 if [ "${CH6_OUTPUTS:-raw}" = rms ]; then
   os="output_scale=[$(sed 's/ /, /g' "$work/output_rms")], "
-  awk -F'\t' -v OFS='\t' -v os="$os" '{ sub(/^(rbd|rff)\(/, "&" os, $3); print }' "$work/models" > "$work/models.keep" &&
+  # (not the per-output variants: each output channel has its own σ² there, which a divisor leaves alone)
+  awk -F'\t' -v OFS='\t' -v os="$os" 'index($3, "pi=per_output") == 0 { sub(/^(rbd|rff)\(/, "&" os, $3) } { print }' \
+    "$work/models" > "$work/models.keep" &&
     mv "$work/models.keep" "$work/models"
 fi
 if [ -n "${CH6_MODELS:-}" ]; then  # a comma-separated subset, e.g. CH6_MODELS=P,NP-ML
@@ -246,7 +248,8 @@ lines = [f"# Thesis §6.5 on the simulated iCub right arm, d = {d} features (gen
          ("Outputs: every model is of y_k/s_k with s_k each output's RMS over the first 1000 samples "
           "(CH6_OUTPUTS=rms, the models' output_scale=[" + ", ".join(open(os.path.join(sys.argv[1], "output_rms")).read().split())
           + "] for fx fy fz mx my mz), so that one σ² weighs forces and moments alike; an RBD part's rows are divided "
-          "by the same s_k (π stays the robot's)."
+          "by the same s_k (π stays the robot's); the per-output variants, whose channels each have their own σ², "
+          "run without it."
           if os.environ.get("CH6_OUTPUTS", "raw") == "rms" else
           "Outputs: as measured, N and N·m under one σ² (CH6_OUTPUTS=rms divides each by its RMS, see "
           "docs/results/ch6-outputs-rms)."), "",

@@ -79,10 +79,8 @@ write(f"{work}/sarcos-train.csv", names(7, 7), train, 21, train)
 write(f"{work}/sarcos-test.csv", names(7, 7), test, 21, train)
 _, hyper = read(f"{work}/ur10-hyper/001.csv")
 _, main = read(f"{work}/ur10-main/001.csv")
-write(f"{work}/ur10.csv", names(6, 6), hyper + main, 18, hyper)
 _, panda = read(f"{work}/panda/001.csv")
 panda = panda[::10]
-write(f"{work}/panda.csv", names(7, 7), panda, 21, panda[:600])
 # The same records in their units, and rff's scale= of the tuning part (all inputs; positions).
 def write_raw(path, names, rows, nin, ref):
     with open(path, "w") as f:
@@ -90,10 +88,12 @@ def write_raw(path, names, rows, nin, ref):
         for r in rows:
             f.write(",".join(f"{x:.17g}" for x in r) + "\n")
     _, std, _ = stats(ref, list(range(nin)))
+    _, _, rms = stats(ref, list(range(nin, len(names))))
     dof = nin // 3
     with open(path + ".scales", "w") as f:
         f.write("scale=[" + ", ".join(f"{x:.6g}" for x in std) + "]\n")
         f.write("scale=[" + ", ".join(f"{x:.6g}" for x in std[:dof]) + "]\n")
+        f.write("output_scale=[" + ", ".join(f"{x:.6g}" for x in rms) + "]\n")
 write_raw(f"{work}/ur10-raw.csv", names(6, 6), hyper + main, 18, hyper)
 write_raw(f"{work}/panda-raw.csv", names(7, 7), panda, 21, panda[:600])
 open(f"{work}/sizes", "w").write(f"{len(train)} {len(test)} {len(hyper)} {len(main)} {len(panda)}\n")
@@ -105,8 +105,8 @@ all6="q1,q2,q3,q4,q5,q6,dq1,dq2,dq3,dq4,dq5,dq6,ddq1,ddq2,ddq3,ddq4,ddq5,ddq6"
 q6="q1,q2,q3,q4,q5,q6"
 tau7="tau1,tau2,tau3,tau4,tau5,tau6,tau7"
 tau6="tau1,tau2,tau3,tau4,tau5,tau6"
-{ read -r panda_x; read -r panda_q; } < "$work/panda-raw.csv.scales"
-{ read -r ur10_x; read -r ur10_q; } < "$work/ur10-raw.csv.scales"
+{ read -r panda_x; read -r panda_q; read -r panda_y; } < "$work/panda-raw.csv.scales"
+{ read -r ur10_x; read -r ur10_q; read -r ur10_y; } < "$work/ur10-raw.csv.scales"
 # SP-ML's and SPK-ML's π (about 40–50 base parameters) is among ml's hyperparameters: room for more
 # than Ceres's default 200 iterations.
 many="optimizer=ceres(max_iterations=1000)"
@@ -115,26 +115,28 @@ many="optimizer=ceres(max_iterations=1000)"
   printf '%s\t%s\t%s\t%s\t%s\t%s\n' \
     "SARCOS NP-ML" sarcos-train.csv "$all7" "$tau7" "--validate $work/sarcos-test.csv" "rff(d=$d, tau=3) | ml | eb" \
     "SARCOS NP-VS" sarcos-train.csv "$all7" "$tau7" "--validate $work/sarcos-test.csv" "rff(d=$d, tau=3) | vs | eb"
-  # robot label, bundled robot, raw record, standardised record, tuning samples, x scales, q scales,
-  # all inputs, positions, outputs, FVA/FSF filter options
-  while IFS='|' read -r R robot raw std n xs qs x q y fd; do
+  # robot label, bundled robot, record, tuning samples, x scales, q scales, output_scale of the
+  # torques, all inputs, positions, outputs, FVA/FSF filter options. Every model twice: the torques
+  # as measured, and (label-RMS) the model of y_k/s_k with s_k each torque's RMS on the tuning part.
+  while IFS='|' read -r R robot raw n xs qs ys x q y fd; do
     rb="robot='$robot', sensor='none'"
-    printf '%s\t%s\t%s\t%s\t-\t%s\n' \
-      "$R P" "$raw" "$x" "$y" "rbd($rb) | ml(samples=$n) | rls(horizon=25)" \
-      "$R NP-ML" "$raw" "$x" "$y" "rff(d=$d, $xs, tau=3) | ml(samples=$n) | rls(horizon=25)" \
-      "$R NP-VS" "$raw" "$x" "$y" "rff(d=$d, $xs, tau=3) | vs(samples=$n) | rls(horizon=25)" \
-      "$R SP-ML" "$raw" "$x" "$y" "rff(d=$d, $xs, tau=3, rbd=mean, $rb) | ml(samples=$n, $many) | rls(horizon=25)" \
-      "$R SP2-ML" "$raw" "$x" "$y" "rff(d=$d, $xs, tau=3, rbd=ls, $rb) | ml(samples=$n) | rls(horizon=25, mean_samples=$n)" \
-      "$R SP2-VS" "$raw" "$x" "$y" "rff(d=$d, $xs, tau=3, rbd=ls, $rb) | vs(samples=$n) | rls(horizon=25, mean_samples=$n)" \
-      "$R SPK-ML" "$raw" "$x" "$y" "rff(d=$d, $xs, tau=3, rbd=kernel, $rb) | ml(samples=$n, $many) | rls(horizon=25)" \
-      "$R NP-ML-FVA" "$raw" "$q" "$y" "rff(d=$d, $qs, tau=3, locations=fva, $fd) | ml(samples=$n) | rls(horizon=25)" \
-      "$R NP-ML-FSF" "$raw" "$q" "$y" "rff(d=$d, $qs, tau=3, locations=fsf, features=3, $fd) | ml(samples=$n) | rls(horizon=25)" \
-      "$R NP-ML-RMS" "$std" "$x" "$y" "rff(d=$d, tau=3) | ml(samples=$n) | rls(horizon=25)" \
-      "$R NP-ML-FVA-RMS" "$std" "$q" "$y" "rff(d=$d, tau=3, locations=fva, $fd) | ml(samples=$n) | rls(horizon=25)" \
-      "$R NP-ML-FSF-RMS" "$std" "$q" "$y" "rff(d=$d, tau=3, locations=fsf, features=3, $fd) | ml(samples=$n) | rls(horizon=25)"
+    while IFS='|' read -r label inputs spec; do
+      printf '%s\t%s\t%s\t%s\t-\t%s\n' "$R $label" "$raw" "$inputs" "$y" "$spec" \
+        "$R $label-RMS" "$raw" "$inputs" "$y" "$(echo "$spec" | sed -E "s/^(rbd|rff)\(/&$ys, /")"
+    done <<EOM
+P|$x|rbd($rb) | ml(samples=$n) | rls(horizon=25)
+NP-ML|$x|rff(d=$d, $xs, tau=3) | ml(samples=$n) | rls(horizon=25)
+NP-VS|$x|rff(d=$d, $xs, tau=3) | vs(samples=$n) | rls(horizon=25)
+SP-ML|$x|rff(d=$d, $xs, tau=3, rbd=mean, $rb) | ml(samples=$n, $many) | rls(horizon=25)
+SP2-ML|$x|rff(d=$d, $xs, tau=3, rbd=ls, $rb) | ml(samples=$n) | rls(horizon=25, mean_samples=$n)
+SP2-VS|$x|rff(d=$d, $xs, tau=3, rbd=ls, $rb) | vs(samples=$n) | rls(horizon=25, mean_samples=$n)
+SPK-ML|$x|rff(d=$d, $xs, tau=3, rbd=kernel, $rb) | ml(samples=$n, $many) | rls(horizon=25)
+NP-ML-FVA|$q|rff(d=$d, $qs, tau=3, locations=fva, $fd) | ml(samples=$n) | rls(horizon=25)
+NP-ML-FSF|$q|rff(d=$d, $qs, tau=3, locations=fsf, features=3, $fd) | ml(samples=$n) | rls(horizon=25)
+EOM
   done <<EOS
-Panda|franka-panda|panda-raw.csv|panda.csv|600|$panda_x|$panda_q|$all7|$q7|$tau7|lags=10, ts=0.01
-UR10|ur10|ur10-raw.csv|ur10.csv|$n_hyper|$ur10_x|$ur10_q|$all6|$q6|$tau6|lags=10
+Panda|franka-panda|panda-raw.csv|600|$panda_x|$panda_q|$panda_y|$all7|$q7|$tau7|lags=10, ts=0.01
+UR10|ur10|ur10-raw.csv|$n_hyper|$ur10_x|$ur10_q|$ur10_y|$all6|$q6|$tau6|lags=10
 EOS
 } > "$work/jobs"
 export cli work
@@ -203,11 +205,9 @@ if sarcos:
 def eps(r):
     e = r["diagnostics"]["rls"]["epsilon"]
     return [statistics.fmean(row) for row in e]
-LABELS = (("P", "q, q̇, q̈", "as measured"), ("NP-ML", "q, q̇, q̈", "as measured"), ("NP-VS", "q, q̇, q̈", "as measured"),
-          ("SP-ML", "q, q̇, q̈", "as measured"), ("SP2-ML", "q, q̇, q̈", "as measured"),
-          ("SP2-VS", "q, q̇, q̈", "as measured"), ("SPK-ML", "q, q̇, q̈", "as measured"),
-          ("NP-ML-FVA", "q", "as measured"), ("NP-ML-FSF", "q", "as measured"),
-          ("NP-ML-RMS", "q, q̇, q̈", "÷ RMS"), ("NP-ML-FVA-RMS", "q", "÷ RMS"), ("NP-ML-FSF-RMS", "q", "÷ RMS"))
+BASE = (("P", "q, q̇, q̈"), ("NP-ML", "q, q̇, q̈"), ("NP-VS", "q, q̇, q̈"), ("SP-ML", "q, q̇, q̈"), ("SP2-ML", "q, q̇, q̈"),
+        ("SP2-VS", "q, q̇, q̈"), ("SPK-ML", "q, q̇, q̈"), ("NP-ML-FVA", "q"), ("NP-ML-FSF", "q"))
+LABELS = tuple((l, i, "as measured") for l, i in BASE) + tuple((l + "-RMS", i, "÷ RMS") for l, i in BASE)
 for robot, start, note in (("Panda", 600, "100 Hz (every 10th sample of the 1 kHz record), η on the first 600 samples "
                                            "(6 s), ε over the remaining samples"),
                            ("UR10", n_hyper, f"η on the {n_hyper} tuning samples, ε over the pick-and-place samples")):
@@ -230,14 +230,14 @@ for robot, start, note in (("Panda", 600, "100 Hz (every 10th sample of the 1 kH
     for label, inputs, outputs, med, q25, q75, first, mean, s_ in rows:
         lines.append(f"| {label.removesuffix('-RMS')} | {inputs} | {outputs} | {med:.4f} [{q25:.4f}, {q75:.4f}] | "
                      f"{first:.4f} | {mean:.4f} | {s_:.1f} |")
-    lines += ["", "Torques as measured: the record in its units, one σ² for every joint torque in N·m (the thesis's "
-              "convention), the features' inputs divided by their standard deviations over the tuning samples "
-              "(rff's scale=); the RBD parts (P, SP, SP2, SPK) read the raw signals with the bundled robot. "
-              "÷ RMS: the record standardised with the tuning samples' statistics (inputs z-scored, each torque "
-              "divided by its RMS), so that one σ² weighs every joint alike (the RBD models need the physical "
-              "units and are not run so). ε_t divides by the horizon's Σy² of each joint, so a horizon where a "
-              "joint's torque passes near zero gives a large value: the median and quartiles are the robust "
-              "summary, the mean is shown for completeness.", ""]
+    lines += ["", "The record in its units throughout; the features' inputs divided by their standard deviations "
+              "over the tuning samples (rff's scale=), the RBD parts (P, SP, SP2, SPK) on the raw signals with the "
+              "bundled robot. Torques as measured: one σ² for every joint torque in N·m (the thesis's convention). "
+              "÷ RMS: the same spec with output_scale=[s_k], s_k each torque's RMS over the tuning samples — the "
+              "model of τ_k/s_k, so that one σ² weighs every joint alike (an RBD part's rows divided by s_k, π "
+              "stays the robot's). ε_t divides by the horizon's Σy² of each joint (the same in either unit), so a "
+              "horizon where a joint's torque passes near zero gives a large value: the median and quartiles are "
+              "the robust summary, the mean is shown for completeness.", ""]
 lines += ["Spec strings:", ""] + [f"- {n}: `{s}`" for n, s in specs.items()]
 if failed:
     lines += ["", "Failed runs:", ""] + [f"- {n}: {e}" for n, e in failed.items()]

@@ -575,4 +575,8 @@ TEST_CASE("output_scale=[s_k] (plugin API 12): the models of y_k/s_k — P's wei
                   bayesid::DataError);
   CHECK_THROWS_AS((void)make_model("rbd(output_scale=[1, 2, 3])")->statistics(d, Model::all_outputs), bayesid::DataError);
   CHECK_THROWS_AS((void)make_model("rff(d=10, output_scale=[1, 0, 1, 1, 1, 1])"), bayesid::SpecError);
+  // Per output channel (its own σ²) a divisor changes nothing but σ²'s units: refused.
+  CHECK_THROWS_AS((void)make_model("rbd(pi=per_output, output_scale=[1, 2, 3, 4, 5, 6])"), bayesid::SpecError);
+  CHECK_THROWS_AS((void)make_model("rff(d=10, rbd=kernel, pi=per_output, output_scale=[1, 2, 3, 4, 5, 6])"),
+                  bayesid::SpecError);
 }
