@@ -43,11 +43,11 @@ else
   work="$(mktemp -d)"
   trap 'rm -rf "$work"' EXIT
 fi
-"$cli" simulate --spec "mat(file='$data/sarcos_ias.mat', inputs='X_train', outputs='Y_train')" --out "$work/sarcos-train" >/dev/null
-"$cli" simulate --spec "mat(file='$data/sarcos_ias.mat', inputs='X_test', outputs='Y_test')" --out "$work/sarcos-test" >/dev/null
-"$cli" simulate --spec "mat(file='$data/ur10_picknplace.mat', inputs='urPicknPlaceHyper[1:18]', outputs='urPicknPlaceHyper[19:24]')" --out "$work/ur10-hyper" >/dev/null
-"$cli" simulate --spec "mat(file='$data/ur10_picknplace.mat', inputs='urPicknPlace[1:18]', outputs='urPicknPlace[19:24]')" --out "$work/ur10-main" >/dev/null
-"$cli" simulate --spec "panda(folder='$data/panda')" --out "$work/panda" >/dev/null
+[ -f "$work/sarcos-train/001.csv" ] || "$cli" simulate --spec "mat(file='$data/sarcos_ias.mat', inputs='X_train', outputs='Y_train')" --out "$work/sarcos-train" >/dev/null
+[ -f "$work/sarcos-test/001.csv" ] || "$cli" simulate --spec "mat(file='$data/sarcos_ias.mat', inputs='X_test', outputs='Y_test')" --out "$work/sarcos-test" >/dev/null
+[ -f "$work/ur10-hyper/001.csv" ] || "$cli" simulate --spec "mat(file='$data/ur10_picknplace.mat', inputs='urPicknPlaceHyper[1:18]', outputs='urPicknPlaceHyper[19:24]')" --out "$work/ur10-hyper" >/dev/null
+[ -f "$work/ur10-main/001.csv" ] || "$cli" simulate --spec "mat(file='$data/ur10_picknplace.mat', inputs='urPicknPlace[1:18]', outputs='urPicknPlace[19:24]')" --out "$work/ur10-main" >/dev/null
+[ -f "$work/panda/001.csv" ] || "$cli" simulate --spec "panda(folder='$data/panda')" --out "$work/panda" >/dev/null
 # The records, standardised (see the top); column names q1.., dq1.., ddq1.., tau1.. throughout.
 python3 - "$work" <<'PY'
 import csv, math, sys

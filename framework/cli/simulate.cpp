@@ -2,11 +2,13 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <atomic>
 #include <bayesid/error.hpp>
 #include <bayesid/io.hpp>
 #include <bayesid/pipeline.hpp>
 #include <bayesid/registry.hpp>
 #include <cmath>
+#include <csignal>
 #include <filesystem>
 #include <iostream>
 
@@ -20,6 +22,16 @@ namespace {
 
 // --- simulate -----------------------------------------------------------------
 
+// SIGINT or SIGTERM while records are written: stop after the record in hand, so that the
+// hidden folder is removed (AtomicFolder's destructor) and one line says so. A second signal
+// ends the process at once.
+std::atomic<int> stop_signal{0};
+extern "C" void on_simulate_signal(int signal) {
+  stop_signal = signal;
+  std::signal(signal, SIG_DFL);
+}
+
+
 int simulate_main(const po::variables_map& vm) {
   // The spec (and the generator's size bounds) and the target folder are checked before
   // anything is generated; the records are written into a hidden sibling folder that
@@ -29,9 +41,22 @@ int simulate_main(const po::variables_map& vm) {
   const auto config = registry.bind_text(vm["spec"].as<std::string>(), Kind::dataset);
   const auto generator = registry.create<DatasetGenerator>(*config);
   const std::string dir = vm["out"].as<std::string>();
+  stop_signal = 0;
+  std::signal(SIGINT, on_simulate_signal);
+  std::signal(SIGTERM, on_simulate_signal);
+  struct Restore {
+    ~Restore() {
+      std::signal(SIGINT, SIG_DFL);
+      std::signal(SIGTERM, SIG_DFL);
+    }
+  } restore;
   AtomicFolder folder(dir, vm.count("force") > 0);
   const std::size_t count = generator->count();
   for (std::size_t i = 0; i < count; ++i) {
+    if (const int sig = stop_signal.load(); sig != 0)
+      throw OutputError(fmt::format("interrupted by {} after {} of {} records: nothing written (the folder is as it was)",
+                                    sig == SIGINT ? "SIGINT" : "SIGTERM", i, count),
+                        dir);
     const GeneratedData g = generator->generate(i);
     const std::string stem = fmt::format("{:03}", i + 1);
     Eigen::MatrixXd values(g.data.samples(), g.data.inputs() + g.data.outputs());

@@ -6,6 +6,8 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <fmt/format.h>
+
 #include <bayesid/bayesid.hpp>
 #include <bayesid/interfaces.hpp>
 #include <bayesid/registry.hpp>
@@ -140,8 +142,10 @@ class PyPipeline {
  public:
   PyPipeline(const std::string& spec, const std::optional<std::vector<std::string>>& inputs,
              const std::optional<std::vector<std::string>>& outputs)
-      : inputs_(inputs.value_or(std::vector<std::string>{"u"})),
-        outputs_(outputs.value_or(std::vector<std::string>{"y"})),
+      : inputs_(checked_names(inputs, "u", "inputs")),
+        outputs_(checked_names(outputs, "y", "outputs")),
+        named_inputs_(inputs.has_value()),
+        named_outputs_(outputs.has_value()),
         pipeline_(bayesid::Pipeline::build(spec, registry(), bayesid::Pipeline::shape(inputs_, outputs_))) {}
 
   [[nodiscard]] std::string canonical() const { return pipeline_.canonical(); }
@@ -150,9 +154,13 @@ class PyPipeline {
   [[nodiscard]] const std::vector<std::string>& inputs() const { return inputs_; }
   [[nodiscard]] const std::vector<std::string>& outputs() const { return outputs_; }
 
+  // Names the caller gave must fit the arrays (Dataset::from says so otherwise); the defaults
+  // "u" and "y" give way to u1, u2, ... for arrays of several columns.
   [[nodiscard]] bayesid::Dataset record(const MatrixRef& u, const MatrixRef& y, const std::string& source) const {
-    return bayesid::Dataset::from(u, y, u.cols() == static_cast<Eigen::Index>(inputs_.size()) ? inputs_ : std::vector<std::string>{},
-                                  y.cols() == static_cast<Eigen::Index>(outputs_.size()) ? outputs_ : std::vector<std::string>{},
+    const auto names = [](const std::vector<std::string>& n, bool given, Eigen::Index columns) {
+      return given || columns == static_cast<Eigen::Index>(n.size()) ? n : std::vector<std::string>{};
+    };
+    return bayesid::Dataset::from(u, y, names(inputs_, named_inputs_, u.cols()), names(outputs_, named_outputs_, y.cols()),
                                   source);
   }
 
@@ -176,7 +184,21 @@ class PyPipeline {
   }
 
  private:
+  // inputs=/outputs= as given (the default when absent): each name non-empty and without ','
+  // (the CLI's --input splits on it, and specs name inputs by it).
+  static std::vector<std::string> checked_names(const std::optional<std::vector<std::string>>& given, const char* fallback,
+                                                const char* what) {
+    if (!given) return {fallback};
+    if (given->empty()) throw bayesid::UsageError(fmt::format("{}= is empty: give one name per column", what));
+    for (const auto& n : *given)
+      if (n.empty() || n.find(',') != std::string::npos)
+        throw bayesid::UsageError(fmt::format("{}= has the name '{}': each name must be non-empty, without ','", what,
+                                              bayesid::escape_control(n)));
+    return *given;
+  }
+
   std::vector<std::string> inputs_, outputs_;
+  bool named_inputs_ = false, named_outputs_ = false;
   bayesid::Pipeline pipeline_;
 };
 

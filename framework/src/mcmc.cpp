@@ -135,9 +135,24 @@ namespace mcmc {
 
 // ------------------------------------------------------------------ diagnostics
 
-VectorXd autocorrelation(const Eigen::Ref<const VectorXd>& chain) {
-  const Index n = chain.size();
+namespace {
+// The chain centred at its first value and divided by its largest deviation from it: the
+// diagnostics below are affine invariant, and draws of magnitude 1e200 (a scale
+// hyperparameter sampled in natural coordinates over a wide box) would overflow their
+// squares. A constant chain stays 0.
+VectorXd standardised(const Eigen::Ref<const VectorXd>& chain, double centre, double spread) {
+  if (!(spread > 0) || !std::isfinite(spread)) return VectorXd::Zero(chain.size());
+  return (chain.array() - centre) / spread;
+}
+double spread_about(const Eigen::Ref<const VectorXd>& chain, double centre) {
+  return chain.size() == 0 ? 0.0 : (chain.array() - centre).abs().maxCoeff();
+}
+}  // namespace
+
+VectorXd autocorrelation(const Eigen::Ref<const VectorXd>& raw) {
+  const Index n = raw.size();
   if (n == 0) return VectorXd();
+  const VectorXd chain = standardised(raw, raw(0), spread_about(raw, raw(0)));
   const double mean = chain.mean();
   Index size = 1;
   while (size < 2 * n) size *= 2;
@@ -186,7 +201,7 @@ double ess_batch_means(const Eigen::Ref<const VectorXd>& chain) {
   const Index batches = static_cast<Index>(std::floor(std::sqrt(static_cast<double>(n))));
   const Index size = n / batches;
   const Index used = batches * size;
-  const VectorXd x = chain.head(used);
+  const VectorXd x = standardised(chain.head(used), chain(0), spread_about(chain.head(used), chain(0)));
   const double mean = x.mean();
   const double s2 = (x.array() - mean).square().sum() / static_cast<double>(used - 1);
   double b2 = 0.0;
@@ -206,10 +221,14 @@ double split_rhat(const std::vector<VectorXd>& chains) {
   for (const auto& c : chains) shortest = std::min(shortest, c.size());
   const Index n = shortest / 2;
   if (n < 2) return std::numeric_limits<double>::quiet_NaN();
+  // One centre and spread for every chain (R̂ compares them), as the ESS's.
+  const double centre = chains.front()(0);
+  double spread = 0.0;
+  for (const auto& c : chains) spread = std::max(spread, spread_about(c.head(2 * n), centre));
   std::vector<VectorXd> halves;
   for (const auto& c : chains) {
-    halves.emplace_back(c.segment(0, n));
-    halves.emplace_back(c.segment(n, n));
+    halves.emplace_back(standardised(c.segment(0, n), centre, spread));
+    halves.emplace_back(standardised(c.segment(n, n), centre, spread));
   }
   const double m = static_cast<double>(halves.size()), N = static_cast<double>(n);
   VectorXd means(static_cast<Index>(halves.size())), vars(static_cast<Index>(halves.size()));
@@ -401,8 +420,16 @@ MatrixXd adaptive_covariance(const RunningMoments& moments, double scale, double
 
 MatrixXd proposal_factor(const MatrixXd& covariance) {
   const Index d = covariance.rows();
+  if (!covariance.allFinite())
+    throw NumericalError("the proposal covariance is not finite (the chain's spread overflowed a double: sample scale "
+                         "hyperparameters in log coordinates, or give them a smaller box)",
+                         "sampler");
   const MatrixXd sym = 0.5 * (covariance + covariance.transpose());
   const double trace = std::max(sym.trace(), std::numeric_limits<double>::min());
+  if (!std::isfinite(trace))
+    throw NumericalError("the proposal covariance's trace overflows a double (sample scale hyperparameters in log "
+                         "coordinates, or give them a smaller box)",
+                         "sampler");
   for (double jitter = 0.0; jitter <= 1e-6 * trace; jitter = jitter == 0 ? 1e-14 * trace : jitter * 10) {
     Eigen::LLT<MatrixXd> llt(sym + jitter * MatrixXd::Identity(d, d));
     if (llt.info() == Eigen::Success && llt.matrixL().toDenseMatrix().allFinite()) return llt.matrixL();

@@ -169,11 +169,27 @@ std::optional<Eigen::MatrixXd> truth_of(const Eigen::MatrixXd& truth, const Data
   return std::nullopt;
 }
 
+// A non-finite truth (an API caller's array; the CSV readers refuse one) is the data's fault,
+// said as such, not "identically zero" or a non-finite fit.
+void check_truth_values(const RunOptions& options, const std::string& source) {
+  const auto finite = [&](const Eigen::MatrixXd& g, const std::string& which) {
+    for (Eigen::Index j = 0; j < g.cols(); ++j)
+      for (Eigen::Index i = 0; i < g.rows(); ++i)
+        if (!std::isfinite(g(i, j)))
+          throw DataError(fmt::format("the true impulse response{} has a non-finite value ({}) at lag {}, column {}",
+                                      which, g(i, j), i + 1, j + 1),
+                          source);
+  };
+  finite(options.truth, "");
+  for (const auto& t : options.truths) finite(t.g, fmt::format(" from sample {}", t.from));
+}
+
 void check_truth(const Model& model, const RunOptions& options, const Dataset& data) {
   if (options.truth.size() == 0 && options.truths.empty()) return;
   if (model.impulse_length() == 0)
     throw DataError("a true impulse response was given, but this model has no impulse response (a static map)",
                     data.source);
+  check_truth_values(options, data.source);
   const Eigen::Index nu = data.inputs(), ny = data.outputs(), cols = options.truth.cols();
   if (options.truth.size() > 0 && cols != nu && cols != nu * ny)
     throw DataError(fmt::format("the true impulse response has {} column(s): give {} (the first output's){}", cols, nu,
@@ -840,6 +856,7 @@ PipelineStream::PipelineStream(const Pipeline& pipeline, const Dataset& shape_in
   state_ = std::make_unique<State>();
   State& st = *state_;
   st.shape = shape_in.slice(0, 0);
+  check_truth_values(options, shape_in.source);
   st.options = options;
   st.model = el.front().model;
   st.spec = canonical;
@@ -879,7 +896,7 @@ PipelineStream::~PipelineStream() = default;
 
 std::vector<nlohmann::json> PipelineStream::push(const Dataset& rows) {
   State& st = *state_;
-  if (st.finished) throw std::logic_error("bayesid::PipelineStream::push after finish");
+  if (st.finished) throw UsageError("the stream is finished: push() after finish() (open a new stream)");
   if (rows.inputs() != st.shape.inputs() || rows.outputs() != st.shape.outputs())
     throw DataError("rows with other columns than the stream's", rows.source);
   if (!rows.u.allFinite() || !rows.y.allFinite())
@@ -899,7 +916,7 @@ std::vector<nlohmann::json> PipelineStream::push(const Dataset& rows) {
 
 Result PipelineStream::finish() {
   State& st = *state_;
-  if (st.finished) throw std::logic_error("bayesid::PipelineStream::finish twice");
+  if (st.finished) throw UsageError("the stream is finished already: finish() once (its result was returned then)");
   st.finished = true;
   std::vector<nlohmann::json> last;
   if (!st.started) {

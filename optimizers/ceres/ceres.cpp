@@ -47,6 +47,7 @@
 #include <ceres/gradient_problem_solver.h>
 #include <ceres/iteration_callback.h>
 #include <fmt/format.h>
+#include <glog/logging.h>
 
 #include <algorithm>
 #include <bayesid/plugin.hpp>
@@ -432,6 +433,11 @@ class CeresOptimizer final : public bayesid::Optimizer {
 
 void register_components(bayesid::Registry& registry) {
   using namespace bayesid;
+  // Ceres reports through glog (its line search's "Trying to extract roots from a constant
+  // polynomial", say) whatever logging_type says, and glog writes to stderr before any
+  // InitGoogleLogging: keep only FATAL, so that stderr carries bayesid's one-line reports.
+  // What the solver found reaches the result through its Summary instead.
+  FLAGS_minloglevel = google::GLOG_FATAL;
   Schema schema(Kind::optimizer, "ceres", "Ceres L-BFGS with a Wolfe line search over a smooth transform of the box");
   schema.describe(
       "Minimises f(T(z)) over unconstrained z with ceres::GradientProblemSolver (L-BFGS directions, Wolfe line "

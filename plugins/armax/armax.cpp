@@ -309,6 +309,15 @@ void register_components(bayesid::Registry& registry) {
     o.test = c.integer("test");
     o.truth_length = c.integer("truth_length");
     o.burn_in = c.integer("burn_in");
+    // As bank's: all of it is written (simulate) or fitted (studies), so bound the total before
+    // a typo starts a run of days or terabytes.
+    constexpr double max_values = 1e9;
+    const double total = static_cast<double>(o.systems) * static_cast<double>(o.train + o.test + o.truth_length);
+    if (total > max_values)
+      c.fail("systems", fmt::format("systems={} × (N={} + test={} + truth_length={}) = {:.3g} samples, more than the "
+                                    "{:.0e} an armax bank may hold (about 40 bytes of CSV each); use fewer systems or "
+                                    "shorter records",
+                                    o.systems, o.train, o.test, o.truth_length, total, max_values));
     return std::make_unique<ArmaxGenerator>(o, c.canonical());
   });
   add_metric<CodMetric>(registry, "cod", "one-step coefficient of determination on the test part, eq. (5.40), in %",

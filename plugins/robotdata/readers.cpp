@@ -5,7 +5,10 @@
 
 #include <bayesid/error.hpp>
 #include <bayesid/io.hpp>
+#include <bit>
 #include <charconv>
+#include <climits>
+#include <cstdint>
 #include <cmath>
 #include <memory>
 
@@ -57,7 +60,10 @@ Eigen::MatrixXd read_mat(const std::filesystem::path& file, const Selection& sel
   note_input(file);
   std::unique_ptr<mat_t, MatCloser> mat(Mat_Open(file.c_str(), MAT_ACC_RDONLY));
   if (!mat) throw DataError("not a MATLAB .mat file libmatio can read", file.string());
-  std::unique_ptr<matvar_t, VarFreer> var(Mat_VarRead(mat.get(), selection.variable.c_str()));
+  // The variable's header first, then its values into a buffer of our own: a file whose
+  // header declares more values than it stores would otherwise leave the rest of matio's
+  // allocation (uninitialised memory) in the record.
+  std::unique_ptr<matvar_t, VarFreer> var(Mat_VarReadInfo(mat.get(), selection.variable.c_str()));
   if (!var) {
     std::vector<std::string> names;
     Mat_Rewind(mat.get());
@@ -67,23 +73,44 @@ Eigen::MatrixXd read_mat(const std::filesystem::path& file, const Selection& sel
     }
     std::string list;
     for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
-    throw DataError(fmt::format("no variable '{}' (the file has: {})", selection.variable, list.empty() ? "none" : list),
+    throw DataError(fmt::format("no variable '{}' can be read (the file has: {}; a truncated or damaged file reads so "
+                                "too)",
+                                selection.variable, list.empty() ? "none" : list),
                     file.string());
   }
-  if (var->rank != 2 || var->isComplex || var->class_type != MAT_C_DOUBLE || !var->data)
+  if (var->rank != 2 || var->isComplex || var->class_type != MAT_C_DOUBLE)
     throw DataError(fmt::format("variable '{}' is not a real double matrix (rank {}, {}class {})", selection.variable,
                                 var->rank, var->isComplex ? "complex, " : "", static_cast<int>(var->class_type)),
+                    file.string());
+  // At most 2^29 values (4 GiB) and dimensions that matio's int arguments hold.
+  constexpr std::size_t max_values = std::size_t{1} << 29;
+  if (var->dims[0] > static_cast<std::size_t>(INT_MAX) || var->dims[1] > static_cast<std::size_t>(INT_MAX) ||
+      (var->dims[1] > 0 && var->dims[0] > max_values / var->dims[1]))
+    throw DataError(fmt::format("variable '{}' declares {}×{} values, beyond what bayesid reads (2^29)", selection.variable,
+                                var->dims[0], var->dims[1]),
                     file.string());
   const auto rows = static_cast<Eigen::Index>(var->dims[0]), cols = static_cast<Eigen::Index>(var->dims[1]);
   if (rows < 1 || cols < 1)
     throw DataError(fmt::format("variable '{}' is empty ({}×{})", selection.variable, rows, cols), file.string());
+  // A NaN with a payload no computation makes marks the values the file did not supply.
+  const double unset = std::bit_cast<double>(std::uint64_t{0x7ff4'0bad'0bad'0badULL});
+  Eigen::MatrixXd values = Eigen::MatrixXd::Constant(rows, cols, unset);
+  int start[2] = {0, 0}, stride[2] = {1, 1}, edge[2] = {static_cast<int>(rows), static_cast<int>(cols)};
+  const bool read = Mat_VarReadData(mat.get(), var.get(), values.data(), start, stride, edge) == 0;
+  Eigen::Index supplied = 0;
+  for (Eigen::Index i = 0; i < values.size(); ++i)
+    if (std::bit_cast<std::uint64_t>(values.data()[i]) != std::bit_cast<std::uint64_t>(unset)) ++supplied;
+  if (!read || supplied < values.size())
+    throw DataError(fmt::format("variable '{}' declares {}×{} values, more than the file holds (a truncated or "
+                                "damaged file)",
+                                selection.variable, rows, cols),
+                    file.string());
   const Eigen::Index first = selection.first, count = selection.count < 0 ? cols : selection.count;
   if (first + count > cols)
     throw DataError(fmt::format("'{}' asks for columns {}..{}, variable '{}' is {}×{}", selection.text, first + 1,
                                 first + count, selection.variable, rows, cols),
                     file.string());
-  const Eigen::Map<const Eigen::MatrixXd> all(static_cast<const double*>(var->data), rows, cols);  // column-major
-  Eigen::MatrixXd out = all.middleCols(first, count);
+  Eigen::MatrixXd out = values.middleCols(first, count);  // column-major, as the file
   for (Eigen::Index r = 0; r < rows; ++r)
     for (Eigen::Index c = 0; c < count; ++c)
       if (!std::isfinite(out(r, c)))

@@ -499,6 +499,45 @@ TEST_CASE("a simulate killed halfway leaves the target folder as it was") {
   ::waitpid(pid, &status, 0);
   CHECK(WIFSIGNALED(status));
   CHECK(snapshot(out) == before);
+  // SIGINT (Ctrl-C): the record in hand finishes, the hidden folder is removed, one line, exit 6.
+  // (SIGKILL leaves its hidden folder behind: nothing can run then. Removed here first.)
+  for (const auto& entry : fs::directory_iterator(dir))
+    if (entry.path().filename() != "bank") fs::remove_all(entry.path());
+  int pipe_fds[2];
+  REQUIRE(::pipe(pipe_fds) == 0);
+  const pid_t child = ::fork();
+  REQUIRE(child >= 0);
+  if (child == 0) {
+    ::dup2(pipe_fds[1], 2);
+    ::close(pipe_fds[0]);
+    const std::string spec = "bank(systems=2000, N=5000)";
+    ::execl(BAYESID_CLI, BAYESID_CLI, "simulate", "--spec", spec.c_str(), "--out", out.c_str(), "--force",
+            static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  ::close(pipe_fds[1]);
+  // Once its hidden folder exists the handler is in place (it is installed first).
+  const auto hidden = [&] {
+    for (const auto& entry : fs::directory_iterator(dir))
+      if (entry.path().filename() != "bank") return true;
+    return false;
+  };
+  for (int i = 0; i < 2000 && !hidden(); ++i) ::usleep(5000);
+  REQUIRE(hidden());
+  ::usleep(100000);
+  ::kill(child, SIGINT);
+  std::string err;
+  char buffer[512];
+  for (ssize_t n; (n = ::read(pipe_fds[0], buffer, sizeof buffer)) > 0;) err.append(buffer, static_cast<std::size_t>(n));
+  ::close(pipe_fds[0]);
+  ::waitpid(child, &status, 0);
+  REQUIRE(WIFEXITED(status));
+  CHECK(WEXITSTATUS(status) == 6);
+  CHECK_MESSAGE(err.find("interrupted by SIGINT") != std::string::npos, err);
+  CHECK(std::count(err.begin(), err.end(), '\n') == 1);
+  CHECK(snapshot(out) == before);
+  for (const auto& entry : fs::directory_iterator(dir))  // no hidden folder left beside it
+    CHECK_MESSAGE(entry.path().filename() == "bank", entry.path().string());
 }
 
 TEST_CASE("out of memory is exit 7 with one line that says so") {

@@ -102,6 +102,24 @@ def test_bad_shapes_and_dtypes_are_rejected_cleanly():
     assert isinstance(e.value, bayesid.Error)
 
 
+def test_names_and_truths_that_do_not_fit_are_refused():
+    u = np.linspace(0, 1, 100)
+    y = np.sin(7 * u)
+    with pytest.raises(bayesid.DataError, match="2 input names for 1 input column"):
+        bayesid.fit(EB, u, y, inputs=["a", "b"])
+    with pytest.raises(bayesid.DataError, match="2 output names for 1 output column"):
+        bayesid.fit(EB, u, y, outputs=["y1", "y2"])
+    with pytest.raises(bayesid.UsageError, match="non-empty, without ','"):
+        bayesid.fit(EB, u, y, inputs=["a,b"])
+    with pytest.raises(bayesid.UsageError, match="non-empty"):
+        bayesid.fit(EB, u, y, inputs=[""])
+    assert bayesid.fit(EB, u, y, inputs=["drive"])["data"]["inputs"] == ["drive"]
+    # A truth with a NaN or an Inf: a data error that names it (not "identically zero", not exit 5).
+    for bad in (np.array([1.0, np.nan, 0.5]), np.array([np.inf, 1.0])):
+        with pytest.raises(bayesid.DataError, match="non-finite value"):
+            bayesid.fit(EB, u, y, truth=bad)
+
+
 def test_spec_errors_carry_the_position():
     with pytest.raises(bayesid.SpecError) as e:
         bayesid.Pipeline("fir(n=5) | nosuchstage")

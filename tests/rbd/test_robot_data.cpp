@@ -8,6 +8,8 @@
 #include <bayesid/pipeline.hpp>
 #include <bayesid/registry.hpp>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 
 #include "support.hpp"
 
@@ -120,7 +122,7 @@ TEST_CASE("robotdata: bad .mat input is a data error naming the file, the variab
       CHECK(e.row() == row);
     }
   };
-  data_error(spec("W", "Y"), "no variable 'W' (the file has: X, Y, Z, B, label)");
+  data_error(spec("W", "Y"), "no variable 'W' can be read (the file has: X, Y, Z, B, label;");
   data_error(spec("label", "Y"), "variable 'label' is not a real double matrix");
   data_error(spec("X[2:4]", "Y"), "asks for columns 2..4, variable 'X' is 5×3");
   data_error(spec("X", "Z"), "inputs 'X' have 5 rows, outputs 'Z' 4");
@@ -134,6 +136,48 @@ TEST_CASE("robotdata: bad .mat input is a data error naming the file, the variab
   }
   CHECK_THROWS_AS((void)generate(spec("X[0:2]", "Y")), bayesid::UsageError);
   CHECK_THROWS_AS((void)generate(spec("X[2", "Y")), bayesid::UsageError);
+
+  // A header that declares more values than the file stores, or a size no double matrix has:
+  // a data error — not rows of uninitialised memory (matio allocates what the header says).
+  const auto element = [](std::uint32_t type, const std::string& body) {
+    std::string out(8, '\0');
+    const auto size = static_cast<std::uint32_t>(body.size());
+    std::memcpy(out.data(), &type, 4);
+    std::memcpy(out.data() + 4, &size, 4);
+    out += body;
+    out.append((8 - body.size() % 8) % 8, '\0');
+    return out;
+  };
+  const auto pack = [](auto... v) {
+    std::string out;
+    ((out.append(reinterpret_cast<const char*>(&v), sizeof(v))), ...);
+    return out;
+  };
+  const auto variable = [&](const std::string& name, const Eigen::MatrixXd& m, std::int32_t rows, std::int32_t cols) {
+    const std::string values(reinterpret_cast<const char*>(m.data()), static_cast<std::size_t>(m.size()) * 8);
+    return element(14, element(6, pack(std::uint32_t{6}, std::uint32_t{0})) + element(5, pack(rows, cols)) +
+                           element(1, name) + element(9, values));
+  };
+  std::string header = "MATLAB 5.0 MAT-file";
+  header.resize(124, ' ');
+  header += pack(std::uint16_t{0x100}) + "IM";
+  const Eigen::MatrixXd small = Eigen::MatrixXd::Random(20, 3);
+  const auto declared = [&](const char* name, std::int32_t rows, const std::string& needle) {
+    const fs::path f = dir / name;
+    bayesid::test::write_file(f, header + variable("X", small, rows, 3) + variable("Y", small.leftCols(1), rows, 1));
+    CAPTURE(name);
+    try {
+      (void)generate("mat(file='" + f.string() + "', inputs='X', outputs='Y')");
+      FAIL("accepted");
+    } catch (const bayesid::DataError& e) {
+      CHECK_MESSAGE(std::string(e.what()).find(needle) != std::string::npos, e.what());
+    }
+  };
+  const fs::path honest = dir / "honest.mat";
+  bayesid::test::write_file(honest, header + variable("X", small, 20, 3) + variable("Y", small.leftCols(1), 20, 1));
+  CHECK(generate("mat(file='" + honest.string() + "', inputs='X', outputs='Y')").data.u == small);
+  declared("more.mat", 2000, "declares 2000×3 values, more than the file holds");
+  declared("negative.mat", -20, "beyond what bayesid reads");
 }
 
 TEST_CASE("robotdata: bad Panda files name the file and the line") {
