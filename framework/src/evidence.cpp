@@ -634,8 +634,10 @@ LeastSquares least_squares(const Stats& stats) {
   const Index c = stats.dim(), m = stats.outputs();
   const double dof = stats.n - static_cast<double>(ls.rank);
   if (!(dof > 0))
-    throw NumericalError(fmt::format("no residual degrees of freedom for the noise variance ({} rows, {} parameters)",
-                                     stats.n, ls.rank),
+    throw NumericalError(fmt::format("no residual degrees of freedom for the noise variance: {} rows, and the "
+                                     "regressors span {} dimensions of {} (least squares fits them exactly; give more "
+                                     "samples, or σ² as a hyperparameter: ml(sigma2=hyper))",
+                                     stats.n, ls.rank, c),
                          "least squares");
   ls.theta.resize(c * m);
   double rss = 0.0, yy = 0.0;
