@@ -82,7 +82,7 @@ class RlsStream final : public bayesid::StageStream {
     outputs_ = shared_ ? data.outputs() : 1;
     // A model of y_k/s_k (Model::output_scales, API 12): the record's outputs read here are
     // divided the same way, and the errors go back to the record's units.
-    out_scale_ = VectorXd::Ones(outputs_);
+    // (Empty when the model has none: no allocation here, and none of the work below.)
     if (const VectorXd s = model.output_scales(data); s.size() > 0) {
       if (s.size() != data.outputs() || !(s.array() > 0).all())
         throw std::logic_error("rls: the model's output scales do not match the record's outputs");
@@ -205,7 +205,7 @@ class RlsStream final : public bayesid::StageStream {
     // (user units) and ε_t, and the times (a stream's live view; the series are in the result).
     nlohmann::json update = {{"samples", samples_}, {"rows", b}, {"seconds", seconds}, {"cumulative_seconds", seconds_}};
     if (samples_ > before) {
-      const VectorXd user = e.cwiseProduct(out_scale_) * ws.scaling.output;
+      const VectorXd user = (out_scale_.size() > 0 ? VectorXd(e.cwiseProduct(out_scale_)) : e) * ws.scaling.output;
       update["errors"] = std::vector<double>(user.data(), user.data() + user.size());
     }
     if (!epsilon_.empty() && epsilon_.size() > epsilon_before) update["epsilon"] = epsilon_.back();
@@ -244,7 +244,7 @@ class RlsStream final : public bayesid::StageStream {
       ws.covariance = sigma2_ * P;
     }
     ws.uncertainty.reset();
-    const VectorXd unit = out_scale_ * ws.scaling.output;  // errors in the user's units
+    const VectorXd unit = (out_scale_.size() > 0 ? out_scale_ : VectorXd::Ones(outputs_)) * ws.scaling.output;  // errors in the user's units
     const VectorXd rms = (sse_ / static_cast<double>(samples_)).cwiseSqrt().cwiseProduct(unit);
     // The summary goes with the estimate (every output's channel); the per-sample series
     // go once into diagnostics.rls, one column per output in order — a shared run copies
@@ -469,7 +469,7 @@ class RlsStream final : public bayesid::StageStream {
   // sees them (y_k/s_k): a shared or stacked model's outputs beside its rows.
   MatrixXd outputs_t(const Dataset& work, Index from, Index rows) const {
     MatrixXd Yt = work.y.middleRows(from, rows).transpose();
-    if (!out_scale_.isOnes()) Yt.array().colwise() /= out_scale_.array();
+    if (out_scale_.size() > 0) Yt.array().colwise() /= out_scale_.array();
     return Yt;
   }
 
@@ -532,7 +532,7 @@ class RlsStream final : public bayesid::StageStream {
   std::optional<SqrtRls> rls_;
   Dataset buffer_;
   VectorXd sse_ = VectorXd::Zero(0);
-  VectorXd out_scale_;  // s_k of the model's outputs (ones: none)
+  VectorXd out_scale_;  // s_k of the model's outputs (empty: none)
   std::vector<std::vector<double>> errors_;
   std::optional<bayesid::rls::HorizonIndex> horizon_;
   std::vector<std::vector<double>> epsilon_;  // ε_t of t = 1..samples − T
