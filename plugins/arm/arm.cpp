@@ -72,7 +72,14 @@ void register_components(bayesid::Registry& registry) {
     o.seed = static_cast<std::uint64_t>(c.integer("seed"));
     const double total = static_cast<double>(c.integer("records")) * static_cast<double>(o.samples);
     if (total > 1e8) c.fail("records", fmt::format("records × samples = {:.3g}, more than the 1e8 samples allowed", total));
-    return std::make_unique<ArmGenerator>(o, static_cast<std::size_t>(c.integer("records")), c.canonical());
+    try {
+      return std::make_unique<ArmGenerator>(o, static_cast<std::size_t>(c.integer("records")), c.canonical());
+    } catch (const bayesid::DataError& e) {
+      // A link the bundled robot does not have is the spec's fault (exit 2, as an unknown robot
+      // is), not the data's.
+      if (c.string("sensor").empty() || c.string("sensor") == "none") throw;
+      throw bayesid::UsageError(fmt::format("arm(sensor='{}'): {}", c.string("sensor"), e.message()));
+    }
   });
 }
 

@@ -377,6 +377,11 @@ std::vector<Case> table() {
        }},
       {"simulate --out a regular file", {"simulate", "--spec", "bank(systems=1, N=20)", "--out", "@f"}, {{"f", "x\n"}}, 6,
        "is a regular file, not a folder"},
+      {"simulate: arm with a sensor link the robot does not have", {"simulate", "--spec", "arm(samples=50, sensor='nosuch')",
+                                                                   "--out", "@o"},
+       {}, 2, "link 'nosuch' is not on the chain"},
+      {"simulate: armax beyond its size bound", {"simulate", "--spec", "armax(systems=1000000000)", "--out", "@o"}, {}, 2,
+       "more than the 1e+09 an armax bank may hold", 3},
 
       // --- what must work (exit 0, nothing on stderr, no file touched) ---------
       {"help", {"help"}, {}, 0, "", 0},

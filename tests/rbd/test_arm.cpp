@@ -136,6 +136,6 @@ TEST_CASE("arm: outputs are the RBD wrench plus offset, drift, cable, friction a
 }
 
 TEST_CASE("arm: a sensor link that is not on the chain is refused") {
-  CHECK_THROWS_AS((void)generate("arm(samples=20, sensor='hand')"), bayesid::DataError);
+  CHECK_THROWS_AS((void)generate("arm(samples=20, sensor='hand')"), bayesid::UsageError);  // as an unknown robot
   CHECK_THROWS_AS((void)generate("arm(samples=20, robot='nao')"), bayesid::UsageError);
 }

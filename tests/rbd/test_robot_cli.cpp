@@ -256,7 +256,7 @@ TEST_CASE("robot: bad input is one line and a distinct exit code, and nothing is
        {{"x.mat", "not a MATLAB file"}}, 3, "not a MATLAB .mat file"},
       {"mat file missing", {"simulate", "--spec", "mat(file='@none.mat', inputs='X', outputs='Y')", "--out", "@o"}, {},
        3, "no such file"},
-      {"arm sensor not on the chain", {"simulate", "--spec", "arm(samples=20, sensor='hand')", "--out", "@o"}, {}, 3,
+      {"arm sensor not on the chain", {"simulate", "--spec", "arm(samples=20, sensor='hand')", "--out", "@o"}, {}, 2,
        "link 'hand' is not on the chain"},
       {"arm with an unknown robot", {"simulate", "--spec", "arm(samples=20, robot='nao')", "--out", "@o"}, {}, 2,
        "unknown robot 'nao'"},
