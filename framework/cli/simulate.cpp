@@ -31,7 +31,6 @@ extern "C" void on_simulate_signal(int signal) {
   std::signal(signal, SIG_DFL);
 }
 
-
 int simulate_main(const po::variables_map& vm) {
   // The spec (and the generator's size bounds) and the target folder are checked before
   // anything is generated; the records are written into a hidden sibling folder that

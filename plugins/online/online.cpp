@@ -797,18 +797,16 @@ class OnlineStream final : public bayesid::StageStream {
     if (end < 0) end = o_.init;
     // As the batch path refuses (the pipeline's estimation-row checks): a signal that is zero
     // over the initial fit's rows.
-    for (Index i = 0; i < buffer_.inputs(); ++i)
-      if (buffer_.u.col(i).head(end).cwiseAbs().maxCoeff() == 0.0)
-        throw bayesid::DataError(fmt::format("input '{}' is zero in each of the first {} samples (the initial fit's): "
-                                             "the data carry no information about the system",
-                                             buffer_.input_names[static_cast<std::size_t>(i)], end),
-                                 buffer_.source);
-    for (Index i = 0; i < buffer_.outputs(); ++i)
-      if (buffer_.y.col(i).head(end).cwiseAbs().maxCoeff() == 0.0)
-        throw bayesid::DataError(fmt::format("output '{}' is zero in each of the first {} samples (the initial fit's): "
-                                             "there is nothing to identify",
-                                             buffer_.output_names[static_cast<std::size_t>(i)], end),
-                                 buffer_.source);
+    const auto refuse_zero = [&](const MatrixXd& columns, const std::vector<std::string>& names, const char* what,
+                                 const char* why) {
+      for (Index i = 0; i < columns.cols(); ++i)
+        if (columns.col(i).head(end).cwiseAbs().maxCoeff() == 0.0)
+          throw bayesid::DataError(fmt::format("{} '{}' is zero in each of the first {} samples (the initial fit's): {}",
+                                               what, names[static_cast<std::size_t>(i)], end, why),
+                                   buffer_.source);
+    };
+    refuse_zero(buffer_.u, buffer_.input_names, "input", "the data carry no information about the system");
+    refuse_zero(buffer_.y, buffer_.output_names, "output", "there is nothing to identify");
     add_rows(0, end);
     forget_slots();
     k_ = end;

@@ -541,6 +541,13 @@ void add_output_scale(bayesid::Schema& schema) {
                  .opt());
 }
 
+/// output_scale= weighs outputs that share one σ²: with pi=per_output each channel has its own.
+void refuse_output_scale_per_output(const bayesid::Config& c) {
+  if (c.has("output_scale"))
+    c.fail("output_scale", "output_scale= weighs outputs that share one σ² (pi=shared); with pi=per_output each output "
+                           "channel has its own σ², and dividing its y_k changes nothing but that σ²'s units");
+}
+
 void add_robot_params(bayesid::Schema& schema) {
   using namespace bayesid;
   schema.add(param::string("robot", "a bundled robot (bayesid robot list) whose RBD regressor ψᵀ gives the mean/kernel")
@@ -653,9 +660,7 @@ void register_components(bayesid::Registry& registry) {
     if (c.has("pi") && rbd != Rbd::kernel) c.fail("pi", "pi= applies to rbd=kernel (SP and SP2 have one π for every output)");
     const bool shared_pi = !c.has("pi") || c.string("pi") == "shared";
     VectorXd scale = positive_list(c, "scale");
-    if (c.has("output_scale") && rbd == Rbd::kernel && !shared_pi)
-      c.fail("output_scale", "output_scale= weighs outputs that share one σ²; with pi=per_output each output channel has "
-                             "its own σ², and dividing its y_k changes nothing but that σ²'s units");
+    if (rbd == Rbd::kernel && !shared_pi) refuse_output_scale_per_output(c);
     std::shared_ptr<const RbdRegressor> regressor;
     if (rbd != Rbd::none) regressor = make_regressor(c);
     return std::make_unique<RffModel>(
@@ -689,9 +694,7 @@ void register_components(bayesid::Registry& registry) {
   add_output_scale(p);
   p.provide("model");
   registry.add<Model>(p, [](const Config& c) -> std::unique_ptr<Model> {
-    if (c.has("output_scale") && c.string("pi") != "shared")
-      c.fail("output_scale", "output_scale= weighs outputs that share one σ² (pi=shared); with pi=per_output each output "
-                             "channel has its own σ², and dividing its y_k changes nothing but that σ²'s units");
+    if (c.string("pi") != "shared") refuse_output_scale_per_output(c);
     return std::make_unique<RbdModel>(make_regressor(c), c.make<Kernel>("kernel"), c.string("pi") == "shared",
                                       c.boolean("bias"), positive_list(c, "output_scale"));
   });

@@ -5,6 +5,7 @@
 
 #include <bayesid/error.hpp>
 #include <bayesid/io.hpp>
+#include <algorithm>
 #include <bit>
 #include <charconv>
 #include <climits>
@@ -97,10 +98,8 @@ Eigen::MatrixXd read_mat(const std::filesystem::path& file, const Selection& sel
   Eigen::MatrixXd values = Eigen::MatrixXd::Constant(rows, cols, unset);
   int start[2] = {0, 0}, stride[2] = {1, 1}, edge[2] = {static_cast<int>(rows), static_cast<int>(cols)};
   const bool read = Mat_VarReadData(mat.get(), var.get(), values.data(), start, stride, edge) == 0;
-  Eigen::Index supplied = 0;
-  for (Eigen::Index i = 0; i < values.size(); ++i)
-    if (std::bit_cast<std::uint64_t>(values.data()[i]) != std::bit_cast<std::uint64_t>(unset)) ++supplied;
-  if (!read || supplied < values.size())
+  const auto missing = [&](double x) { return std::bit_cast<std::uint64_t>(x) == std::bit_cast<std::uint64_t>(unset); };
+  if (!read || std::any_of(values.data(), values.data() + values.size(), missing))
     throw DataError(fmt::format("variable '{}' declares {}×{} values, more than the file holds (a truncated or "
                                 "damaged file)",
                                 selection.variable, rows, cols),
