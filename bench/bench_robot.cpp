@@ -4,6 +4,8 @@
 // ≤ 1 s) — with its parts: the statistics at τ with ∂Stats/∂τ, and one evidence+gradient
 // evaluation; then the semiparametric models (P, SP, SP2, SPK) of §6.3.2, and a stream's
 // push of one row (bayesid online: NP and NP-FVA under rls). Prints JSON (medians).
+#include <fmt/format.h>
+
 #include <bayesid/dense.hpp>
 #include <bayesid/core.hpp>
 #include <bayesid/interfaces.hpp>
@@ -111,6 +113,30 @@ int main() {
     const Pipeline study_spec = Pipeline::build("rff(d=200, tau=3) | ml | eb", registry, data.slice(0, 0));
     nlohmann::json last3;
     const double t_ml3 = median_seconds([&] { last3 = study_spec.run(data).to_json(); }, 2.0, 3, 5);
+    // The fit's evaluation count on one record is partly luck: near τ's bound the evidence is
+    // computed to about 7 digits (Φ's columns are nearly collinear, R + σ²/ρ² I has condition
+    // ~1e12) and the last line searches wander in that noise, so a rounding change elsewhere
+    // (the trigonometry's last bit) moved this record from 75 to 103 evaluations. Five arm
+    // records (seeds 1–5), one fit each, give the median a user meets.
+    nlohmann::json per_record = nlohmann::json::array();
+    std::vector<double> record_seconds;
+    for (int seed = 1; seed <= 5; ++seed) {
+      auto g = registry.create<DatasetGenerator>(
+          *registry.bind_text(fmt::format("arm(samples=1000, seed={})", seed), Kind::dataset));
+      Dataset rec = g->generate(0).data;
+      rec.u = MatrixXd(rec.u.leftCols(12));
+      rec.input_names.resize(12);
+      nlohmann::json r;
+      const double t = median_seconds([&] { r = pipeline.run(rec).to_json(); }, 0.0, 1, 1);
+      record_seconds.push_back(t);
+      per_record.push_back({{"arm_seed", seed},
+                            {"fit_s", t},
+                            {"ml_evaluations", r["diagnostics"]["ml"]["evaluations"]},
+                            {"tau", r["outputs"][0]["hyperparameters"]["tau"]}});
+    }
+    std::vector<double> sorted_seconds = record_seconds;
+    std::sort(sorted_seconds.begin(), sorted_seconds.end());
+    const double t_records = sorted_seconds[sorted_seconds.size() / 2];
     out["np_ml"] = {{"N", data.samples()},
                     {"d", 200},
                     {"c", 400},
@@ -129,6 +155,8 @@ int main() {
                     {"study_spec_fit_median_s", t_ml3},
                     {"study_spec_ml_evaluations", last3["diagnostics"]["ml"]["evaluations"]},
                     {"study_spec_tau", last3["outputs"][0]["hyperparameters"]["tau"]},
+                    {"records", per_record},
+                    {"fit_median_over_records_s", t_records},
                     {"target_s", 1.0}};
     std::cerr << "NP-ML N=1000 d=200: statistics+∂ " << t_stats * 1e3 << " ms, statistics " << t_stats_value * 1e3
               << " ms, evidence+gradient " << t_eval * 1e3 << " ms, value " << t_value * 1e3 << " ms, whole fit "
@@ -136,7 +164,8 @@ int main() {
               << " s (" << last1["diagnostics"]["ml"]["evaluations"] << " evaluations); τ = "
               << last["outputs"][0]["hyperparameters"]["tau"] << " " << last["diagnostics"]["warnings"]
               << "; the study's spec (tau=3) " << t_ml3 << " s (" << last3["diagnostics"]["ml"]["evaluations"]
-              << " evaluations, τ = " << last3["outputs"][0]["hyperparameters"]["tau"] << ")\n";
+              << " evaluations, τ = " << last3["outputs"][0]["hyperparameters"]["tau"] << "); five records: median "
+              << t_records << " s\n";
   }
   // 3. The semiparametric models (§6.3.2) on 1000 samples of arm: the statistics of SP at τ
   // (random features plus the RBD regressor Ψ_k, rebuilt at every τ) against NP's, at d = 200,

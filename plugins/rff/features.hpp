@@ -8,6 +8,8 @@
 #include <cstdint>
 #include <random>
 
+#include "trig.hpp"
+
 namespace bayesid::rff {
 
 class RandomFeatures {
@@ -42,26 +44,23 @@ class RandomFeatures {
   void angles_into(const Eigen::MatrixXd& a, double tau, Eigen::MatrixXd& phi, Eigen::MatrixXd* dphi) const {
     const double s = scale();
     const Eigen::Index N = a.rows(), c = dim();
-    // One pass over the angles, straight into Φ and ∂Φ/∂τ (no N × d temporaries).
     phi.resize(N, c);
     if (dphi) dphi->resize(N, c);
-    for (Eigen::Index j = 0; j < d_; ++j) {
-      const double* aj = a.col(j).data();
-      double* pc = phi.col(j).data();
-      double* ps = phi.col(d_ + j).data();
-      for (Eigen::Index i = 0; i < N; ++i) {
-        double sn, cs;
-        ::sincos(aj[i] / tau, &sn, &cs);  // glibc: one argument reduction for both, the same values as sin, cos
-        pc[i] = s * cs;
-        ps[i] = s * sn;
-      }
-      if (dphi) {
-        double* dc = dphi->col(j).data();
-        double* ds = dphi->col(d_ + j).data();
-        for (Eigen::Index i = 0; i < N; ++i) {
-          dc[i] = ps[i] * (aj[i] / (tau * tau));
-          ds[i] = -pc[i] * (aj[i] / (tau * tau));
-        }
+    // Column-major, the cosine block Φ[:, 0:d] and the sine block Φ[:, d:2d] are each N·d
+    // contiguous values, in the order of the angles a: one call fills both (trig.hpp: libmvec,
+    // 4 angles a vector, so one streamed row's d angles are d/4 calls, not d padded ones).
+    scaled_cos_sin(a.data(), static_cast<std::size_t>(N * d_), tau, s, phi.data(), phi.col(d_).data());
+    if (dphi) {
+      // ∂Φ/∂τ straight from Φ (no N × d temporaries).
+      const Eigen::Index nd = N * d_;
+      const double* aa = a.data();
+      const double* pc = phi.data();
+      const double* ps = phi.col(d_).data();
+      double* dc = dphi->data();
+      double* ds = dphi->col(d_).data();
+      for (Eigen::Index i = 0; i < nd; ++i) {
+        dc[i] = ps[i] * (aa[i] / (tau * tau));
+        ds[i] = -pc[i] * (aa[i] / (tau * tau));
       }
     }
     if (bias_) phi.col(2 * d_).setOnes();

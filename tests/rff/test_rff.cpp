@@ -12,6 +12,7 @@
 #include <doctest/doctest.h>
 #include <nlohmann/json.hpp>
 #include <algorithm>
+#include <limits>
 #include <random>
 
 #include "pipeline_support.hpp"
@@ -90,6 +91,36 @@ TEST_CASE("φ(x)ᵀφ(x') tends to exp(−‖x − x'‖²/(2τ²)) like 1/√d,
   const MatrixXd a = make_model("rff(d=10, seed=1)")->regression(data, 0).phi, b = make_model("rff(d=10, seed=2)")->regression(data, 0).phi;
   CHECK((a - make_model("rff(d=10, seed=1)")->regression(data, 0).phi).norm() == 0.0);
   CHECK((a - b).norm() > 0.1);
+}
+
+TEST_CASE("Φ is d^{-1/2}[cos(ωᵀx/τ), sin(ωᵀx/τ)] to rounding, and a row's features have the same bits wherever it stands") {
+  // The model evaluates the trigonometry 4 (or 2) angles at a time (plugins/rff/trig.hpp,
+  // glibc's libmvec), the last few of a column padded into one vector. The reference here is
+  // the scalar libm; the frequencies are drawn as the plugin documents (ω_j ~ N(0, I), row by
+  // row from mt19937_64(seed)).
+  const Index N = 7, d = 5;  // 7 rows: a padded tail for 4 and for 2 lanes
+  const Dataset data = static_map(N, 11);
+  const double tau = 0.37;
+  const MatrixXd phi = make_model(fmt::format("rff(d={}, seed=9, tau={})", d, tau))->regression(data, 0).phi;
+  std::mt19937_64 rng(9);
+  std::normal_distribution<double> normal;
+  MatrixXd omega(d, 2);
+  for (Index j = 0; j < d; ++j)
+    for (Index i = 0; i < 2; ++i) omega(j, i) = normal(rng);
+  double worst = 0;
+  for (Index t = 0; t < N; ++t)
+    for (Index j = 0; j < d; ++j) {
+      const double a = data.u.row(t).dot(omega.row(j)) / tau, s = 1.0 / std::sqrt(static_cast<double>(d));
+      worst = std::max({worst, std::abs(phi(t, j) - s * std::cos(a)), std::abs(phi(t, d + j) - s * std::sin(a))});
+    }
+  CAPTURE(worst);
+  CHECK(worst <= 4 * std::numeric_limits<double>::epsilon());  // |φ| ≤ d^{-1/2}: a few ulp
+  // One row alone (the padded path only) and the same row among the others: the same bits.
+  const auto model = make_model(fmt::format("rff(d={}, seed=9, tau={})", d, tau));
+  for (Index t = 0; t < N; ++t) {
+    const MatrixXd one = model->regression(data.slice(t, 1), 0).phi;
+    CHECK((one.row(0) - phi.row(t)).cwiseAbs().maxCoeff() == 0.0);
+  }
 }
 
 TEST_CASE("∂Stats/∂τ against central finite differences, with and without bias, one and all outputs") {
