@@ -111,6 +111,9 @@ int check_main(const po::variables_map& vm) {
     case Kind::kernel: {
       testing::KernelCheckOptions options;
       options.points = vm["points"].as<int>();
+      if (options.points < 0 || options.points > 100000)
+        throw UsageError(fmt::format("--points {}: the number of random interior points is 0 to 100000",
+                                     options.points));
       options.seed = seed;
       violations = testing::check_kernel(*registry.create<Kernel>(*config), options);
       break;

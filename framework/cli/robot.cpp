@@ -73,6 +73,17 @@ bool starts_with_number(const std::string& text) {
   return false;
 }
 
+// --sensor names a link of the chain: one that is not there is the option's mistake (exit 2, as
+// an unknown robot or arm(sensor=…)), not the data's.
+Eigen::Index sensor_option(const rbd::Chain& chain, const po::variables_map& vm) {
+  if (!vm.count("sensor")) return -1;
+  try {
+    return chain.link_index(vm["sensor"].as<std::string>());
+  } catch (const DataError& e) {
+    throw UsageError(fmt::format("--sensor: {}", e.message()));
+  }
+}
+
 int robot_list() {
   for (const auto& name : rbd::bundled_robots()) {
     const auto chain = rbd::Chain::from_file(rbd::robot_file(name));
@@ -102,7 +113,7 @@ int robot_describe(const po::variables_map& vm) {
                         {"standard_parameters", chain.parameters()},
                         {"base_parameters", b.rank}};
   if (vm.count("sensor")) {
-    const auto s = chain.link_index(vm["sensor"].as<std::string>());
+    const auto s = sensor_option(chain, vm);
     out["sensor"] = {{"link", vm["sensor"].as<std::string>()}, {"base_parameters", rbd::base_parameters(chain, s).rank}};
   }
   std::cout << out.dump(2) << "\n";
@@ -114,7 +125,7 @@ int robot_torques(const po::variables_map& vm) {
   if (!vm.count("out")) throw UsageError("robot torques needs --out FILE.csv");
   auto chain = load_chain(vm);
   chain.set_gravity(gravity_option(vm));
-  const Eigen::Index sensor = vm.count("sensor") ? chain.link_index(vm["sensor"].as<std::string>()) : -1;
+  const Eigen::Index sensor = sensor_option(chain, vm);
   const std::string out = vm["out"].as<std::string>();
   check_output_file(out);
   const std::string state_file = vm["state"].as<std::string>();
@@ -171,7 +182,13 @@ int robot_torques(const po::variables_map& vm) {
 int robot_main(const po::variables_map& vm) {
   if (!vm.count("action")) throw UsageError("robot needs an action: list, describe NAME, torques NAME (see 'bayesid help robot')");
   const std::string action = vm["action"].as<std::string>();
-  if (action == "list") return robot_list();
+  if (action == "list") {
+    if (vm.count("name"))
+      throw UsageError(fmt::format("robot list takes no robot name ('{}'): 'bayesid robot describe {}' describes one",
+                                   escape_control(vm["name"].as<std::string>()),
+                                   escape_control(vm["name"].as<std::string>())));
+    return robot_list();
+  }
   if (action == "describe") return robot_describe(vm);
   if (action == "torques") return robot_torques(vm);
   throw UsageError(fmt::format("unknown robot action '{}' (list, describe, torques)", escape_control(action)));

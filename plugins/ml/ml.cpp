@@ -82,11 +82,15 @@ class MlStage final : public bayesid::Stage {
     try {
       ls = bayesid::least_squares(stats);
     } catch (const bayesid::NumericalError& e) {
-      if (!sigma2_hyper_)
+      if (!sigma2_hyper_) {
+        const std::string what = e.what();
+        // (least squares' own dof message already gives that advice)
+        if (what.find("sigma2=hyper") != std::string::npos) throw bayesid::NumericalError(what, "ml");
         throw bayesid::NumericalError(fmt::format("{} (with sigma2=hyper the noise variance is estimated as a "
                                                   "hyperparameter instead)",
-                                                  e.what()),
+                                                  what),
                                       "ml");
+      }
       ls.theta = VectorXd::Zero(stats.dim());
       ls.sigma2 = stats.yy / std::max(1.0, stats.n);
       ws.warn("ml: least squares is not available (too few rows or an exact fit); σ² starts at yᵀy/N");

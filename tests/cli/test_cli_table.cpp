@@ -383,6 +383,11 @@ std::vector<Case> table() {
       {"simulate: armax beyond its size bound", {"simulate", "--spec", "armax(systems=1000000000)", "--out", "@o"}, {}, 2,
        "more than the 1e+09 an armax bank may hold", 3},
 
+      {"check: negative --points", {"check", "kernel", "tc", "--points", "-5"}, {}, 2,
+       "--points -5: the number of random interior points is 0 to 100000"},
+      {"check: --points beyond its bound", {"check", "kernel", "tc", "--points", "2000000000"}, {}, 2,
+       "the number of random interior points is 0 to 100000"},
+
       // --- what must work (exit 0, nothing on stderr, no file touched) ---------
       {"help", {"help"}, {}, 0, "", 0},
       {"help fit", {"help", "fit"}, {}, 0, "", 0},
