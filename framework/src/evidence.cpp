@@ -309,6 +309,60 @@ void MarginalLikelihood::evaluate(const Eigen::Ref<const VectorXd>& eta_in, doub
 
 const MatrixXd* MarginalLikelihood::fast_path_mean() const noexcept { return last_fast_ ? &buffers_->alpha : nullptr; }
 
+// β̂ = G⁻¹g (or (K_β⁻¹ + G/σ²)⁻¹g/σ² with a prior on β), from the factors of the path the value
+// takes at η: G = Σ_k (Ψ_kᵀWΨ_k − C_kᵀΞC_k), g = Σ_k (Ψ_kᵀWy_k − C_kᵀΞr_k) (both × σ²).
+void MarginalLikelihood::profile_mean(const Eigen::Ref<const VectorXd>& eta_in, double sigma2, VectorXd& beta) {
+  Buffers& b = *buffers_;
+  const Stats& st = *stats_;
+  const Index c = st.dim(), m = st.outputs(), p = st.mean_dim();
+  if (p == 0) throw std::logic_error("bayesid::MarginalLikelihood::profile_mean: the statistics have no mean");
+  last_fast_ = false;  // the factors below replace the last evaluate()'s α
+  b.eta = eta_in;
+  check(b.eta, sigma2);
+  prepare(b.eta, false);
+  Evidence scratch;
+  const bool fast_path = !force_generic_ && fast(b.eta, sigma2, false, scratch);  // leaves the factor of M in b.M
+  if (!fast_path) generic(b.eta, sigma2, false, scratch);                         // leaves L̃ and the factor of S
+  MatrixXd X(c, p * m + m);
+  X.leftCols(p * m) = st.mean_cross;
+  X.col(p * m) = st.r;
+  if (m > 1) X.rightCols(m - 1) = st.r_more;
+  if (fast_path) {
+    dense::cholesky_solve(b.M, X);  // Ξ = M⁻¹
+  } else {
+    MatrixXd V = b.Lt.transpose() * X;  // Ξ = L̃S⁻¹L̃ᵀ
+    dense::cholesky_solve(b.S, V);
+    X.noalias() = b.Lt * V;
+  }
+  MatrixXd G = MatrixXd::Zero(p, p);
+  VectorXd g = VectorXd::Zero(p);
+  for (Index k = 0; k < m; ++k) {
+    const auto Ck = st.mean_cross.middleCols(k * p, p);
+    G += st.mean_gram.middleCols(k * p, p);
+    G.noalias() -= Ck.transpose() * X.middleCols(k * p, p);
+    g += st.mean_rhs.col(k);
+    g.noalias() -= Ck.transpose() * X.col(p * m + k);
+  }
+  G = (0.5 * (G + G.transpose())).eval();
+  if (prior_->has_mean_prior()) {
+    prior_->mean_prior_matrix(b.eta, b.mpK);
+    const Eigen::LLT<MatrixXd> kllt(b.mpK);
+    if (kllt.info() != Eigen::Success)
+      throw NumericalError("the prior covariance of the mean's coefficients is not positive definite", "evidence");
+    G /= sigma2;
+    G += kllt.solve(MatrixXd::Identity(p, p));
+    g /= sigma2;
+  }
+  const Eigen::LLT<MatrixXd> llt(G);
+  if (llt.info() != Eigen::Success)
+    throw NumericalError(fmt::format("the mean's {} coefficients are not identifiable from these data (Σ_k Ψ_kᵀΣ_Y⁻¹Ψ_k "
+                                     "is not positive definite)",
+                                     p),
+                         "evidence");
+  beta = llt.solve(g);
+  if (!beta.allFinite()) throw NumericalError("the profiled mean's coefficients are not finite", "evidence");
+}
+
 bool MarginalLikelihood::fast(const VectorXd& eta, double sigma2, bool gradient, Evidence& out) {
   Buffers& b = *buffers_;
   if (!prior_->tridiagonal_inverse(eta, b.tri, b.prior)) return false;

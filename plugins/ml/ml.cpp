@@ -37,14 +37,15 @@ using Eigen::VectorXd;
 class MlStage final : public bayesid::Stage {
  public:
   MlStage(std::shared_ptr<const bayesid::Optimizer> optimizer, std::string optimizer_spec, bool sigma2_hyper,
-          int starts, int max_grid, bool check, long samples)
+          int starts, int max_grid, bool check, long samples, bool profile)
       : optimizer_(std::move(optimizer)),
         optimizer_spec_(std::move(optimizer_spec)),
         sigma2_hyper_(sigma2_hyper),
         starts_(starts),
         max_grid_(max_grid),
         check_(check),
-        samples_(samples) {}
+        samples_(samples),
+        profile_(profile) {}
 
   void run(bayesid::Workspace& ws) const override {
     const auto start_time = std::chrono::steady_clock::now();
@@ -119,16 +120,28 @@ class MlStage final : public bayesid::Stage {
     int evaluations = 0;
     bool fast_path = false;
     bayesid::Evidence ev;  // reused: the evaluation allocates nothing after the first call
-    objective.evaluate = [&](const VectorXd& x, VectorXd* gradient) {
+    // Profiling (profile=true): a mean whose coefficients are a block of η (SP's and SPK's π,
+    // Prior::set_mean_from_hyperparameters) enters the value quadratically, so its minimum over
+    // that block is closed-form (MarginalLikelihood::profile_mean: β̂ = G⁻¹g, thesis eq.
+    // 6.45, or the posterior mean under SPK's prior on π). The optimiser then sees only the
+    // other hyperparameters, and the value it minimises is the profile likelihood (6.46), whose
+    // gradient is the joint one's at β̂ (∂value/∂β = 0 there). x is the full point; with
+    // `profile` its β block is replaced by β̂ at x's other entries.
+    const Index mean_first = prior.mean_offset(), mean_count = prior.mean_dim();
+    const bool profiled = profile_ && mean_first >= 0 && mean_count > 0;
+    VectorXd beta_hat;
+    const auto evaluate_at = [&](VectorXd& x, VectorXd* gradient, bool profile) {
       ++evaluations;
       const double sigma2 = sigma2_hyper_ ? x(h) : ls.sigma2;
-      if (moving) {
-        live = model.statistics_at(data, ws.output(), x.head(h), gradient ? &directions : nullptr);
-        if (gradient) ml.evaluate(x.head(h), sigma2, directions, ev);
-        else ml.evaluate(x.head(h), sigma2, false, ev);
-      } else {
-        ml.evaluate(x.head(h), sigma2, gradient != nullptr, ev);
+      // (A mean's coefficients do not move the regressors: the statistics at x are those at
+      // x with β̂ in place.)
+      if (moving) live = model.statistics_at(data, ws.output(), x.head(h), gradient ? &directions : nullptr);
+      if (profile) {
+        ml.profile_mean(x.head(h), sigma2, beta_hat);
+        x.segment(mean_first, mean_count) = beta_hat;
       }
+      if (moving && gradient) ml.evaluate(x.head(h), sigma2, directions, ev);
+      else ml.evaluate(x.head(h), sigma2, gradient != nullptr, ev);
       fast_path = ev.fast_path;
       if (gradient) {
         gradient->resize(d);
@@ -137,14 +150,54 @@ class MlStage final : public bayesid::Stage {
       }
       return ev.value;
     };
+    objective.evaluate = [&](const VectorXd& x, VectorXd* gradient) {
+      VectorXd full = x;
+      return evaluate_at(full, gradient, false);
+    };
+    // What the grid, the gradient check and the optimiser see: the coordinates `free` of the
+    // full point (all of them unless profiled); the profiled block of a point they hand back
+    // is filled in by expand() and a final profile.
+    std::vector<Index> free;
+    for (Index j = 0; j < d; ++j)
+      if (!profiled || j < mean_first || j >= mean_first + mean_count) free.push_back(j);
+    const Index df = static_cast<Index>(free.size());
+    VectorXd base(d);
+    base.head(h) = prior.initial();
+    if (sigma2_hyper_) base(h) = ls.sigma2;
+    const auto expand = [&](const VectorXd& z) {
+      VectorXd x = base;
+      for (Index i = 0; i < df; ++i) x(free[static_cast<std::size_t>(i)]) = z(i);
+      return x;
+    };
+    const auto restrict_to_free = [&](const VectorXd& x) {
+      VectorXd z(df);
+      for (Index i = 0; i < df; ++i) z(i) = x(free[static_cast<std::size_t>(i)]);
+      return z;
+    };
+    bayesid::Objective opt = objective;
+    std::vector<std::string> names;  // of opt's coordinates
+    for (const Index j : free) names.push_back(j < h ? hypers[static_cast<std::size_t>(j)].name : "sigma2");
+    if (profiled) {
+      opt.dim = df;
+      opt.lower = restrict_to_free(objective.lower);
+      opt.upper = restrict_to_free(objective.upper);
+      opt.evaluate = [&](const VectorXd& z, VectorXd* gradient) {
+        VectorXd x = expand(z), full_gradient;
+        const double v = evaluate_at(x, gradient ? &full_gradient : nullptr, true);
+        if (gradient) *gradient = restrict_to_free(full_gradient);
+        return v;
+      };
+    }
 
     // The grid: one axis per coordinate, then (at most max_grid of) their product.
-    std::vector<std::vector<double>> axes = grid_axes(prior, hypers, ls);
-    if (sigma2_hyper_) axes.push_back({ls.sigma2});
+    std::vector<std::vector<double>> full_axes = grid_axes(prior, hypers, ls);
+    if (sigma2_hyper_) full_axes.push_back({ls.sigma2});
+    std::vector<std::vector<double>> axes;
+    for (const Index j : free) axes.push_back(full_axes[static_cast<std::size_t>(j)]);
     std::vector<std::pair<double, VectorXd>> scored;
     for (const VectorXd& x : grid_points(axes, ws.rng())) {
       try {
-        const double v = objective.evaluate(x, nullptr);
+        const double v = opt.evaluate(x, nullptr);
         if (std::isfinite(v)) scored.emplace_back(v, x);
       } catch (const bayesid::NumericalError&) {
         // a grid point where the evidence cannot be evaluated is simply not a start
@@ -154,17 +207,19 @@ class MlStage final : public bayesid::Stage {
     if (scored.empty())
       throw bayesid::NumericalError("the marginal likelihood could not be evaluated at any grid point", "ml");
     std::sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-    if (check_) check_gradient(objective, scored.front().second, hypers);
+    if (check_) check_gradient(opt, scored.front().second, names);
 
     // What the optimiser sees: log coordinates z = log x for log hyperparameters with a
     // positive finite lower bound, x itself otherwise.
-    std::vector<bool> in_log(static_cast<std::size_t>(d), false);
-    for (Index j = 0; j < h; ++j) {
+    std::vector<bool> in_log(static_cast<std::size_t>(df), false);
+    for (Index i = 0; i < df; ++i) {
+      const Index j = free[static_cast<std::size_t>(i)];
+      if (j >= h) continue;
       const auto& hy = hypers[static_cast<std::size_t>(j)];
-      in_log[static_cast<std::size_t>(j)] = hy.log && hy.lower > 0 && std::isfinite(hy.lower);
+      in_log[static_cast<std::size_t>(i)] = hy.log && hy.lower > 0 && std::isfinite(hy.lower);
     }
     // exp(log hi) can round above hi: clamp, so that every evaluation stays in the box.
-    const auto to_x = [in_log, lo = objective.lower, hi = objective.upper](const VectorXd& z) {
+    const auto to_x = [in_log, lo = opt.lower, hi = opt.upper](const VectorXd& z) {
       VectorXd x = z;
       for (Index j = 0; j < z.size(); ++j)
         if (in_log[static_cast<std::size_t>(j)]) x(j) = std::clamp(std::exp(z(j)), lo(j), hi(j));
@@ -176,12 +231,12 @@ class MlStage final : public bayesid::Stage {
         if (in_log[static_cast<std::size_t>(j)]) z(j) = std::log(x(j));
       return z;
     };
-    bayesid::Objective search = objective;
-    search.lower = to_z(objective.lower);
-    search.upper = to_z(objective.upper);
-    search.evaluate = [&objective, &in_log, to_x](const VectorXd& z, VectorXd* gradient) {
+    bayesid::Objective search = opt;
+    search.lower = to_z(opt.lower);
+    search.upper = to_z(opt.upper);
+    search.evaluate = [&opt, &in_log, to_x](const VectorXd& z, VectorXd* gradient) {
       const VectorXd x = to_x(z);
-      const double v = objective.evaluate(x, gradient);
+      const double v = opt.evaluate(x, gradient);
       if (gradient)
         for (Index j = 0; j < z.size(); ++j)
           if (in_log[static_cast<std::size_t>(j)]) (*gradient)(j) *= x(j);
@@ -193,10 +248,13 @@ class MlStage final : public bayesid::Stage {
     // differ by the hyperparameters' factors.
     const double out_scale = ws.scaling.output;
     const double shift = 2.0 * stats.n * std::log(out_scale);
+    // (of opt's coordinates: a run's start omits the profiled block)
     const auto user_point = [&](const VectorXd& x) {
       VectorXd y = x;
-      for (Index j = 0; j < h; ++j) y(j) *= ws.hyper_factor(j);
-      if (sigma2_hyper_) y(h) *= out_scale * out_scale;
+      for (Index i = 0; i < df; ++i) {
+        const Index j = free[static_cast<std::size_t>(i)];
+        y(i) *= j < h ? ws.hyper_factor(j) : out_scale * out_scale;
+      }
       return to_json(y);
     };
     nlohmann::json runs = nlohmann::json::array();
@@ -235,8 +293,15 @@ class MlStage final : public bayesid::Stage {
     }
     if (!best) throw bayesid::NumericalError("every optimisation run failed", "ml");
 
-    ws.eta = best->x.head(h);
-    ws.sigma2 = sigma2_hyper_ ? best->x(h) : ls.sigma2;
+    // The full optimum: the profiled block is β̂ at the others (one more profile).
+    VectorXd best_x = expand(best->x);
+    if (profiled) {
+      if (moving) live = model.statistics_at(data, ws.output(), best_x.head(h), nullptr);
+      ml.profile_mean(best_x.head(h), sigma2_hyper_ ? best_x(h) : ls.sigma2, beta_hat);
+      best_x.segment(mean_first, mean_count) = beta_hat;
+    }
+    ws.eta = best_x.head(h);
+    ws.sigma2 = sigma2_hyper_ ? best_x(h) : ls.sigma2;
     // Re-evaluate at the optimum: the reported evidence belongs to the reported η.
     if (moving) live = model.statistics_at(data, ws.output(), *ws.eta, nullptr);
     const bayesid::Evidence at = ml.evaluate(*ws.eta, *ws.sigma2, false);
@@ -341,6 +406,7 @@ class MlStage final : public bayesid::Stage {
                             {"sigma2", sigma2_hyper_ ? "hyper" : "ls"},
                             {"grid_points", grid_evaluations},
                             {"starts", count},
+                            {"profiled", profiled ? mean_count : Index{0}},  // coefficients profiled out
                             {"iterations", iterations},
                             {"evaluations", evaluations},
                             {"converged", best->converged},
@@ -441,7 +507,7 @@ class MlStage final : public bayesid::Stage {
   }
 
   // ml(check=true): ∂f/∂η by the core against central finite differences at x.
-  void check_gradient(const bayesid::Objective& objective, const VectorXd& x, const std::vector<bayesid::Hyper>& hypers) const {
+  void check_gradient(const bayesid::Objective& objective, const VectorXd& x, const std::vector<std::string>& names) const {
     VectorXd analytic;
     const double value = objective.evaluate(x, &analytic);
     const auto f = [&](const VectorXd& p) { return objective.evaluate(p, nullptr); };
@@ -449,7 +515,7 @@ class MlStage final : public bayesid::Stage {
     for (Index j = 0; j < x.size(); ++j) {
       const double a = analytic(j), n = numeric(j);
       if (bayesid::testing::close(a, n, bayesid::testing::gradient_tolerance(value, x(j)))) continue;
-      const std::string name = j < static_cast<Index>(hypers.size()) ? hypers[static_cast<std::size_t>(j)].name : "sigma2";
+      const std::string& name = names[static_cast<std::size_t>(j)];
       throw bayesid::PluginError(fmt::format(
           "ml(check=true): the gradient of −2 log p(Y) with respect to {} is {:.6g}, central finite differences give "
           "{:.6g} (at {} = {:.6g}): the kernel's gradient() is probably wrong — test it with `bayesid check kernel SPEC` "
@@ -465,6 +531,7 @@ class MlStage final : public bayesid::Stage {
   int max_grid_;
   bool check_;
   long samples_;
+  bool profile_;
 };
 
 void register_components(bayesid::Registry& registry) {
@@ -496,11 +563,18 @@ void register_components(bayesid::Registry& registry) {
                                        "set, then rls over the stream)")
                  .def(0)
                  .in(Range::closed(0, 1000000000000)));
+  schema.add(param::boolean("profile", "a mean whose coefficients are hyperparameters (SP's and SPK's π) is "
+                                       "profiled out: at every point its closed-form optimum (the generalised "
+                                       "least-squares estimate, eq. 6.45, or SPK's posterior mean) and the optimiser "
+                                       "over the rest (the profile likelihood, eq. 6.46); false: every "
+                                       "hyperparameter jointly")
+                 .def(true));
   schema.need("model").provide("hyperparameters");
   registry.add<Stage>(schema, [](const Config& c) -> std::unique_ptr<Stage> {
     return std::make_unique<MlStage>(c.make<Optimizer>("optimizer"), c.component("optimizer").canonical(),
                                      c.string("sigma2") == "hyper", static_cast<int>(c.integer("starts")),
-                                     static_cast<int>(c.integer("grid")), c.boolean("check"), c.integer("samples"));
+                                     static_cast<int>(c.integer("grid")), c.boolean("check"), c.integer("samples"),
+                                     c.boolean("profile"));
   });
 }
 

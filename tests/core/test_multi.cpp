@@ -262,6 +262,73 @@ TEST_CASE("a mean Ψβ(η) (eq. 6.30–6.31): the naive evidence of y − Ψβ, 
   CHECK_THROWS_AS(MarginalLikelihood(with_mean, plain), std::invalid_argument);
 }
 
+TEST_CASE("profile_mean (plugin API 13): the generalised least-squares β̂ of eq. 6.45 from the naive Σ_Y, where the value "
+          "is stationary in β and minimal over it") {
+  const Index N = 45, c = 6, p = 3;
+  for (Index m : {1, 3}) {
+    CAPTURE(m);
+    const Shared sp = shared_problem(N, c, m, p, 31);
+    const Stats stats = Stats::shared(sp.phi, sp.Y, sp.psi);
+    for (auto kernel : {test::ar1_kernel(), test::se_kernel()}) {
+      Prior prior;
+      prior.add_block(kernel, c);
+      const Index first =
+          prior.add_hyperparameters({hyper("pi1", -1e3, 1e3, 0), hyper("pi2", -1e3, 1e3, 0), hyper("pi3", -1e3, 1e3, 0)});
+      prior.set_mean_from_hyperparameters(first, p);
+      VectorXd eta(5);
+      eta << 0.8, 0.7, 0.3, -0.5, 1.2;  // β here is any value: profile_mean ignores it
+      const double sigma2 = 0.25;
+      // β̂ = (Σ_k Ψ_kᵀΣ_Y⁻¹Ψ_k)⁻¹ Σ_k Ψ_kᵀΣ_Y⁻¹y_k with Σ_Y = ΦKΦᵀ + σ²I.
+      MatrixXd K;
+      prior.matrix(eta, K);
+      MatrixXd Sy = sp.phi * K * sp.phi.transpose();
+      Sy.diagonal().array() += sigma2;
+      const Eigen::LLT<MatrixXd> llt(Sy);
+      MatrixXd G = MatrixXd::Zero(p, p);
+      VectorXd g = VectorXd::Zero(p);
+      for (Index k = 0; k < m; ++k) {
+        const MatrixXd& psi = sp.psi[static_cast<std::size_t>(k)];
+        G += psi.transpose() * llt.solve(psi);
+        g += psi.transpose() * llt.solve(VectorXd(sp.Y.col(k)));
+      }
+      const VectorXd reference = G.ldlt().solve(g);
+      MarginalLikelihood ml(stats, prior);
+      for (bool generic : {false, true}) {
+        CAPTURE(generic);
+        ml.force_generic(generic);
+        VectorXd beta;
+        ml.profile_mean(eta, sigma2, beta);
+        CHECK((beta - reference).norm() <= 1e-9 * std::max(1.0, reference.norm()));
+        VectorXd at = eta;
+        at.tail(p) = beta;
+        const Evidence e = ml.evaluate(at, sigma2, true);
+        if (generic) CHECK_FALSE(e.fast_path);  // (the AR(1) kernel takes the fast path otherwise, SE never)
+        for (Index j = first; j < first + p; ++j) CHECK(std::abs(e.d_eta(j)) <= 1e-9 * std::abs(e.value));
+        for (Index j = 0; j < p; ++j) {
+          VectorXd off = at;
+          off(first + j) += 0.01;
+          CHECK(ml.evaluate(off, sigma2, false).value > e.value);
+        }
+        CHECK((ml.fast_path_mean() != nullptr) == e.fast_path);
+      }
+    }
+  }
+  // No mean: a logic error; a mean that the data cannot identify (Ψ = 0): a numerical error.
+  const Shared plain = shared_problem(20, 3, 1, 0, 32);
+  const Stats no_mean = Stats::shared(plain.phi, plain.Y, {});
+  Prior none;
+  none.add_block(test::ar1_kernel(), 3);
+  MarginalLikelihood mn(no_mean, none);
+  VectorXd beta;
+  CHECK_THROWS_AS(mn.profile_mean(none.initial(), 0.5, beta), std::logic_error);
+  const Stats zero_psi = Stats::shared(plain.phi, plain.Y, {MatrixXd::Zero(20, 2)});
+  Prior with_mean;
+  with_mean.add_block(test::ar1_kernel(), 3);
+  with_mean.set_mean_from_hyperparameters(with_mean.add_hyperparameters({hyper("pi1", -1, 1), hyper("pi2", -1, 1)}), 2);
+  MarginalLikelihood mz(zero_psi, with_mean);
+  CHECK_THROWS_AS(mz.profile_mean(with_mean.initial(), 0.5, beta), NumericalError);
+}
+
 TEST_CASE("a parametric block beside an input-space block (eq. 6.39) and Proposition 6.3.1 (SPK → SP as γ → ∞)") {
   // SPK: Φ = [Ψ, Φ_α], θ = [π; α], K = blockdiag(γ²I_p, ρ²I_c). SP: Φ_α with the mean Ψπ.
   const Index N = 60, c = 5, p = 3;
@@ -529,6 +596,11 @@ TEST_CASE("a Gaussian prior on the mean's coefficients (add_mean_prior, SPK with
       ml.evaluate(eta, sigma2, directions, e);
       CHECK(e.fast_path == !generic);
       CHECK(rel(e.value, reference) <= 1e-10);
+      // profile_mean gives E[β | Y] from any β (API 13).
+      VectorXd profiled, moved = eta;
+      moved.tail(p).setConstant(2.0);
+      ml.profile_mean(moved, sigma2, profiled);
+      CHECK((profiled - beta_hat).norm() <= 1e-9 * std::max(1.0, beta_hat.norm()));
       // At E[β | Y] the value is stationary in β; the rest against finite differences.
       for (Index j = first; j < first + p; ++j) CHECK(std::abs(e.d_eta(j)) <= 1e-8 * std::abs(e.value));
       check_close(e.d_eta, fd([&](const VectorXd& x) { return value(x, sigma2); }, eta), 1e-6, e.value);

@@ -354,6 +354,42 @@ TEST_CASE("every thesis label of §6.3 is one spec string through the CLI on a s
   CHECK(evidence["SP-ML"] <= evidence["SP2-ML"] + 1e-9 * std::abs(evidence["SP2-ML"]));
 }
 
+TEST_CASE("ml profiles SP's and SPK's π out (eq. 6.45–6.46): the joint optimum's evidence and π, with the optimiser "
+          "over (ρ², τ[, γ²]) alone") {
+  const Dataset data = arm_record("arm(samples=200, seed=3)");
+  for (const std::string model : {"rff(d=10, tau=3, rbd=mean, robot='icub-right-arm')",
+                                  "rff(d=10, tau=3, rbd=kernel, robot='icub-right-arm')"}) {
+    CAPTURE(model);
+    const auto run = [&](const std::string& ml) {
+      return bayesid::Pipeline::build(model + " | " + ml + " | eb", bayesid::Registry::instance()).run(data).to_json();
+    };
+    const nlohmann::json profiled = run("ml"), joint = run("ml(profile=false)");
+    const nlohmann::json& pd = profiled["diagnostics"]["ml"];
+    CHECK(pd["profiled"].get<int>() == 17);  // the arm's sensor sees 17 base parameters
+    CHECK(joint["diagnostics"]["ml"]["profiled"].get<int>() == 0);
+    // A run's start lists the coordinates the optimiser sees: no π.
+    const std::size_t others = model.find("kernel") != std::string::npos ? 3 : 2;  // ρ², τ (, γ²)
+    CHECK(pd["runs"][0]["start"].size() == others);
+    // The same optimum: the profile's minimum is the joint one's (the joint search stops a little
+    // above it), and π agrees.
+    const double ep = profiled["evidence"].get<double>(), ej = joint["evidence"].get<double>();
+    CAPTURE(ep);
+    CAPTURE(ej);
+    CHECK(ep <= ej + 1e-9 * std::abs(ej));
+    CHECK(ep >= ej - 1e-4 * std::abs(ej));
+    const auto& hp = profiled["outputs"][0]["hyperparameters"];
+    const auto& hj = joint["outputs"][0]["hyperparameters"];
+    double worst = 0, size = 0;
+    for (int i = 1; i <= 17; ++i) {
+      const std::string name = fmt::format("pi{}", i);
+      worst = std::max(worst, std::abs(hp[name].get<double>() - hj[name].get<double>()));
+      size = std::max(size, std::abs(hj[name].get<double>()));
+    }
+    CAPTURE(worst);
+    CHECK(worst <= 1e-2 * size);
+  }
+}
+
 TEST_CASE("an RBD model on a record without the robot's columns is a one-line data error (exit 3)") {
   const fs::path dir = bayesid::test::temp_dir("sp-errors");
   bayesid::test::write_file(dir / "d.csv", "u1,u2,y1\n0.1,0.2,1\n0.3,0.1,2\n0.5,0.9,1.5\n0.2,0.4,1.1\n");

@@ -349,6 +349,17 @@ class MarginalLikelihood {
   /// caller may keep instead of a posterior() factorisation (the online stage's step does).
   /// nullptr when the last evaluate() took the generic path or threw.
   [[nodiscard]] const Eigen::MatrixXd* fast_path_mean() const noexcept;
+  /// The mean's coefficients that minimise the value over β with η's other entries and σ²
+  /// fixed (plugin API 13): with G = Σ_k Ψ_kᵀΣ_Y⁻¹Ψ_k and g = Σ_k Ψ_kᵀΣ_Y⁻¹y_k, the generalised
+  /// least-squares estimate β̂ = G⁻¹g (thesis eq. 6.45), or with a prior β ~ N(0, K_β)
+  /// (Prior::add_mean_prior) the posterior mean (K_β⁻¹ + G)⁻¹g. The value is quadratic in β, so
+  /// for a mean from hyperparameters (Prior::mean_offset() ≥ 0) the value at η with that block
+  /// replaced by β̂ is the profile likelihood (6.46), and there the gradient's other entries are
+  /// the profile's (∂value/∂β = 0: the envelope theorem). From Ξ = (R + σ²K⁻¹)⁻¹ applied to the
+  /// mean's cross products (Ψ_kᵀΣ_Y⁻¹Ψ_k = (Ψ_kᵀWΨ_k − C_kᵀΞC_k)/σ², C_k = ΦᵀWΨ_k): O(c³/3 +
+  /// c²pm). NumericalError when G (or K_β⁻¹ + G) is not positive definite — the mean's
+  /// regressors are not identifiable from these data. std::logic_error without a mean.
+  void profile_mean(const Eigen::Ref<const Eigen::VectorXd>& eta, double sigma2, Eigen::VectorXd& beta);
   /// Use only the generic path (for tests of the fast path against it).
   void force_generic(bool on) noexcept { force_generic_ = on; }
 

@@ -29,7 +29,7 @@ struct Call;
 
 /// The plugin API this build of bayesid speaks. A plugin built for another
 /// version is refused. Bump on any change to the SDK headers' ABI.
-inline constexpr std::uint32_t plugin_api_version = 12;
+inline constexpr std::uint32_t plugin_api_version = 13;
 
 /// A component factory: builds the component from its bound configuration.
 template <class T>
