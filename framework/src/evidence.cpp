@@ -667,6 +667,60 @@ void MarginalLikelihood::evaluate(const Eigen::Ref<const VectorXd>& eta, double 
   if (!out.d_eta.allFinite()) throw NumericalError("the marginal likelihood's gradient is not finite", "evidence");
 }
 
+void MarginalLikelihood::evaluate(const Eigen::Ref<const VectorXd>& eta, double sigma2, const RowDirections& rows,
+                                  Evidence& out) {
+  evaluate(eta, sigma2, true, out);
+  bool any = false;
+  for (const MatrixXd& d : rows.dphi) any = any || d.size() > 0;
+  if (!any) return;
+  const Stats& st = *stats_;
+  const Index c = st.dim(), m = st.outputs(), p = st.mean_dim(), N = rows.phi.rows();
+  if (static_cast<Index>(rows.dphi.size()) != prior_->hyper_count())
+    throw std::invalid_argument(fmt::format("bayesid::MarginalLikelihood::evaluate: {} row directions for {} "
+                                            "hyperparameters",
+                                            rows.dphi.size(), prior_->hyper_count()));
+  if (rows.phi.cols() != c || rows.y.rows() != N || rows.y.cols() != m ||
+      (p > 0 && static_cast<Index>(rows.psi.size()) != m) || (p == 0 && !rows.psi.empty()))
+    throw std::invalid_argument("bayesid::MarginalLikelihood::evaluate: rows of another shape than the statistics");
+  for (const MatrixXd& d : rows.dphi)
+    if (d.size() > 0 && (d.rows() != N || d.cols() != c))
+      throw std::invalid_argument("bayesid::MarginalLikelihood::evaluate: a row direction of another shape");
+  for (const MatrixXd& q : rows.psi)
+    if (q.rows() != N || q.cols() != p)
+      throw std::invalid_argument("bayesid::MarginalLikelihood::evaluate: mean regressors of another shape");
+  if (prior_->has_mean_prior())
+    throw std::logic_error("bayesid::MarginalLikelihood::evaluate: a prior on the mean's coefficients needs Stats "
+                           "directions");
+  Buffers& b = *buffers_;
+  // Ξ and Θ from the path the value took: the fast path's M⁻¹ = L⁻ᵀL⁻¹ and α, or the generic
+  // path's L̃S⁻¹L̃ᵀ and L̃u.
+  MatrixXd Xi(c, c), Theta;
+  if (out.fast_path) {
+    dense::lower_gram(b.Linv, Xi);
+    Theta = b.alpha;
+  } else {
+    Evidence scratch;
+    generic(b.eta, sigma2, false, scratch);  // b.Lt, the factor of S (b.S), w = L̃ᵀr̃
+    MatrixXd V = b.Lt.transpose();
+    dense::lower_solve(b.S, V);  // C⁻¹L̃ᵀ
+    Xi.noalias() = V.transpose() * V;
+    b.u = b.w;
+    dense::cholesky_solve(b.S, b.u);
+    Theta.noalias() = b.Lt * b.u;
+  }
+  // B = m·ΦΞ − E Θᵀ/σ², E = Ỹ − ΦΘ.
+  MatrixXd E = rows.y;
+  if (p > 0)
+    for (Index k = 0; k < m; ++k) E.col(k).noalias() -= rows.psi[static_cast<std::size_t>(k)] * b.beta;
+  E.noalias() -= rows.phi * Theta;
+  MatrixXd B(N, c);
+  dense::product(rows.phi, Xi, B, static_cast<double>(m));
+  B.noalias() -= (1.0 / sigma2) * (E * Theta.transpose());
+  for (std::size_t j = 0; j < rows.dphi.size(); ++j)
+    if (rows.dphi[j].size() > 0) out.d_eta(static_cast<Index>(j)) += 2.0 * B.cwiseProduct(rows.dphi[j]).sum();
+  if (!out.d_eta.allFinite()) throw NumericalError("the marginal likelihood's gradient is not finite", "evidence");
+}
+
 double naive_evidence(const Regression& regression, const MatrixXd& K, double sigma2, const VectorXd& beta) {
   const Index N = regression.y.size();
   VectorXd y = regression.y;

@@ -94,6 +94,10 @@ Stats Model::statistics(const Dataset& data, Eigen::Index output) const {
 bool Model::shares_outputs(const Dataset&) const { return false; }
 bool Model::stacks_outputs(const Dataset&) const { return false; }
 bool Model::regressors_depend_on_hyperparameters() const { return false; }
+bool Model::rows_at(const Dataset&, Eigen::Index, const Eigen::VectorXd&, Stats&, RowDirections&) const {
+  return false;
+}
+
 Stats Model::statistics_at(const Dataset& data, Eigen::Index output, const Eigen::VectorXd&,
                            std::vector<Stats>* derivatives) const {
   if (derivatives) derivatives->clear();

@@ -130,17 +130,27 @@ class MlStage final : public bayesid::Stage {
     const Index mean_first = prior.mean_offset(), mean_count = prior.mean_dim();
     const bool profiled = profile_ && mean_first >= 0 && mean_count > 0;
     VectorXd beta_hat;
+    bayesid::RowDirections rows;
+    bool rows_offered = true;  // until the model says it does not
     const auto evaluate_at = [&](VectorXd& x, VectorXd* gradient, bool profile) {
       ++evaluations;
       const double sigma2 = sigma2_hyper_ ? x(h) : ls.sigma2;
       // (A mean's coefficients do not move the regressors: the statistics at x are those at
       // x with β̂ in place.)
-      if (moving) live = model.statistics_at(data, ws.output(), x.head(h), gradient ? &directions : nullptr);
+      // The gradient through Φ: from the rows when the model gives them (Model::rows_at, API
+      // 13: one N × c × c product for τ and every filter coefficient together), else from
+      // ∂Stats/∂η_j.
+      bool by_rows = false;
+      if (moving && gradient && rows_offered) {
+        by_rows = rows_offered = model.rows_at(data, ws.output(), x.head(h), live, rows);
+      }
+      if (moving && !by_rows) live = model.statistics_at(data, ws.output(), x.head(h), gradient ? &directions : nullptr);
       if (profile) {
         ml.profile_mean(x.head(h), sigma2, beta_hat);
         x.segment(mean_first, mean_count) = beta_hat;
       }
-      if (moving && gradient) ml.evaluate(x.head(h), sigma2, directions, ev);
+      if (by_rows) ml.evaluate(x.head(h), sigma2, rows, ev);
+      else if (moving && gradient) ml.evaluate(x.head(h), sigma2, directions, ev);
       else ml.evaluate(x.head(h), sigma2, gradient != nullptr, ev);
       fast_path = ev.fast_path;
       if (gradient) {

@@ -221,6 +221,32 @@ class RffModel final : public bayesid::Model {
     return s;
   }
 
+  // The rows behind statistics_at (plugin API 13) for ml's gradient: Φ(η), Y, Ψ_k and ∂Φ/∂τ,
+  // ∂Φ/∂h of every filter coefficient. Not for SPK (its prior on π needs ∂Stats) nor for
+  // pi=per_output (Φ_k = [Ψ_k, Φ] per channel).
+  bool rows_at(const Dataset& data, Index output, const VectorXd& eta, bayesid::Stats& stats,
+               bayesid::RowDirections& rows) const override {
+    if (coupled_ || rbd_ == Rbd::kernel) return false;
+    check(data);
+    check_eta(eta);
+    const Index t = tau_index();
+    rows.dphi.resize(static_cast<std::size_t>(eta.size()));
+    thread_local std::vector<MatrixXd> dlocations;
+    phi_into(data, eta, rows.phi, &rows.dphi[static_cast<std::size_t>(t)], locations_ ? &dlocations : nullptr);
+    for (std::size_t j = 0; j < rows.dphi.size(); ++j) {
+      const bool moves = j == static_cast<std::size_t>(t) ||
+                         (locations_ && j > static_cast<std::size_t>(t) && j <= static_cast<std::size_t>(t) + dlocations.size());
+      if (!moves) rows.dphi[j].resize(0, 0);
+    }
+    for (std::size_t i = 0; locations_ && i < dlocations.size(); ++i)
+      std::swap(rows.dphi[static_cast<std::size_t>(t + 1) + i], dlocations[i]);  // (their storage comes back next call)
+    rows.y = scaled_outputs(data, output);
+    rows.psi.clear();
+    if (rbd_ != Rbd::none) rows.psi = rbd_psi(data, output);
+    stats = bayesid::Stats::shared(rows.phi, rows.y, rows.psi);
+    return true;
+  }
+
   bayesid::Prior prior(const Dataset& data) const override {
     bayesid::Prior p;
     if (coupled_) p.add_block(rbd_prior_, regressor_->dim(layout(data)), "rbd.");

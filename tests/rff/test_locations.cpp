@@ -201,6 +201,48 @@ TEST_CASE("∂Stats/∂h of every location hyperparameter and the evidence's gra
   }
 }
 
+TEST_CASE("rows_at (plugin API 13): the evidence's gradient from the rows equals the one from ∂Stats/∂η_j, both paths") {
+  const Dataset data = joints(90, 4);
+  for (const std::string spec : {"rff(d=6, seed=2, tau=1.5)", "rff(d=6, seed=2, tau=1.5, locations=fva, lags=5, ts=0.1)",
+                                 "rff(d=6, seed=2, tau=1.5, locations=fsf, lags=3, features=3, ts=0.1, bias=true)"}) {
+    CAPTURE(spec);
+    const auto m = make_model(spec);
+    const bayesid::Prior prior = m->prior(data);
+    VectorXd eta = prior.initial();
+    eta(0) = 0.8;
+    for (Index j = 2; j < eta.size(); ++j) eta(j) *= 1.0 + 0.1 * static_cast<double>(j % 3);
+    for (const Index output : {Model::all_outputs, Index{1}}) {
+      CAPTURE(output);
+      std::vector<Stats> dirs;
+      const Stats by_stats = m->statistics_at(data, output, eta, &dirs);
+      Stats by_rows;
+      bayesid::RowDirections rows;
+      REQUIRE(m->rows_at(data, output, eta, by_rows, rows));
+      CHECK((by_rows.R - by_stats.R).norm() <= 1e-14 * by_stats.R.norm());
+      CHECK(by_rows.n == by_stats.n);
+      REQUIRE(static_cast<Index>(rows.dphi.size()) == eta.size());
+      CHECK(rows.dphi[0].size() == 0);  // λ does not move Φ
+      for (std::size_t j = 1; j < rows.dphi.size(); ++j) CHECK(rows.dphi[j].rows() == data.samples());
+      const double sigma2 = 0.01;
+      bayesid::MarginalLikelihood a(by_stats, prior), b(by_rows, prior);
+      for (const bool generic : {false, true}) {
+        CAPTURE(generic);
+        a.force_generic(generic);
+        b.force_generic(generic);
+        bayesid::Evidence ea, eb;
+        a.evaluate(eta, sigma2, dirs, ea);
+        b.evaluate(eta, sigma2, rows, eb);
+        CHECK(eb.fast_path == ea.fast_path);
+        CHECK(rel(eb.value, ea.value) <= 1e-12);
+        for (Index j = 0; j < eta.size(); ++j) {
+          CAPTURE(j);
+          CHECK(std::abs(eb.d_eta(j) - ea.d_eta(j)) <= 1e-9 * std::max(1.0, std::abs(ea.d_eta(j))));
+        }
+      }
+    }
+  }
+}
+
 TEST_CASE("rls over derivative-free locations ends at eb's posterior mean (rows with M lags of history)") {
   const Dataset data = joints(260, 4);
   const std::string model = "rff(d=8, seed=3, locations=fva, lags=7, ts=0.05)";

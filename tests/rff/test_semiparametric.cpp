@@ -390,6 +390,50 @@ TEST_CASE("ml profiles SP's and SPK's π out (eq. 6.45–6.46): the joint optimu
   }
 }
 
+TEST_CASE("rows_at with a mean (SP's π in η, SP2's fixed π̂): the gradient from the rows equals ∂Stats/∂η_j's, and SPK "
+          "and pi=per_output do not offer rows") {
+  const Dataset data = arm_record("arm(samples=120, seed=4)");
+  for (const std::string spec : {"rff(d=8, tau=3, rbd=mean, robot='icub-right-arm')",
+                                 "rff(d=8, tau=3, rbd=ls, robot='icub-right-arm')"}) {
+    CAPTURE(spec);
+    const auto m = make_model(spec);
+    const bayesid::Prior prior = m->prior(data);
+    VectorXd eta = prior.initial();
+    eta(1) = 2.2;  // τ off its start
+    if (prior.mean_offset() >= 0) eta.segment(prior.mean_offset(), prior.mean_dim()) *= 1.1;  // π off π̂_LS
+    std::vector<Stats> dirs;
+    const Stats by_stats = m->statistics_at(data, Model::all_outputs, eta, &dirs);
+    Stats by_rows;
+    bayesid::RowDirections rows;
+    REQUIRE(m->rows_at(data, Model::all_outputs, eta, by_rows, rows));
+    CHECK(rows.psi.size() == 6);
+    const double sigma2 = 0.05;
+    bayesid::MarginalLikelihood a(by_stats, prior), b(by_rows, prior);
+    for (const bool generic : {false, true}) {
+      CAPTURE(generic);
+      a.force_generic(generic);
+      b.force_generic(generic);
+      bayesid::Evidence ea, eb;
+      a.evaluate(eta, sigma2, dirs, ea);
+      b.evaluate(eta, sigma2, rows, eb);
+      CHECK(std::abs(eb.value - ea.value) <= 1e-12 * std::abs(ea.value));
+      for (Index j = 0; j < eta.size(); ++j) {
+        CAPTURE(j);
+        CHECK(std::abs(eb.d_eta(j) - ea.d_eta(j)) <= 1e-9 * std::max(1.0, std::abs(ea.d_eta(j))));
+      }
+    }
+  }
+  for (const std::string spec : {"rff(d=8, tau=3, rbd=kernel, robot='icub-right-arm')",
+                                 "rff(d=8, tau=3, rbd=kernel, pi=per_output, robot='icub-right-arm')"}) {
+    CAPTURE(spec);
+    const auto m = make_model(spec);
+    Stats s;
+    bayesid::RowDirections rows;
+    const Index output = spec.find("per_output") != std::string::npos ? Index{0} : Model::all_outputs;
+    CHECK_FALSE(m->rows_at(data, output, m->prior(data).initial(), s, rows));
+  }
+}
+
 TEST_CASE("an RBD model on a record without the robot's columns is a one-line data error (exit 3)") {
   const fs::path dir = bayesid::test::temp_dir("sp-errors");
   bayesid::test::write_file(dir / "d.csv", "u1,u2,y1\n0.1,0.2,1\n0.3,0.1,2\n0.5,0.9,1.5\n0.2,0.4,1.1\n");

@@ -289,6 +289,17 @@ struct Posterior {
   Eigen::MatrixXd covariance;
 };
 
+/// The rows behind a model's statistics at η and how they move with η (plugin API 13): Φ (N × c),
+/// the outputs Y (N × m), the mean regressors Ψ_k (one N × p matrix per output, or none) and,
+/// for each hyperparameter η_j, ∂Φ/∂η_j (N × c; 0 × 0 where Φ does not move with η_j). The rows
+/// are unweighted (W = I), Ψ and Y do not move, and the statistics they go with are
+/// Stats::shared(phi, y, psi). MarginalLikelihood::evaluate with them gives the gradient through
+/// Φ from one N × c × c product for every such η_j together, where ∂Stats/∂η_j costs one each.
+struct RowDirections {
+  Eigen::MatrixXd phi, y;
+  std::vector<Eigen::MatrixXd> psi, dphi;
+};
+
 /// Evaluates the marginal likelihood of one Stats/Prior pair many times (an
 /// optimiser's inner loop) with c×c buffers preallocated at construction: after the
 /// first call, `evaluate(eta, sigma2, gradient, out)` allocates nothing (when the
@@ -344,6 +355,13 @@ class MarginalLikelihood {
   /// at η (the caller refreshes them in place before the call).
   void evaluate(const Eigen::Ref<const Eigen::VectorXd>& eta, double sigma2, const std::vector<Stats>& directions,
                 Evidence& out);
+  /// evaluate() with the rows (plugin API 13): the same value and gradient as with directions
+  /// ∂Stats/∂η_j of rows.phi moving along rows.dphi[j], from
+  ///   ∂value/∂η_j += 2⟨m·ΦΞ − E Θᵀ/σ², ∂Φ/∂η_j⟩,   Ξ = (R + σ²K⁻¹)⁻¹, Θ = [θ̂_k], E = Ỹ − ΦΘ,
+  /// Ỹ_k = y_k − Ψ_kβ (docs/algorithms.md, "Directions from the rows"): O(Nc² + c³) once and
+  /// O(Nc) per moving hyperparameter. The statistics this object reads must be those of the rows.
+  /// std::logic_error with a prior on the mean (Prior::add_mean_prior: use Stats directions).
+  void evaluate(const Eigen::Ref<const Eigen::VectorXd>& eta, double sigma2, const RowDirections& rows, Evidence& out);
   /// After an evaluate() that took the fast path (Evidence::fast_path): α = M⁻¹(r − ΦᵀWΨβ),
   /// one column per output, the posterior mean of θ at that (η, σ²) (eq. 2.59), which a
   /// caller may keep instead of a posterior() factorisation (the online stage's step does).

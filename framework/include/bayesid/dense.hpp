@@ -38,6 +38,10 @@ void gram_lower(const Eigen::Ref<const Eigen::MatrixXd>& A, Eigen::Ref<Eigen::Ma
                 double beta = 0.0) noexcept;
 void cross_product(const Eigen::Ref<const Eigen::MatrixXd>& A, const Eigen::Ref<const Eigen::MatrixXd>& B,
                    Eigen::Ref<Eigen::MatrixXd> C, double alpha = 1.0, double beta = 0.0) noexcept;
+// C ← α AB + β C (gemm without transposes; C is not read when β = 0): the rows times a c × c
+// matrix (MarginalLikelihood's ΦΞ).
+void product(const Eigen::Ref<const Eigen::MatrixXd>& A, const Eigen::Ref<const Eigen::MatrixXd>& B,
+             Eigen::Ref<Eigen::MatrixXd> C, double alpha = 1.0, double beta = 0.0) noexcept;
 void symmetric_cross_lower(const Eigen::Ref<const Eigen::MatrixXd>& A, const Eigen::Ref<const Eigen::MatrixXd>& B,
                            Eigen::Ref<Eigen::MatrixXd> C, double alpha = 1.0, double beta = 0.0) noexcept;
 void symmetrize_lower(Eigen::Ref<Eigen::MatrixXd> C) noexcept;

@@ -110,6 +110,15 @@ class Model {
   /// default returns statistics(data, output) and no derivatives.
   [[nodiscard]] virtual Stats statistics_at(const Dataset& data, Eigen::Index output, const Eigen::VectorXd& eta,
                                             std::vector<Stats>* derivatives) const;
+  /// The statistics at η and the rows behind them with ∂Φ/∂η_j (RowDirections, plugin API 13),
+  /// for a model whose unweighted rows depend on η: `ml`'s gradient through Φ then costs one
+  /// N × c × c product for every moving η_j together (MarginalLikelihood::evaluate with rows)
+  /// instead of one ∂Stats/∂η_j each — the derivative-free features' many filter coefficients.
+  /// `stats` must equal statistics_at(data, output, eta, nullptr). Return false (the default:
+  /// nothing is written) where the model does not offer it; `ml` then asks statistics_at for
+  /// ∂Stats/∂η_j.
+  [[nodiscard]] virtual bool rows_at(const Dataset& data, Eigen::Index output, const Eigen::VectorXd& eta,
+                                     Stats& stats, RowDirections& rows) const;
   /// The regression of output `output` (0-based) at η: Φ(η), y and the mean regressors Ψ
   /// (plugin API 7). What `rls` updates sample by sample and what validation predicts
   /// with (Φ(η̂)θ̂ + Ψβ(η̂)) for a model whose regressors depend on η; such a model is taken
