@@ -688,9 +688,6 @@ void MarginalLikelihood::evaluate(const Eigen::Ref<const VectorXd>& eta, double 
   for (const MatrixXd& q : rows.psi)
     if (q.rows() != N || q.cols() != p)
       throw std::invalid_argument("bayesid::MarginalLikelihood::evaluate: mean regressors of another shape");
-  if (prior_->has_mean_prior())
-    throw std::logic_error("bayesid::MarginalLikelihood::evaluate: a prior on the mean's coefficients needs Stats "
-                           "directions");
   Buffers& b = *buffers_;
   // Ξ and Θ from the path the value took: the fast path's M⁻¹ = L⁻ᵀL⁻¹ and α, or the generic
   // path's L̃S⁻¹L̃ᵀ and L̃u.
@@ -708,14 +705,20 @@ void MarginalLikelihood::evaluate(const Eigen::Ref<const VectorXd>& eta, double 
     dense::cholesky_solve(b.S, b.u);
     Theta.noalias() = b.Lt * b.u;
   }
-  // B = m·ΦΞ − E Θᵀ/σ², E = Ỹ − ΦΘ.
+  // B = m·ΦΞ − E Θᵀ/σ², E = Ỹ − ΦΘ; with a prior on the mean (SPK) its part tr(H⁻¹∂G) adds
+  // (ΦQ − Σ_k Ψ_kW_kᵀ)/σ², Q = Σ_k W_kZ_kᵀ = Σ_k Z_kH⁻¹Z_kᵀ (mean_prior()'s Z_k, W_k = Z_kH⁻¹).
   MatrixXd E = rows.y;
   if (p > 0)
     for (Index k = 0; k < m; ++k) E.col(k).noalias() -= rows.psi[static_cast<std::size_t>(k)] * b.beta;
   E.noalias() -= rows.phi * Theta;
+  Xi *= static_cast<double>(m);
+  if (prior_->has_mean_prior()) Xi.noalias() += (1.0 / sigma2) * (b.mpW * b.mpZ.transpose());
   MatrixXd B(N, c);
-  dense::product(rows.phi, Xi, B, static_cast<double>(m));
+  dense::product(rows.phi, Xi, B);
   B.noalias() -= (1.0 / sigma2) * (E * Theta.transpose());
+  if (prior_->has_mean_prior())
+    for (Index k = 0; k < m; ++k)
+      B.noalias() -= (1.0 / sigma2) * (rows.psi[static_cast<std::size_t>(k)] * b.mpW.middleCols(k * p, p).transpose());
   for (std::size_t j = 0; j < rows.dphi.size(); ++j)
     if (rows.dphi[j].size() > 0) out.d_eta(static_cast<Index>(j)) += 2.0 * B.cwiseProduct(rows.dphi[j]).sum();
   if (!out.d_eta.allFinite()) throw NumericalError("the marginal likelihood's gradient is not finite", "evidence");

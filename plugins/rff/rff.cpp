@@ -222,11 +222,10 @@ class RffModel final : public bayesid::Model {
   }
 
   // The rows behind statistics_at (plugin API 13) for ml's gradient: Φ(η), Y, Ψ_k and ∂Φ/∂τ,
-  // ∂Φ/∂h of every filter coefficient. Not for SPK (its prior on π needs ∂Stats) nor for
-  // pi=per_output (Φ_k = [Ψ_k, Φ] per channel).
+  // ∂Φ/∂h of every filter coefficient. Not for pi=per_output (Φ_k = [Ψ_k, Φ] per channel).
   bool rows_at(const Dataset& data, Index output, const VectorXd& eta, bayesid::Stats& stats,
                bayesid::RowDirections& rows) const override {
-    if (coupled_ || rbd_ == Rbd::kernel) return false;
+    if (coupled_) return false;
     check(data);
     check_eta(eta);
     const Index t = tau_index();

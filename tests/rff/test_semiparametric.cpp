@@ -390,16 +390,19 @@ TEST_CASE("ml profiles SP's and SPK's π out (eq. 6.45–6.46): the joint optimu
   }
 }
 
-TEST_CASE("rows_at with a mean (SP's π in η, SP2's fixed π̂): the gradient from the rows equals ∂Stats/∂η_j's, and SPK "
-          "and pi=per_output do not offer rows") {
+TEST_CASE("rows_at with a mean (SP's π in η, SP2's fixed π̂, SPK's π under its prior): the gradient from the rows "
+          "equals ∂Stats/∂η_j's, and pi=per_output does not offer rows") {
   const Dataset data = arm_record("arm(samples=120, seed=4)");
   for (const std::string spec : {"rff(d=8, tau=3, rbd=mean, robot='icub-right-arm')",
-                                 "rff(d=8, tau=3, rbd=ls, robot='icub-right-arm')"}) {
+                                 "rff(d=8, tau=3, rbd=ls, robot='icub-right-arm')",
+                                 "rff(d=8, tau=3, rbd=kernel, robot='icub-right-arm')"}) {
     CAPTURE(spec);
     const auto m = make_model(spec);
     const bayesid::Prior prior = m->prior(data);
     VectorXd eta = prior.initial();
-    eta(1) = 2.2;  // τ off its start
+    const Index tau = prior.has_mean_prior() ? 2 : 1;  // SPK: γ², ρ², τ, π
+    REQUIRE(prior.hyperparameters()[static_cast<std::size_t>(tau)].name == "tau");
+    eta(tau) = 2.2;  // τ off its start
     if (prior.mean_offset() >= 0) eta.segment(prior.mean_offset(), prior.mean_dim()) *= 1.1;  // π off π̂_LS
     std::vector<Stats> dirs;
     const Stats by_stats = m->statistics_at(data, Model::all_outputs, eta, &dirs);
@@ -423,15 +426,10 @@ TEST_CASE("rows_at with a mean (SP's π in η, SP2's fixed π̂): the gradient f
       }
     }
   }
-  for (const std::string spec : {"rff(d=8, tau=3, rbd=kernel, robot='icub-right-arm')",
-                                 "rff(d=8, tau=3, rbd=kernel, pi=per_output, robot='icub-right-arm')"}) {
-    CAPTURE(spec);
-    const auto m = make_model(spec);
-    Stats s;
-    bayesid::RowDirections rows;
-    const Index output = spec.find("per_output") != std::string::npos ? Index{0} : Model::all_outputs;
-    CHECK_FALSE(m->rows_at(data, output, m->prior(data).initial(), s, rows));
-  }
+  const auto per_output = make_model("rff(d=8, tau=3, rbd=kernel, pi=per_output, robot='icub-right-arm')");
+  Stats s;
+  bayesid::RowDirections rows;
+  CHECK_FALSE(per_output->rows_at(data, 0, per_output->prior(data).initial(), s, rows));
 }
 
 TEST_CASE("an RBD model on a record without the robot's columns is a one-line data error (exit 3)") {

@@ -358,9 +358,10 @@ class MarginalLikelihood {
   /// evaluate() with the rows (plugin API 13): the same value and gradient as with directions
   /// ∂Stats/∂η_j of rows.phi moving along rows.dphi[j], from
   ///   ∂value/∂η_j += 2⟨m·ΦΞ − E Θᵀ/σ², ∂Φ/∂η_j⟩,   Ξ = (R + σ²K⁻¹)⁻¹, Θ = [θ̂_k], E = Ỹ − ΦΘ,
-  /// Ỹ_k = y_k − Ψ_kβ (docs/algorithms.md, "Directions from the rows"): O(Nc² + c³) once and
-  /// O(Nc) per moving hyperparameter. The statistics this object reads must be those of the rows.
-  /// std::logic_error with a prior on the mean (Prior::add_mean_prior: use Stats directions).
+  /// Ỹ_k = y_k − Ψ_kβ, and with a prior on the mean (Prior::add_mean_prior) its part
+  /// (ΦQ − Σ_kΨ_kW_kᵀ)/σ² beside m·ΦΞ (docs/algorithms.md, "Directions from the rows"):
+  /// O(Nc² + c³) once and O(Nc) per moving hyperparameter. The statistics this object reads
+  /// must be those of the rows.
   void evaluate(const Eigen::Ref<const Eigen::VectorXd>& eta, double sigma2, const RowDirections& rows, Evidence& out);
   /// After an evaluate() that took the fast path (Evidence::fast_path): α = M⁻¹(r − ΦᵀWΨβ),
   /// one column per output, the posterior mean of θ at that (η, σ²) (eq. 2.59), which a
