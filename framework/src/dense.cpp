@@ -191,9 +191,12 @@ void gram_lower(const Eigen::Ref<const MatrixXd>& A, Eigen::Ref<MatrixXd> C, dou
   dsyrk_("L", "T", &nn, &kk, &alpha, A.data(), &lda, &beta, C.data(), &ldc);
 }
 
-void product(const Eigen::Ref<const MatrixXd>& A, const Eigen::Ref<const MatrixXd>& B, Eigen::Ref<MatrixXd> C,
-             double alpha, double beta) noexcept {
-  const Index m = A.rows(), n = B.cols(), k = A.cols();
+namespace {
+// C ← α op(A)B + β C with op(A) = A (trans "N": m × k) or Aᵀ (trans "T": A is k × m).
+void gemm(const char* trans, const Eigen::Ref<const MatrixXd>& A, const Eigen::Ref<const MatrixXd>& B,
+          Eigen::Ref<MatrixXd> C, double alpha, double beta) noexcept {
+  const bool t = trans[0] == 'T';
+  const Index m = t ? A.cols() : A.rows(), n = B.cols(), k = t ? A.rows() : A.cols();
   if (m == 0 || n == 0) return;
   if (k == 0) {
     if (beta == 0.0) C.setZero();
@@ -203,22 +206,18 @@ void product(const Eigen::Ref<const MatrixXd>& A, const Eigen::Ref<const MatrixX
   const auto guard = enter();
   const int mm = lapack_int(m), nn = lapack_int(n), kk = lapack_int(k), lda = lapack_int(A.outerStride()),
             ldb = lapack_int(B.outerStride()), ldc = lapack_int(C.outerStride());
-  dgemm_("N", "N", &mm, &nn, &kk, &alpha, A.data(), &lda, B.data(), &ldb, &beta, C.data(), &ldc);
+  dgemm_(trans, "N", &mm, &nn, &kk, &alpha, A.data(), &lda, B.data(), &ldb, &beta, C.data(), &ldc);
+}
+}  // namespace
+
+void product(const Eigen::Ref<const MatrixXd>& A, const Eigen::Ref<const MatrixXd>& B, Eigen::Ref<MatrixXd> C,
+             double alpha, double beta) noexcept {
+  gemm("N", A, B, C, alpha, beta);
 }
 
 void cross_product(const Eigen::Ref<const MatrixXd>& A, const Eigen::Ref<const MatrixXd>& B, Eigen::Ref<MatrixXd> C,
                    double alpha, double beta) noexcept {
-  const Index m = A.cols(), n = B.cols(), k = A.rows();
-  if (m == 0 || n == 0) return;
-  if (k == 0) {
-    if (beta == 0.0) C.setZero();
-    else C *= beta;
-    return;
-  }
-  const auto guard = enter();
-  const int mm = lapack_int(m), nn = lapack_int(n), kk = lapack_int(k), lda = lapack_int(A.outerStride()),
-            ldb = lapack_int(B.outerStride()), ldc = lapack_int(C.outerStride());
-  dgemm_("T", "N", &mm, &nn, &kk, &alpha, A.data(), &lda, B.data(), &ldb, &beta, C.data(), &ldc);
+  gemm("T", A, B, C, alpha, beta);
 }
 
 void symmetric_cross_lower(const Eigen::Ref<const MatrixXd>& A, const Eigen::Ref<const MatrixXd>& B,

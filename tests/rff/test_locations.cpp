@@ -18,6 +18,7 @@
 #include <tuple>
 
 #include "pipeline_support.hpp"
+#include "rows_check.hpp"
 #include "support.hpp"
 
 using bayesid::Dataset;
@@ -68,6 +69,14 @@ std::tuple<VectorXd, VectorXd, double> step(const VectorXd& eta, Index j) {
 }
 
 double rel(double a, double b) { return std::abs(a - b) / std::max({std::abs(a), std::abs(b), 1e-300}); }
+
+// The prior's start moved: λ = 0.8, τ as given, each filter coefficient by 10–20%.
+VectorXd off_start(const bayesid::Prior& prior) {
+  VectorXd eta = prior.initial();
+  eta(0) = 0.8;
+  for (Index j = 2; j < eta.size(); ++j) eta(j) *= 1.0 + 0.1 * static_cast<double>(j % 3);
+  return eta;
+}
 
 std::string csv_of(const Dataset& d, const std::vector<Index>& inputs) {
   std::string csv;
@@ -163,9 +172,7 @@ TEST_CASE("∂Stats/∂h of every location hyperparameter and the evidence's gra
     CAPTURE(spec);
     const auto m = make_model(spec);
     const bayesid::Prior prior = m->prior(data);
-    VectorXd eta = prior.initial();
-    eta(0) = 0.8;
-    for (Index j = 2; j < eta.size(); ++j) eta(j) *= 1.0 + 0.1 * static_cast<double>(j % 3);  // off the start
+    const VectorXd eta = off_start(prior);
     std::vector<Stats> dirs;
     const Stats s = m->statistics_at(data, Model::all_outputs, eta, &dirs);
     REQUIRE(static_cast<Index>(dirs.size()) == eta.size());
@@ -208,37 +215,12 @@ TEST_CASE("rows_at (plugin API 13): the evidence's gradient from the rows equals
     CAPTURE(spec);
     const auto m = make_model(spec);
     const bayesid::Prior prior = m->prior(data);
-    VectorXd eta = prior.initial();
-    eta(0) = 0.8;
-    for (Index j = 2; j < eta.size(); ++j) eta(j) *= 1.0 + 0.1 * static_cast<double>(j % 3);
+    const VectorXd eta = off_start(prior);
     for (const Index output : {Model::all_outputs, Index{1}}) {
       CAPTURE(output);
-      std::vector<Stats> dirs;
-      const Stats by_stats = m->statistics_at(data, output, eta, &dirs);
-      Stats by_rows;
-      bayesid::RowDirections rows;
-      REQUIRE(m->rows_at(data, output, eta, by_rows, rows));
-      CHECK((by_rows.R - by_stats.R).norm() <= 1e-14 * by_stats.R.norm());
-      CHECK(by_rows.n == by_stats.n);
-      REQUIRE(static_cast<Index>(rows.dphi.size()) == eta.size());
+      const bayesid::RowDirections rows = bayesid::test::check_rows_match_stats(*m, data, output, prior, eta, 0.01);
       CHECK(rows.dphi[0].size() == 0);  // λ does not move Φ
       for (std::size_t j = 1; j < rows.dphi.size(); ++j) CHECK(rows.dphi[j].rows() == data.samples());
-      const double sigma2 = 0.01;
-      bayesid::MarginalLikelihood a(by_stats, prior), b(by_rows, prior);
-      for (const bool generic : {false, true}) {
-        CAPTURE(generic);
-        a.force_generic(generic);
-        b.force_generic(generic);
-        bayesid::Evidence ea, eb;
-        a.evaluate(eta, sigma2, dirs, ea);
-        b.evaluate(eta, sigma2, rows, eb);
-        CHECK(eb.fast_path == ea.fast_path);
-        CHECK(rel(eb.value, ea.value) <= 1e-12);
-        for (Index j = 0; j < eta.size(); ++j) {
-          CAPTURE(j);
-          CHECK(std::abs(eb.d_eta(j) - ea.d_eta(j)) <= 1e-9 * std::max(1.0, std::abs(ea.d_eta(j))));
-        }
-      }
     }
   }
 }

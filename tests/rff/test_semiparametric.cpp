@@ -23,6 +23,7 @@
 #include <random>
 
 #include "pipeline_support.hpp"
+#include "rows_check.hpp"
 #include "support.hpp"
 
 using bayesid::Dataset;
@@ -404,27 +405,8 @@ TEST_CASE("rows_at with a mean (SP's π in η, SP2's fixed π̂, SPK's π under 
     REQUIRE(prior.hyperparameters()[static_cast<std::size_t>(tau)].name == "tau");
     eta(tau) = 2.2;  // τ off its start
     if (prior.mean_offset() >= 0) eta.segment(prior.mean_offset(), prior.mean_dim()) *= 1.1;  // π off π̂_LS
-    std::vector<Stats> dirs;
-    const Stats by_stats = m->statistics_at(data, Model::all_outputs, eta, &dirs);
-    Stats by_rows;
-    bayesid::RowDirections rows;
-    REQUIRE(m->rows_at(data, Model::all_outputs, eta, by_rows, rows));
+    const bayesid::RowDirections rows = bayesid::test::check_rows_match_stats(*m, data, Model::all_outputs, prior, eta, 0.05);
     CHECK(rows.psi.size() == 6);
-    const double sigma2 = 0.05;
-    bayesid::MarginalLikelihood a(by_stats, prior), b(by_rows, prior);
-    for (const bool generic : {false, true}) {
-      CAPTURE(generic);
-      a.force_generic(generic);
-      b.force_generic(generic);
-      bayesid::Evidence ea, eb;
-      a.evaluate(eta, sigma2, dirs, ea);
-      b.evaluate(eta, sigma2, rows, eb);
-      CHECK(std::abs(eb.value - ea.value) <= 1e-12 * std::abs(ea.value));
-      for (Index j = 0; j < eta.size(); ++j) {
-        CAPTURE(j);
-        CHECK(std::abs(eb.d_eta(j) - ea.d_eta(j)) <= 1e-9 * std::max(1.0, std::abs(ea.d_eta(j))));
-      }
-    }
   }
   const auto per_output = make_model("rff(d=8, tau=3, rbd=kernel, pi=per_output, robot='icub-right-arm')");
   Stats s;
