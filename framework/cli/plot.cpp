@@ -54,6 +54,19 @@ int plot_main(const po::variables_map& vm) {
         break;
       }
     if (!channel) throw UsageError(fmt::format("the result has no output '{}'", want));
+  } else if (vm.count("output")) {
+    // One channel: --output must name the record's output (data.outputs of the result).
+    const std::string want = vm["output"].as<std::string>();
+    std::string have;
+    if (result.contains("data") && result["data"].is_object() && result["data"].contains("outputs") &&
+        result["data"]["outputs"].is_array() && result["data"]["outputs"].size() == 1 &&
+        result["data"]["outputs"][0].is_string())
+      have = result["data"]["outputs"][0].get<std::string>();
+    if (want != have)
+      throw UsageError(have.empty() ? fmt::format("the result has one output channel and names none: leave out --output '{}'",
+                                                  escape_control(want))
+                                    : fmt::format("the result has one output, '{}', not '{}'", escape_control(have),
+                                                  escape_control(want)));
   }
   if (!channel->contains("g")) throw DataError("the result has no impulse response 'g' (a pipeline without an estimate?)", file);
   const json& gj = (*channel)["g"];

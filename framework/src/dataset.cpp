@@ -95,6 +95,8 @@ void Dataset::validate() const {
 }
 
 Dataset Dataset::output(Eigen::Index index) const {
+  if (index < 0 || index >= outputs())
+    throw DataError(fmt::format("output {} is outside the record's {} outputs (0-based)", index, outputs()), source);
   Dataset d = *this;
   d.y = y.col(index);
   d.output_names = {output_names.at(static_cast<std::size_t>(index))};

@@ -292,6 +292,11 @@ TEST_CASE("MIMO selection: several inputs and outputs, in the order asked") {
   CHECK(s.u(0, 0) == 6.0);
   CHECK_THROWS_AS((void)d.slice(2, 2), DataError);
   CHECK_THROWS_AS((void)d.slice(-1, 1), DataError);
+  const Dataset y1 = d.output(1);
+  CHECK(y1.output_names == std::vector<string>{"y1"});
+  CHECK(y1.y(1, 0) == 7.0);
+  CHECK_THROWS_AS((void)d.output(2), DataError);  // (was std::out_of_range)
+  CHECK_THROWS_AS((void)d.output(-1), DataError);
 }
 
 // ------------------------------------------------------------------ writing

@@ -538,6 +538,14 @@ TEST_CASE("plot: the impulse-response estimate with its band and the truth") {
     }
   }
   CHECK(run_cli({"plot", "--result", (base / "r.json").string(), "--out", (base / "g.jpg").string()}).code == 2);
+  // A one-output result: --output names that output or is refused.
+  CHECK(run_cli({"plot", "--result", (base / "r.json").string(), "--output", "y", "--out", (base / "y.svg").string()})
+            .code == 0);
+  const auto wrong =
+      run_cli({"plot", "--result", (base / "r.json").string(), "--output", "zz", "--out", (base / "z.svg").string()});
+  CHECK(wrong.code == 2);
+  CHECK(wrong.err.find("the result has one output, 'y', not 'zz'") != std::string::npos);
+  CHECK_FALSE(fs::exists(base / "z.svg"));
   CHECK(run_cli({"plot", "--result", (base / "001.csv").string(), "--out", (base / "x.png").string()}).code == 3);
 }
 
