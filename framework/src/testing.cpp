@@ -499,6 +499,39 @@ Violations check_model(const Model& model, const Dataset& data) {
           found.add("regression_at", "", e,
                     fmt::format("regression_at(prior.initial()) differs from regression() (max relative {:.3g})", e));
       });
+    // Rows with ∂Φ/∂η_j (plugin API 13), where offered: the statistics of statistics_at, and the
+    // evidence's gradient from them that of ∂Stats/∂η_j (at the initial η, σ² = yᵀy/N).
+    if (model.regressors_depend_on_hyperparameters())
+      guard("rows_at", [&] {
+        const Index out = model.shares_outputs(data) ? Model::all_outputs : 0;
+        const VectorXd eta = prior.initial();
+        Stats by_rows;
+        RowDirections rows;
+        if (!model.rows_at(data, out, eta, by_rows, rows)) return;
+        std::vector<Stats> dirs;
+        const Stats by_stats = model.statistics_at(data, out, eta, &dirs);
+        const double eR = by_rows.R.rows() == by_stats.R.rows() && by_rows.R.cols() == by_stats.R.cols()
+                              ? max_abs(by_rows.R - by_stats.R) / std::max(1.0, max_abs(by_stats.R))
+                              : 1.0;
+        if (!(eR <= 1e-9)) {
+          found.add("rows_at", "R", eR, fmt::format("rows_at's statistics differ from statistics_at's (max relative {:.3g})", eR));
+          return;
+        }
+        const double sigma2 = std::max(by_stats.yy / std::max(1.0, by_stats.n), 1e-12);
+        MarginalLikelihood a(by_stats, prior), b(by_rows, prior);
+        Evidence ea, eb;
+        a.evaluate(eta, sigma2, dirs, ea);
+        b.evaluate(eta, sigma2, rows, eb);
+        const auto names = prior.hyperparameters();
+        for (Index j = 0; j < ea.d_eta.size(); ++j) {
+          const double e = std::abs(eb.d_eta(j) - ea.d_eta(j)) / std::max(1.0, std::abs(ea.d_eta(j)));
+          if (!(e <= 1e-8))
+            found.add("rows_at", names[static_cast<std::size_t>(j)].name, e,
+                      fmt::format("the evidence's gradient from rows_at's ∂Φ/∂η is {:.9g}, from statistics_at's "
+                                  "∂Stats/∂η {:.9g}",
+                                  eb.d_eta(j), ea.d_eta(j)));
+        }
+      });
   }
 
   VectorXd theta = VectorXd::Zero(dim);

@@ -9,6 +9,7 @@
 #include <bayesid/interfaces.hpp>
 #include <bayesid/pipeline.hpp>
 #include <bayesid/registry.hpp>
+#include <bayesid/testing.hpp>
 #include <doctest/doctest.h>
 #include <nlohmann/json.hpp>
 #include <algorithm>
@@ -334,6 +335,49 @@ TEST_CASE("bayesid check: rff and rls pass the conformance checks of their kinds
     CAPTURE(res.err);
     CHECK(res.code == 0);
   }
+}
+
+namespace {
+// rff with rows_at's ∂Φ/∂τ 1% off: check_model must name it.
+class SkewedRows final : public bayesid::Model {
+ public:
+  explicit SkewedRows(std::shared_ptr<const Model> m) : m_(std::move(m)) {}
+  Index dim(const Dataset& d) const override { return m_->dim(d); }
+  Index min_samples(const Dataset& d) const override { return m_->min_samples(d); }
+  bool shares_outputs(const Dataset& d) const override { return m_->shares_outputs(d); }
+  bool regressors_depend_on_hyperparameters() const override { return true; }
+  bayesid::Regression regression(const Dataset& d, Index o) const override { return m_->regression(d, o); }
+  bayesid::Regression regression_at(const Dataset& d, Index o, const VectorXd& e) const override {
+    return m_->regression_at(d, o, e);
+  }
+  Stats statistics(const Dataset& d, Index o) const override { return m_->statistics(d, o); }
+  Stats statistics_at(const Dataset& d, Index o, const VectorXd& e, std::vector<Stats>* s) const override {
+    return m_->statistics_at(d, o, e, s);
+  }
+  bool rows_at(const Dataset& d, Index o, const VectorXd& e, Stats& s, bayesid::RowDirections& rows) const override {
+    if (!m_->rows_at(d, o, e, s, rows)) return false;
+    rows.dphi[1] *= 1.01;  // τ
+    return true;
+  }
+  bayesid::Prior prior(const Dataset& d) const override { return m_->prior(d); }
+  VectorXd predict(const VectorXd& t, const Dataset& d, Index o) const override { return m_->predict(t, d, o); }
+  VectorXd simulate(const VectorXd& t, const Dataset& d, Index o) const override { return m_->simulate(t, d, o); }
+  Index impulse_length() const override { return m_->impulse_length(); }
+
+ private:
+  std::shared_ptr<const Model> m_;
+};
+}  // namespace
+
+TEST_CASE("check_model compares rows_at with statistics_at (plugin API 13): rff conforms, a wrong ∂Φ/∂τ is named") {
+  const Dataset data = static_map(80, 6);
+  const std::shared_ptr<const Model> rff = make_model("rff(d=8, seed=3, tau=0.9)");
+  const auto good = bayesid::testing::check_model(*rff, data);
+  CHECK_MESSAGE(good.empty(), bayesid::testing::describe(good));
+  const auto bad = bayesid::testing::check_model(SkewedRows(rff), data);
+  REQUIRE(bad.size() == 1);
+  CHECK(bad.front().property == "rows_at");
+  CHECK(bad.front().hyperparameter == "tau");
 }
 
 TEST_CASE("bad rff parameters are one-line spec errors (exit 2) before any data are read") {
