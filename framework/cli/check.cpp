@@ -22,7 +22,9 @@ const char* properties(Kind kind) {
     case Kind::kernel:
       return "names, box, sizes, finite, symmetry, psd, gradient, tridiagonal_inverse, tridiagonal_logdet, "
              "tridiagonal_derivative, tridiagonal_sizes";
-    case Kind::model: return "dims, min_samples, regression, statistics, prior, regression_at, predict, simulate, impulse_response";
+    case Kind::model:
+      return "dims, min_samples, regression, statistics, prior, regression_at, rows_at, predict, simulate, "
+             "impulse_response";
     case Kind::optimizer: return "quadratic_inside, quadratic_on_bound, rosenbrock, half_bounded";
     case Kind::sampler:
       return "draws, box, log_density, acceptance, reproducible, resumable, ess, mean, variance, correlation, rhat, "
