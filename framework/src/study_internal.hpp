@@ -58,6 +58,7 @@ class Folder {
   std::thread syncer_;
   std::size_t written_ = 0, synced_ = 0;
   bool closing_ = false;
+  bool syncer_ready_ = false;  // the syncer is in its loop (started with the folder, before any fork)
   std::string sync_error_;
   int fd_ = -1;
   StudyProgress progress_;

@@ -225,6 +225,15 @@ Folder::Folder(const StudyPlan& plan, const StudyOptions& options)
   fd_ = ::open(runs_file.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
   if (fd_ < 0) throw DataError(fmt::format("cannot open for appending: {}", std::strerror(errno)), runs_file.string());
   next_report_ = progress_.done;
+  // The syncer starts here and is waited for, not at the first append: the study forks
+  // worker processes (and replaces a dead one mid-study), and a fork while another thread is
+  // inside the allocator leaves the child a held lock. glibc's malloc resets its own at fork;
+  // AddressSanitizer's does not, and a replacement worker forked while the syncer thread was
+  // starting (its start-up frees its state) hung in the allocator. Once in its loop the syncer
+  // only waits and calls fdatasync.
+  syncer_ = std::thread([this] { syncer(); });
+  std::unique_lock<std::mutex> lock(mutex_);
+  wake_.wait(lock, [&] { return syncer_ready_; });
 }
 
 Folder::~Folder() {
@@ -238,6 +247,8 @@ Folder::~Folder() {
 
 void Folder::syncer() {
   std::unique_lock<std::mutex> lock(mutex_);
+  syncer_ready_ = true;
+  wake_.notify_all();
   for (;;) {
     wake_.wait(lock, [&] { return written_ > synced_ || closing_; });
     if (written_ == synced_ && closing_) return;
@@ -286,7 +297,6 @@ void Folder::append_line(const std::string& text) {
   // process); the syncer makes it durable against a machine crash, without holding up
   // the workers for the fdatasync (5 ms on the build machine).
   ++written_;
-  if (!syncer_.joinable() && !closing_) syncer_ = std::thread([this] { syncer(); });
   wake_.notify_all();
   done_.insert(plan_.index(plan_.parse_id(run["id"].get<std::string>())));
   ++progress_.done;
