@@ -747,7 +747,7 @@ LeastSquares least_squares(const Stats& stats) {
   if (!(dof > 0))
     throw NumericalError(fmt::format("no residual degrees of freedom for the noise variance: {} rows, and the "
                                      "regressors span {} dimensions of {} (least squares fits them exactly; give more "
-                                     "samples, or σ² as a hyperparameter: ml(sigma2=hyper))",
+                                     "samples)",
                                      stats.n, ls.rank, c),
                          "least squares");
   ls.theta.resize(c * m);

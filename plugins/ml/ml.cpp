@@ -83,15 +83,11 @@ class MlStage final : public bayesid::Stage {
     try {
       ls = bayesid::least_squares(stats);
     } catch (const bayesid::NumericalError& e) {
-      if (!sigma2_hyper_) {
-        const std::string what = e.what();
-        // (least squares' own dof message already gives that advice)
-        if (what.find("sigma2=hyper") != std::string::npos) throw bayesid::NumericalError(what, "ml");
+      if (!sigma2_hyper_)
         throw bayesid::NumericalError(fmt::format("{} (with sigma2=hyper the noise variance is estimated as a "
                                                   "hyperparameter instead)",
-                                                  what),
+                                                  e.what()),
                                       "ml");
-      }
       ls.theta = VectorXd::Zero(stats.dim());
       ls.sigma2 = stats.yy / std::max(1.0, stats.n);
       ws.warn("ml: least squares is not available (too few rows or an exact fit); σ² starts at yᵀy/N");
@@ -135,11 +131,10 @@ class MlStage final : public bayesid::Stage {
     const auto evaluate_at = [&](VectorXd& x, VectorXd* gradient, bool profile) {
       ++evaluations;
       const double sigma2 = sigma2_hyper_ ? x(h) : ls.sigma2;
-      // (A mean's coefficients do not move the regressors: the statistics at x are those at
-      // x with β̂ in place.)
-      // The gradient through Φ: from the rows when the model gives them (Model::rows_at, API
-      // 13: one N × c × c product for τ and every filter coefficient together), else from
-      // ∂Stats/∂η_j.
+      // The statistics at x (a mean's coefficients do not move the regressors, so they are
+      // also those at x with β̂ in place). The gradient through Φ: from the rows when the model
+      // gives them (Model::rows_at, API 13: one N × c × c product for τ and every filter
+      // coefficient together), else from ∂Stats/∂η_j.
       bool by_rows = false;
       if (moving && gradient && rows_offered) {
         by_rows = rows_offered = model.rows_at(data, ws.output(), x.head(h), live, rows);
@@ -303,17 +298,16 @@ class MlStage final : public bayesid::Stage {
     }
     if (!best) throw bayesid::NumericalError("every optimisation run failed", "ml");
 
-    // The full optimum: the profiled block is β̂ at the others (one more profile).
+    // The full optimum, re-evaluated: the reported evidence belongs to the reported η. The
+    // profiled block is β̂ at the others (one more profile, on the statistics at the optimum).
     VectorXd best_x = expand(best->x);
+    if (moving) live = model.statistics_at(data, ws.output(), best_x.head(h), nullptr);
     if (profiled) {
-      if (moving) live = model.statistics_at(data, ws.output(), best_x.head(h), nullptr);
       ml.profile_mean(best_x.head(h), sigma2_hyper_ ? best_x(h) : ls.sigma2, beta_hat);
       best_x.segment(mean_first, mean_count) = beta_hat;
     }
     ws.eta = best_x.head(h);
     ws.sigma2 = sigma2_hyper_ ? best_x(h) : ls.sigma2;
-    // Re-evaluate at the optimum: the reported evidence belongs to the reported η.
-    if (moving) live = model.statistics_at(data, ws.output(), *ws.eta, nullptr);
     const bayesid::Evidence at = ml.evaluate(*ws.eta, *ws.sigma2, false);
     // With samples=K the value is the prefix's: in diagnostics.ml (user units), not the
     // record's "evidence" (eb, after, gives that).
