@@ -128,6 +128,50 @@ class MlStage final : public bayesid::Stage {
     VectorXd beta_hat;
     bayesid::RowDirections rows;
     bool rows_offered = true;  // until the model says it does not
+    // The regressors move with some hyperparameters only (rff: τ and the FVA/FSF filter, not
+    // ρ², γ², π or σ²), and the optimiser often changes only the others: ρ² along a line
+    // search, everything once τ is held at its bound, the profiled π, the grid's points that
+    // share a τ. The statistics (and rows, or ∂Stats) last built are kept with the point they
+    // were built at and reused where the moving hyperparameters are the same, bit for bit.
+    // Which ones move is learnt from the first rows or directions (0 × 0 where Φ does not
+    // move with η_j); until then every entry counts.
+    struct Held {
+      Index h = 0;
+      std::vector<bool> moves;  // empty: not known yet (every entry counts)
+      bool live = false, rows = false, directions = false;
+      VectorXd live_eta, rows_eta, directions_eta;
+      [[nodiscard]] bool same(const VectorXd& at, const VectorXd& x) const {
+        for (Index j = 0; j < h; ++j)
+          if ((moves.empty() || moves[static_cast<std::size_t>(j)]) && at(j) != x(j)) return false;
+        return true;
+      }
+      void computed_live(const VectorXd& eta) {
+        live = true;
+        live_eta = eta;
+        rows = directions = false;  // they went with the statistics before
+      }
+      void computed_rows(const VectorXd& eta, const bayesid::RowDirections& r) {
+        if (moves.empty())
+          for (Index j = 0; j < h; ++j) {
+            const auto k = static_cast<std::size_t>(j);
+            moves.push_back(r.dphi.size() > k && r.dphi[k].size() > 0);
+          }
+        computed_live(eta);
+        rows = true;
+        rows_eta = eta;
+      }
+      void computed_directions(const VectorXd& eta, const std::vector<bayesid::Stats>& dirs) {
+        if (moves.empty())
+          for (Index j = 0; j < h; ++j) {
+            const auto k = static_cast<std::size_t>(j);
+            moves.push_back(dirs.size() > k && dirs[k].dim() > 0);
+          }
+        computed_live(eta);
+        directions = true;
+        directions_eta = eta;
+      }
+    } held;
+    held.h = h;
     const auto evaluate_at = [&](VectorXd& x, VectorXd* gradient, bool profile) {
       ++evaluations;
       const double sigma2 = sigma2_hyper_ ? x(h) : ls.sigma2;
@@ -135,11 +179,31 @@ class MlStage final : public bayesid::Stage {
       // also those at x with β̂ in place). The gradient through Φ: from the rows when the model
       // gives them (Model::rows_at, API 13: one N × c × c product for τ and every filter
       // coefficient together), else from ∂Stats/∂η_j.
-      bool by_rows = false;
-      if (moving && gradient && rows_offered) {
-        by_rows = rows_offered = model.rows_at(data, ws.output(), x.head(h), live, rows);
+      // (The first evaluation asks for rows even without a gradient: they say which η_j move Φ.)
+      bool by_rows = false, fetched = false;
+      if (moving && rows_offered && (gradient || held.moves.empty())) {
+        if (!(held.rows && held.same(held.rows_eta, x) && held.same(held.live_eta, x))) {
+          by_rows = rows_offered = model.rows_at(data, ws.output(), x.head(h), live, rows);
+          if (by_rows) held.computed_rows(x.head(h), rows);
+        } else {
+          by_rows = true;
+        }
+        if (!gradient && by_rows) {  // the statistics are what a value needs
+          fetched = true;
+          by_rows = false;
+        }
       }
-      if (moving && !by_rows) live = model.statistics_at(data, ws.output(), x.head(h), gradient ? &directions : nullptr);
+      if (moving && !by_rows && !fetched) {
+        if (gradient) {
+          if (!(held.directions && held.same(held.directions_eta, x) && held.same(held.live_eta, x))) {
+            live = model.statistics_at(data, ws.output(), x.head(h), &directions);
+            held.computed_directions(x.head(h), directions);
+          }
+        } else if (!(held.live && held.same(held.live_eta, x))) {
+          live = model.statistics_at(data, ws.output(), x.head(h), nullptr);
+          held.computed_live(x.head(h));
+        }
+      }
       if (profile) {
         ml.profile_mean(x.head(h), sigma2, beta_hat);
         x.segment(mean_first, mean_count) = beta_hat;
@@ -301,7 +365,8 @@ class MlStage final : public bayesid::Stage {
     // The full optimum, re-evaluated: the reported evidence belongs to the reported η. The
     // profiled block is β̂ at the others (one more profile, on the statistics at the optimum).
     VectorXd best_x = expand(best->x);
-    if (moving) live = model.statistics_at(data, ws.output(), best_x.head(h), nullptr);
+    if (moving && !(held.live && held.same(held.live_eta, best_x)))
+      live = model.statistics_at(data, ws.output(), best_x.head(h), nullptr);
     if (profiled) {
       ml.profile_mean(best_x.head(h), sigma2_hyper_ ? best_x(h) : ls.sigma2, beta_hat);
       best_x.segment(mean_first, mean_count) = beta_hat;

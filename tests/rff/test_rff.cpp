@@ -441,3 +441,70 @@ TEST_CASE("rff(scale=…): a bad scale is a spec error, one per input or a data 
   CHECK(res.err.find("divides 3 inputs, but the record has 2 (u1, u2)") != std::string::npos);
   CHECK(std::count(res.err.begin(), res.err.end(), '\n') == 1);
 }
+
+namespace {
+// rff, counting the calls that build statistics (statistics_at, rows_at).
+class CountingModel final : public bayesid::Model {
+ public:
+  explicit CountingModel(std::shared_ptr<const Model> m) : m_(std::move(m)) {}
+  Index dim(const Dataset& d) const override { return m_->dim(d); }
+  Index min_samples(const Dataset& d) const override { return m_->min_samples(d); }
+  bool shares_outputs(const Dataset& d) const override { return m_->shares_outputs(d); }
+  bool regressors_depend_on_hyperparameters() const override { return true; }
+  bayesid::Regression regression(const Dataset& d, Index o) const override { return m_->regression(d, o); }
+  bayesid::Regression regression_at(const Dataset& d, Index o, const VectorXd& e) const override {
+    return m_->regression_at(d, o, e);
+  }
+  Stats statistics(const Dataset& d, Index o) const override { return m_->statistics(d, o); }
+  Stats statistics_at(const Dataset& d, Index o, const VectorXd& e, std::vector<Stats>* s) const override {
+    ++built;
+    return m_->statistics_at(d, o, e, s);
+  }
+  bool rows_at(const Dataset& d, Index o, const VectorXd& e, Stats& s, bayesid::RowDirections& rows) const override {
+    if (!offer_rows) return false;
+    ++built;
+    return m_->rows_at(d, o, e, s, rows);
+  }
+  bayesid::Prior prior(const Dataset& d) const override { return m_->prior(d); }
+  VectorXd predict(const VectorXd& t, const Dataset& d, Index o) const override { return m_->predict(t, d, o); }
+  VectorXd simulate(const VectorXd& t, const Dataset& d, Index o) const override { return m_->simulate(t, d, o); }
+  Index impulse_length() const override { return m_->impulse_length(); }
+  mutable int built = 0;
+  bool offer_rows = true;  // false: ml takes ∂Stats from statistics_at
+
+ private:
+  std::shared_ptr<const Model> m_;
+};
+}  // namespace
+
+TEST_CASE("ml rebuilds rff's statistics only where τ moved, and reports the evidence of its η (the statistics it keeps are never stale)") {
+  // The linear map of the test above: τ ends on its bound, where the optimiser holds it and
+  // moves ρ² alone; the grid's ρ² axis shares each τ. With rows (API 13) and with ∂Stats (a
+  // model that offers no rows).
+  Dataset linear = static_map(300, 9);
+  for (Index t = 0; t < linear.samples(); ++t) {
+    linear.y(t, 0) = 0.7 * linear.u(t, 0) - 0.4 * linear.u(t, 1) + 1e-3 * std::sin(17.0 * t);
+    linear.y(t, 1) = -0.2 * linear.u(t, 0) + 0.9 * linear.u(t, 1) + 1e-3 * std::cos(13.0 * t);
+  }
+  for (const bool rows : {true, false}) {
+    CAPTURE(rows);
+    const auto model = std::make_shared<CountingModel>(make_model("rff(d=30, seed=2, tau=1)"));
+    model->offer_rows = rows;
+    bayesid::Workspace ws(linear, Model::all_outputs, 0);
+    ws.set_model(model);
+    const auto stage = bayesid::Registry::instance().create<bayesid::Stage>(
+        *bayesid::Registry::instance().bind_text("ml", bayesid::Kind::stage));
+    model->built = 0;
+    stage->run(ws);
+    const int evaluations = ws.diagnostics["ml"]["evaluations"].get<int>();
+    MESSAGE(std::string(rows ? "rows" : "∂Stats") << ": " << model->built << " statistics for " << evaluations << " evaluations, "
+                                       << ws.diagnostics["ml"]["message"].get<std::string>());
+    CHECK(model->built < evaluations);
+    REQUIRE(ws.eta);
+    REQUIRE(ws.sigma2);
+    const Stats at = model->statistics_at(linear, Model::all_outputs, *ws.eta, nullptr);
+    const bayesid::Prior prior = model->prior(linear);
+    bayesid::MarginalLikelihood fresh(at, prior);
+    CHECK(rel(ws.result["evidence"].get<double>(), fresh.evaluate(*ws.eta, *ws.sigma2, false).value) <= 1e-10);
+  }
+}
