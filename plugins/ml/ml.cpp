@@ -6,8 +6,9 @@
 // Multi-start (in the spirit of Chen's rfir): the objective alone is evaluated on a
 // small grid — each kernel's suggested values for its shape hyperparameters, and
 // multiples of a data-driven scale for its magnitude hyperparameters (Hyper::magnitude)
-// — and the gradient optimiser runs only from the best `starts` grid points. The best
-// local optimum wins.
+// — and the gradient optimiser runs only from the best `starts` grid points, except one
+// that the hill test (basins.hpp) puts in the basin of an earlier run. The best local
+// optimum wins.
 //
 // Log coordinates (Hyper::log): a hyperparameter with a positive finite lower bound
 // (a length-scale ℓ ∈ [1e-3, 1000]) is handed to the optimiser as z = log ℓ on
@@ -28,6 +29,8 @@
 #include <limits>
 #include <optional>
 
+#include "basins.hpp"
+
 namespace {
 
 using bayesid::Dataset;
@@ -37,7 +40,7 @@ using Eigen::VectorXd;
 class MlStage final : public bayesid::Stage {
  public:
   MlStage(std::shared_ptr<const bayesid::Optimizer> optimizer, std::string optimizer_spec, bool sigma2_hyper,
-          int starts, int max_grid, bool check, long samples, bool profile)
+          int starts, int max_grid, bool check, long samples, bool profile, bool basins)
       : optimizer_(std::move(optimizer)),
         optimizer_spec_(std::move(optimizer_spec)),
         sigma2_hyper_(sigma2_hyper),
@@ -45,7 +48,8 @@ class MlStage final : public bayesid::Stage {
         max_grid_(max_grid),
         check_(check),
         samples_(samples),
-        profile_(profile) {}
+        profile_(profile),
+        basins_(basins) {}
 
   void run(bayesid::Workspace& ws) const override {
     const auto start_time = std::chrono::steady_clock::now();
@@ -338,7 +342,40 @@ class MlStage final : public bayesid::Stage {
     std::optional<bayesid::OptimizeResult> best;
     int iterations = 0;
     const std::size_t count = std::min<std::size_t>(static_cast<std::size_t>(starts_), scored.size());
+    // The converged runs so far, in the optimiser's coordinates (the hill test below).
+    struct Finished {
+      std::size_t run;
+      VectorXd start, end;
+      double start_value, value;
+    };
+    std::vector<Finished> finished;
+    int skipped = 0;
     for (std::size_t i = 0; i < count; ++i) {
+      // The hill test (basins.hpp): a start from which the evidence improves along the segment
+      // to the start or the optimum of an earlier converged run is in that run's basin and is
+      // not run — at most three evaluations a segment instead of a run, for the usual unimodal
+      // evidence (NP-ML's two best grid points are neighbours on the ρ² axis). A start across a
+      // ridge, or where f fails, is run.
+      if (basins_) {
+        const VectorXd from = to_z(scored[i].second);
+        const auto f = [&](const VectorXd& z) { return search.evaluate(z, nullptr); };
+        const auto descends_to = [&](const VectorXd& to, double end) {
+          return bayesid::ml::descends_to(f, from, scored[i].first, to, end);
+        };
+        std::optional<std::size_t> basin;
+        for (std::size_t j = 0; j < finished.size() && !basin; ++j)
+          if (descends_to(finished[j].start, finished[j].start_value) || descends_to(finished[j].end, finished[j].value))
+            basin = finished[j].run;
+        if (basin) {
+          ++skipped;
+          runs.push_back({{"start", user_point(scored[i].second)},
+                          {"start_value", scored[i].first + shift},
+                          {"skipped", fmt::format("in the basin of run {}: the evidence improves along the segment "
+                                                  "to its start or its optimum",
+                                                  *basin + 1)}});
+          continue;
+        }
+      }
       bayesid::OptimizeResult r;
       try {
         r = optimizer_->minimize(search, to_z(scored[i].second));
@@ -358,6 +395,7 @@ class MlStage final : public bayesid::Stage {
         r.x = scored[i].second;
         r.value = scored[i].first;
       }
+      if (r.converged) finished.push_back({i, to_z(scored[i].second), to_z(r.x), scored[i].first, r.value});
       if (!best || better(r, *best)) best = r;
     }
     if (!best) throw bayesid::NumericalError("every optimisation run failed", "ml");
@@ -475,6 +513,7 @@ class MlStage final : public bayesid::Stage {
                             {"sigma2", sigma2_hyper_ ? "hyper" : "ls"},
                             {"grid_points", grid_evaluations},
                             {"starts", count},
+                            {"skipped", skipped},  // starts in an earlier optimum's basin (basins=true)
                             {"profiled", profiled ? mean_count : Index{0}},  // coefficients profiled out
                             {"iterations", iterations},
                             {"evaluations", evaluations},
@@ -601,6 +640,7 @@ class MlStage final : public bayesid::Stage {
   bool check_;
   long samples_;
   bool profile_;
+  bool basins_;
 };
 
 void register_components(bayesid::Registry& registry) {
@@ -621,6 +661,10 @@ void register_components(bayesid::Registry& registry) {
                  .def_spec("ls"));
   schema.add(param::integer("starts", "number of local optimisations, from the best grid points").def(2).in(
       Range::closed(1, 100)));
+  schema.add(param::boolean("basins", "a start from which the evidence improves along the segment to an optimum "
+                                      "already found (at its quarter points) is in that basin and is not run "
+                                      "(diagnostics.ml.runs says so); false: every start is run")
+                 .def(true));
   schema.add(param::integer("grid", "at most this many grid points are evaluated (a seeded random subset beyond)")
                  .def(200)
                  .in(Range::closed(1, 100000)));
@@ -643,7 +687,7 @@ void register_components(bayesid::Registry& registry) {
     return std::make_unique<MlStage>(c.make<Optimizer>("optimizer"), c.component("optimizer").canonical(),
                                      c.string("sigma2") == "hyper", static_cast<int>(c.integer("starts")),
                                      static_cast<int>(c.integer("grid")), c.boolean("check"), c.integer("samples"),
-                                     c.boolean("profile"));
+                                     c.boolean("profile"), c.boolean("basins"));
   });
 }
 
