@@ -7,8 +7,8 @@
 // small grid — each kernel's suggested values for its shape hyperparameters, and
 // multiples of a data-driven scale for its magnitude hyperparameters (Hyper::magnitude)
 // — and the gradient optimiser runs only from the best `starts` grid points, except one
-// that the hill test (basins.hpp) puts in the basin of an earlier run. The best local
-// optimum wins.
+// that the hill test (basins.hpp) puts in the basin of an earlier run, and a run stops
+// where it joins an earlier run's path. The best local optimum wins.
 //
 // Log coordinates (Hyper::log): a hyperparameter with a positive finite lower bound
 // (a length-scale ℓ ∈ [1e-3, 1000]) is handed to the optimiser as z = log ℓ on
@@ -342,46 +342,68 @@ class MlStage final : public bayesid::Stage {
     std::optional<bayesid::OptimizeResult> best;
     int iterations = 0;
     const std::size_t count = std::min<std::size_t>(static_cast<std::size_t>(starts_), scored.size());
-    // The converged runs so far, in the optimiser's coordinates (the hill test below).
+    // The converged runs so far, in the optimiser's coordinates: their optima (the hill test)
+    // and every point they evaluated (their paths). basins.hpp has both tests.
     struct Finished {
       std::size_t run;
-      VectorXd start, end;
-      double start_value, value;
+      VectorXd end;
+      double value;
+      std::vector<VectorXd> path;
     };
     std::vector<Finished> finished;
-    int skipped = 0;
+    // A run that comes within 1% of a finished run's path continues that run's descent: the
+    // objective stops it there, through the optimiser (which rethrows what is not a
+    // NumericalError, Objective's contract).
+    struct Joined {
+      std::size_t run;
+    };
+    std::vector<VectorXd> path;  // of the run in progress
+    bayesid::Objective watched = search;
+    watched.evaluate = [&](const VectorXd& z, VectorXd* gradient) {
+      if (basins_)
+        for (const Finished& f : finished)
+          for (const VectorXd& p : f.path)
+            if (bayesid::ml::near(z, p, search.lower, search.upper, in_log)) throw Joined{f.run};
+      path.push_back(z);
+      return search.evaluate(z, gradient);
+    };
+    int skipped = 0, joined = 0;
     for (std::size_t i = 0; i < count; ++i) {
-      // The hill test (basins.hpp): a start from which the evidence improves along the segment
-      // to the start or the optimum of an earlier converged run is in that run's basin and is
-      // not run — at most three evaluations a segment instead of a run, for the usual unimodal
-      // evidence (NP-ML's two best grid points are neighbours on the ρ² axis). A start across a
-      // ridge, or where f fails, is run.
+      // The hill test: a start from which the evidence improves along the segment to an earlier
+      // converged run's optimum is in its basin and is not run — three evaluations instead of
+      // a run. A start across a ridge, or where f fails on the segment, is run.
       if (basins_) {
         const VectorXd from = to_z(scored[i].second);
         const auto f = [&](const VectorXd& z) { return search.evaluate(z, nullptr); };
-        const auto descends_to = [&](const VectorXd& to, double end) {
-          return bayesid::ml::descends_to(f, from, scored[i].first, to, end);
-        };
         std::optional<std::size_t> basin;
         for (std::size_t j = 0; j < finished.size() && !basin; ++j)
-          if (descends_to(finished[j].start, finished[j].start_value) || descends_to(finished[j].end, finished[j].value))
+          if (bayesid::ml::descends_to(f, from, scored[i].first, finished[j].end, finished[j].value))
             basin = finished[j].run;
         if (basin) {
           ++skipped;
           runs.push_back({{"start", user_point(scored[i].second)},
                           {"start_value", scored[i].first + shift},
                           {"skipped", fmt::format("in the basin of run {}: the evidence improves along the segment "
-                                                  "to its start or its optimum",
+                                                  "to its optimum",
                                                   *basin + 1)}});
           continue;
         }
       }
       bayesid::OptimizeResult r;
+      path.clear();
       try {
-        r = optimizer_->minimize(search, to_z(scored[i].second));
+        r = optimizer_->minimize(watched, to_z(scored[i].second));
         r.x = to_x(r.x);
       } catch (const bayesid::NumericalError& e) {
         runs.push_back({{"start", user_point(scored[i].second)}, {"failed", e.what()}});
+        continue;
+      } catch (const Joined& j) {
+        ++joined;
+        runs.push_back({{"start", user_point(scored[i].second)},
+                        {"start_value", scored[i].first + shift},
+                        {"joined", fmt::format("run {}'s path after {} evaluations: it continues that descent, to "
+                                               "that optimum",
+                                               j.run + 1, path.size())}});
         continue;
       }
       iterations += r.iterations;
@@ -395,7 +417,7 @@ class MlStage final : public bayesid::Stage {
         r.x = scored[i].second;
         r.value = scored[i].first;
       }
-      if (r.converged) finished.push_back({i, to_z(scored[i].second), to_z(r.x), scored[i].first, r.value});
+      if (r.converged) finished.push_back({i, to_z(r.x), r.value, std::move(path)});
       if (!best || better(r, *best)) best = r;
     }
     if (!best) throw bayesid::NumericalError("every optimisation run failed", "ml");
@@ -514,6 +536,7 @@ class MlStage final : public bayesid::Stage {
                             {"grid_points", grid_evaluations},
                             {"starts", count},
                             {"skipped", skipped},  // starts in an earlier optimum's basin (basins=true)
+                            {"joined", joined},    // runs stopped on an earlier run's path (basins=true)
                             {"profiled", profiled ? mean_count : Index{0}},  // coefficients profiled out
                             {"iterations", iterations},
                             {"evaluations", evaluations},
@@ -662,8 +685,9 @@ void register_components(bayesid::Registry& registry) {
   schema.add(param::integer("starts", "number of local optimisations, from the best grid points").def(2).in(
       Range::closed(1, 100)));
   schema.add(param::boolean("basins", "a start from which the evidence improves along the segment to an optimum "
-                                      "already found (at its quarter points) is in that basin and is not run "
-                                      "(diagnostics.ml.runs says so); false: every start is run")
+                                      "already found (at its quarter points) is in that basin and is not run, and "
+                                      "a run that comes within 1% of an earlier run's path is stopped there "
+                                      "(diagnostics.ml.runs says so); false: every start is run to its end")
                  .def(true));
   schema.add(param::integer("grid", "at most this many grid points are evaluated (a seeded random subset beyond)")
                  .def(200)

@@ -362,22 +362,53 @@ TEST_CASE("the hill test: a start is in a basin where f decreases along the segm
   CHECK(!descends_to(nan, start, bowl(start), zero, 0.0));
 }
 
-TEST_CASE("ml(basins=true) skips a start in the basin of an earlier run: the same optimum, fewer evaluations, said in the runs") {
+TEST_CASE("joining a path: points within 1% in every coordinate, by the coordinate's kind") {
+  using bayesid::ml::near;
+  const double inf = std::numeric_limits<double>::infinity();
+  // log τ (a logarithm: 1% of τ), λ ≥ 0 (a variance: 1% of λ), β ∈ [0, 1] (1% of the box), x free.
+  const VectorXd lower = (VectorXd(4) << std::log(1e-3), 0.0, 0.0, -inf).finished();
+  const VectorXd upper = (VectorXd(4) << std::log(1e3), inf, 1.0, inf).finished();
+  const std::vector<bool> in_log = {true, false, false, false};
+  const VectorXd a = (VectorXd(4) << 2.0, 1e6, 0.9, 0.3).finished();
+  CHECK(near(a, a, lower, upper, in_log));
+  const auto moved = [&](Index j, double by) {
+    VectorXd b = a;
+    b(j) += by;
+    return b;
+  };
+  CHECK(near(a, moved(0, 0.009), lower, upper, in_log));
+  CHECK(!near(a, moved(0, 0.011), lower, upper, in_log));
+  CHECK(near(a, moved(1, 0.9e4), lower, upper, in_log));
+  CHECK(!near(a, moved(1, 1.2e4), lower, upper, in_log));
+  CHECK(near(a, moved(2, 0.009), lower, upper, in_log));
+  CHECK(!near(a, moved(2, 0.011), lower, upper, in_log));
+  CHECK(near(a, moved(3, 0.009), lower, upper, in_log));  // max(1, |x|) = 1
+  CHECK(!near(a, moved(3, 0.011), lower, upper, in_log));
+  CHECK(!near(a, moved(3, std::nan("")), lower, upper, in_log));
+}
+
+TEST_CASE("ml(basins=true) runs a start in the basin of an earlier run only until it joins: the same optimum, fewer evaluations") {
   const Dataset data = fir_record(damped(20), 300, 0.5, 8);
   const nlohmann::json all = run("fir(n=30, kernel=dc) | ml(starts=3, basins=false) | eb", data);
   const nlohmann::json some = run("fir(n=30, kernel=dc) | ml(starts=3) | eb", data);
   const nlohmann::json& runs = some["diagnostics"]["ml"]["runs"];
   INFO(some["diagnostics"].dump(2));
   REQUIRE(runs.size() == 3);
-  int skipped = 0;
-  for (const auto& r : runs)
+  int skipped = 0, joined = 0;
+  for (const auto& r : runs) {
     if (r.contains("skipped")) {
       ++skipped;
-      CHECK(!r.contains("value"));
-      CHECK(contains(r["skipped"].get<std::string>(), "in the basin of run 1"));
+      CHECK(contains(r["skipped"].get<std::string>(), "in the basin of run "));
     }
-  CHECK(skipped >= 1);
+    if (r.contains("joined")) {
+      ++joined;
+      CHECK(contains(r["joined"].get<std::string>(), "'s path after "));
+    }
+    CHECK(r.contains("value") == !(r.contains("skipped") || r.contains("joined")));
+  }
+  CHECK(skipped + joined >= 1);
   CHECK(some["diagnostics"]["ml"]["skipped"] == skipped);
+  CHECK(some["diagnostics"]["ml"]["joined"] == joined);
   CHECK(some["diagnostics"]["ml"]["evaluations"].get<int>() < all["diagnostics"]["ml"]["evaluations"].get<int>());
   CHECK(some["evidence"].get<double>() == doctest::Approx(all["evidence"].get<double>()).epsilon(1e-8));
   for (const char* name : {"c", "lambda", "rho"})
