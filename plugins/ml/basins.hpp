@@ -1,39 +1,19 @@
-// Two ways a multistart saves the runs that would find an optimum again (ml(basins=true);
-// Törn & Žilinskas, Global Optimization, Springer LNCS 350, 1989, ch. 4 on clustering methods):
-//  - the hill test: a start from which f decreases at the quarter points of the segment to a
-//    converged run's optimum lies in that optimum's basin of attraction; `ml` does not run it;
-//  - joining a path: a run whose iterate comes within 1% (in every coordinate) of a point a
-//    converged run evaluated continues that run's descent; `ml` stops it there.
-// Header-only so that tests/stages can test both on analytic functions.
+// How a multistart saves the runs that would only find an optimum again (ml(basins=true)):
+// a run whose next point comes within 1% (in every coordinate) of an iterate of an earlier
+// converged run continues that descent, and `ml` stops it there (trajectory merging, in the
+// spirit of the clustering methods of Törn & Žilinskas, Global Optimization, Springer LNCS 350,
+// 1989, ch. 4). The hill test of those methods — a start from which f decreases along the
+// segment to an earlier optimum is in its basin — was tried and dropped: on the Panda's SPK and
+// the UR10's FVA evidence such a start's own run reaches a better optimum (docs/algorithms.md).
+// Header-only so that tests/stages can test it.
 #pragma once
 
 #include <Eigen/Core>
 #include <algorithm>
-#include <bayesid/error.hpp>
 #include <cmath>
 #include <vector>
 
 namespace bayesid::ml {
-
-/// Whether f decreases strictly from f(from) = from_value through f at from + t(to − from),
-/// t = 1/4, 1/2, 3/4, to f(to) = to_value. An evaluation that throws NumericalError or is not
-/// finite answers no (a start whose segment crosses a region where f fails is run).
-template <class F>
-[[nodiscard]] bool descends_to(const F& f, const Eigen::VectorXd& from, double from_value, const Eigen::VectorXd& to,
-                               double to_value) {
-  double previous = from_value;
-  for (const double t : {0.25, 0.5, 0.75}) {
-    double v = 0.0;
-    try {
-      v = f(Eigen::VectorXd(from + t * (to - from)));
-    } catch (const NumericalError&) {
-      return false;
-    }
-    if (!(v < previous)) return false;  // NaN too
-    previous = v;
-  }
-  return to_value < previous;
-}
 
 /// Whether a and b (points in an optimiser's coordinates) are the same place to 1%, coordinate
 /// by coordinate: |a_j − b_j| ≤ fraction where the coordinate is a logarithm (in_log[j]: a

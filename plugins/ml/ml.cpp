@@ -6,9 +6,8 @@
 // Multi-start (in the spirit of Chen's rfir): the objective alone is evaluated on a
 // small grid — each kernel's suggested values for its shape hyperparameters, and
 // multiples of a data-driven scale for its magnitude hyperparameters (Hyper::magnitude)
-// — and the gradient optimiser runs only from the best `starts` grid points, except one
-// that the hill test (basins.hpp) puts in the basin of an earlier run, and a run stops
-// where it joins an earlier run's path. The best local optimum wins.
+// — and the gradient optimiser runs only from the best `starts` grid points; a run stops
+// where it joins an earlier run's descent (basins.hpp). The best local optimum wins.
 //
 // Log coordinates (Hyper::log): a hyperparameter with a positive finite lower bound
 // (a length-scale ℓ ∈ [1e-3, 1000]) is handed to the optimiser as z = log ℓ on
@@ -342,55 +341,42 @@ class MlStage final : public bayesid::Stage {
     std::optional<bayesid::OptimizeResult> best;
     int iterations = 0;
     const std::size_t count = std::min<std::size_t>(static_cast<std::size_t>(starts_), scored.size());
-    // The converged runs so far, in the optimiser's coordinates: their optima (the hill test)
-    // and every point they evaluated (their paths). basins.hpp has both tests.
+    // The converged runs' descents so far, in the optimiser's coordinates: the points each
+    // evaluated that improved on all its earlier ones (its iterates, but for rejected trial
+    // points). A later run whose next point comes within 1% of one of them continues that
+    // descent (basins.hpp): the objective stops it there, through the optimiser (which
+    // rethrows what is not a NumericalError, Objective's contract).
     struct Finished {
       std::size_t run;
-      VectorXd end;
-      double value;
-      std::vector<VectorXd> path;
+      std::vector<VectorXd> descent;
     };
     std::vector<Finished> finished;
-    // A run that comes within 1% of a finished run's path continues that run's descent: the
-    // objective stops it there, through the optimiser (which rethrows what is not a
-    // NumericalError, Objective's contract).
     struct Joined {
       std::size_t run;
     };
-    std::vector<VectorXd> path;  // of the run in progress
+    std::vector<VectorXd> descent;  // of the run in progress
+    double lowest = HUGE_VAL;  // of the run in progress
+    int run_evaluations = 0;
     bayesid::Objective watched = search;
     watched.evaluate = [&](const VectorXd& z, VectorXd* gradient) {
       if (basins_)
         for (const Finished& f : finished)
-          for (const VectorXd& p : f.path)
+          for (const VectorXd& p : f.descent)
             if (bayesid::ml::near(z, p, search.lower, search.upper, in_log)) throw Joined{f.run};
-      path.push_back(z);
-      return search.evaluate(z, gradient);
-    };
-    int skipped = 0, joined = 0;
-    for (std::size_t i = 0; i < count; ++i) {
-      // The hill test: a start from which the evidence improves along the segment to an earlier
-      // converged run's optimum is in its basin and is not run — three evaluations instead of
-      // a run. A start across a ridge, or where f fails on the segment, is run.
-      if (basins_) {
-        const VectorXd from = to_z(scored[i].second);
-        const auto f = [&](const VectorXd& z) { return search.evaluate(z, nullptr); };
-        std::optional<std::size_t> basin;
-        for (std::size_t j = 0; j < finished.size() && !basin; ++j)
-          if (bayesid::ml::descends_to(f, from, scored[i].first, finished[j].end, finished[j].value))
-            basin = finished[j].run;
-        if (basin) {
-          ++skipped;
-          runs.push_back({{"start", user_point(scored[i].second)},
-                          {"start_value", scored[i].first + shift},
-                          {"skipped", fmt::format("in the basin of run {}: the evidence improves along the segment "
-                                                  "to its optimum",
-                                                  *basin + 1)}});
-          continue;
-        }
+      ++run_evaluations;
+      const double v = search.evaluate(z, gradient);
+      if (v < lowest) {
+        lowest = v;
+        descent.push_back(z);
       }
+      return v;
+    };
+    int joined = 0;
+    for (std::size_t i = 0; i < count; ++i) {
       bayesid::OptimizeResult r;
-      path.clear();
+      descent.clear();
+      lowest = HUGE_VAL;
+      run_evaluations = 0;
       try {
         r = optimizer_->minimize(watched, to_z(scored[i].second));
         r.x = to_x(r.x);
@@ -401,9 +387,9 @@ class MlStage final : public bayesid::Stage {
         ++joined;
         runs.push_back({{"start", user_point(scored[i].second)},
                         {"start_value", scored[i].first + shift},
-                        {"joined", fmt::format("run {}'s path after {} evaluations: it continues that descent, to "
-                                               "that optimum",
-                                               j.run + 1, path.size())}});
+                        {"joined", fmt::format("run {}'s descent after {} evaluations: it would go on to that "
+                                               "optimum",
+                                               j.run + 1, run_evaluations)}});
         continue;
       }
       iterations += r.iterations;
@@ -417,7 +403,7 @@ class MlStage final : public bayesid::Stage {
         r.x = scored[i].second;
         r.value = scored[i].first;
       }
-      if (r.converged) finished.push_back({i, to_z(r.x), r.value, std::move(path)});
+      if (r.converged) finished.push_back({i, std::move(descent)});
       if (!best || better(r, *best)) best = r;
     }
     if (!best) throw bayesid::NumericalError("every optimisation run failed", "ml");
@@ -535,8 +521,7 @@ class MlStage final : public bayesid::Stage {
                             {"sigma2", sigma2_hyper_ ? "hyper" : "ls"},
                             {"grid_points", grid_evaluations},
                             {"starts", count},
-                            {"skipped", skipped},  // starts in an earlier optimum's basin (basins=true)
-                            {"joined", joined},    // runs stopped on an earlier run's path (basins=true)
+                            {"joined", joined},  // runs stopped on an earlier run's descent (basins=true)
                             {"profiled", profiled ? mean_count : Index{0}},  // coefficients profiled out
                             {"iterations", iterations},
                             {"evaluations", evaluations},
@@ -684,10 +669,9 @@ void register_components(bayesid::Registry& registry) {
                  .def_spec("ls"));
   schema.add(param::integer("starts", "number of local optimisations, from the best grid points").def(2).in(
       Range::closed(1, 100)));
-  schema.add(param::boolean("basins", "a start from which the evidence improves along the segment to an optimum "
-                                      "already found (at its quarter points) is in that basin and is not run, and "
-                                      "a run that comes within 1% of an earlier run's path is stopped there "
-                                      "(diagnostics.ml.runs says so); false: every start is run to its end")
+  schema.add(param::boolean("basins", "a run whose next point is within 1% (in every coordinate) of an iterate "
+                                      "of an earlier converged run continues that descent and is stopped there "
+                                      "(diagnostics.ml.runs says so); false: every run goes to its end")
                  .def(true));
   schema.add(param::integer("grid", "at most this many grid points are evaluated (a seeded random subset beyond)")
                  .def(200)

@@ -331,38 +331,7 @@ TEST_CASE("ml diagnostics: optimizer, iterations, evaluations, converged at the 
   CHECK(r["timing"]["statistics"].get<double>() >= 0);
 }
 
-TEST_CASE("the hill test: a start is in a basin where f decreases along the segment, not across a ridge or where f fails") {
-  using bayesid::ml::descends_to;
-  const auto bowl = [](const VectorXd& z) { return z.squaredNorm(); };
-  const VectorXd start = (VectorXd(2) << 3.0, -2.0).finished(), zero = VectorXd::Zero(2);
-  CHECK(descends_to(bowl, start, bowl(start), zero, 0.0));
-  // The end must be below the last quarter point, and the start's value above the first.
-  CHECK(!descends_to(bowl, start, bowl(start), zero, 1.0));
-  CHECK(!descends_to(bowl, start, 0.5, zero, 0.0));
-  // A double well in z1 (minima at ±1, the ridge at 0): a start on the right descends to +1,
-  // not to −1 across the ridge.
-  const auto wells = [](const VectorXd& z) { return std::pow(z(0) * z(0) - 1.0, 2) + z(1) * z(1); };
-  const VectorXd right = (VectorXd(2) << 1.6, 0.3).finished(), plus = (VectorXd(2) << 1.0, 0.0).finished();
-  CHECK(descends_to(wells, right, wells(right), plus, 0.0));
-  CHECK(!descends_to(wells, right, wells(right), -plus, 0.0));
-  // Rosenbrock's curved valley: the straight segment to the optimum (1, 1) from (−1.5, 2.5)
-  // climbs out of the valley, while a point further along the valley floor is reachable.
-  const auto rosenbrock = [](const VectorXd& z) { return 100.0 * std::pow(z(1) - z(0) * z(0), 2) + std::pow(1.0 - z(0), 2); };
-  const VectorXd far = (VectorXd(2) << -1.5, 2.25).finished(), near = (VectorXd(2) << -1.0, 1.0).finished();
-  CHECK(!descends_to(rosenbrock, far, rosenbrock(far), VectorXd::Ones(2), 0.0));
-  CHECK(descends_to(rosenbrock, (VectorXd(2) << -1.0, 3.0).finished(), rosenbrock((VectorXd(2) << -1.0, 3.0).finished()),
-                    near, rosenbrock(near)));
-  // f failing (NumericalError) or NaN on the segment: not in the basin.
-  const auto fails = [&](const VectorXd& z) {
-    if (z(0) < 1.0) throw bayesid::NumericalError("not here", "test");
-    return bowl(z);
-  };
-  CHECK(!descends_to(fails, start, bowl(start), zero, 0.0));
-  const auto nan = [](const VectorXd& z) { return z(0) < 1.0 ? std::nan("") : z.squaredNorm(); };
-  CHECK(!descends_to(nan, start, bowl(start), zero, 0.0));
-}
-
-TEST_CASE("joining a path: points within 1% in every coordinate, by the coordinate's kind") {
+TEST_CASE("joining a descent: points within 1% in every coordinate, by the coordinate's kind") {
   using bayesid::ml::near;
   const double inf = std::numeric_limits<double>::infinity();
   // log τ (a logarithm: 1% of τ), λ ≥ 0 (a variance: 1% of λ), β ∈ [0, 1] (1% of the box), x free.
@@ -387,27 +356,23 @@ TEST_CASE("joining a path: points within 1% in every coordinate, by the coordina
   CHECK(!near(a, moved(3, std::nan("")), lower, upper, in_log));
 }
 
-TEST_CASE("ml(basins=true) runs a start in the basin of an earlier run only until it joins: the same optimum, fewer evaluations") {
+TEST_CASE("ml(basins=true) stops a run where it joins an earlier run's descent: the same optimum, fewer evaluations") {
   const Dataset data = fir_record(damped(20), 300, 0.5, 8);
   const nlohmann::json all = run("fir(n=30, kernel=dc) | ml(starts=3, basins=false) | eb", data);
   const nlohmann::json some = run("fir(n=30, kernel=dc) | ml(starts=3) | eb", data);
   const nlohmann::json& runs = some["diagnostics"]["ml"]["runs"];
   INFO(some["diagnostics"].dump(2));
   REQUIRE(runs.size() == 3);
-  int skipped = 0, joined = 0;
+  int joined = 0;
   for (const auto& r : runs) {
-    if (r.contains("skipped")) {
-      ++skipped;
-      CHECK(contains(r["skipped"].get<std::string>(), "in the basin of run "));
-    }
     if (r.contains("joined")) {
       ++joined;
-      CHECK(contains(r["joined"].get<std::string>(), "'s path after "));
+      CHECK(contains(r["joined"].get<std::string>(), "'s descent after "));
     }
-    CHECK(r.contains("value") == !(r.contains("skipped") || r.contains("joined")));
+    CHECK(r.contains("value") == !r.contains("joined"));
   }
-  CHECK(skipped + joined >= 1);
-  CHECK(some["diagnostics"]["ml"]["skipped"] == skipped);
+  CHECK(!runs[0].contains("joined"));
+  CHECK(joined >= 1);
   CHECK(some["diagnostics"]["ml"]["joined"] == joined);
   CHECK(some["diagnostics"]["ml"]["evaluations"].get<int>() < all["diagnostics"]["ml"]["evaluations"].get<int>());
   CHECK(some["evidence"].get<double>() == doctest::Approx(all["evidence"].get<double>()).epsilon(1e-8));

@@ -193,7 +193,7 @@ struct Objective {
   Eigen::Index dim = 0;
   /// f(x); when `gradient` is non-null it must be filled with ∇f(x). A NumericalError marks x
   /// as a failed evaluation (the optimiser steps back); any other exception ends the run and
-  /// propagates out of Optimizer::minimize (`ml` stops a run that joins an earlier one's path so).
+  /// propagates out of Optimizer::minimize (`ml` stops a run that joins an earlier one's descent so).
   std::function<double(const Eigen::VectorXd& x, Eigen::VectorXd* gradient)> evaluate;
   Eigen::VectorXd lower;  ///< may hold -inf
   Eigen::VectorXd upper;  ///< may hold +inf
