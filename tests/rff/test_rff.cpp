@@ -338,10 +338,10 @@ TEST_CASE("bayesid check: rff and rls pass the conformance checks of their kinds
 }
 
 namespace {
-// rff with rows_at's ∂Φ/∂τ 1% off: check_model must name it.
-class SkewedRows final : public bayesid::Model {
+// A model that forwards everything to another (rff): the tests' doubles override a part.
+class Forwarding : public bayesid::Model {
  public:
-  explicit SkewedRows(std::shared_ptr<const Model> m) : m_(std::move(m)) {}
+  explicit Forwarding(std::shared_ptr<const Model> m) : m_(std::move(m)) {}
   Index dim(const Dataset& d) const override { return m_->dim(d); }
   Index min_samples(const Dataset& d) const override { return m_->min_samples(d); }
   bool shares_outputs(const Dataset& d) const override { return m_->shares_outputs(d); }
@@ -355,9 +355,7 @@ class SkewedRows final : public bayesid::Model {
     return m_->statistics_at(d, o, e, s);
   }
   bool rows_at(const Dataset& d, Index o, const VectorXd& e, Stats& s, bayesid::RowDirections& rows) const override {
-    if (!m_->rows_at(d, o, e, s, rows)) return false;
-    rows.dphi[1] *= 1.01;  // τ
-    return true;
+    return m_->rows_at(d, o, e, s, rows);
   }
   bayesid::Prior prior(const Dataset& d) const override { return m_->prior(d); }
   VectorXd predict(const VectorXd& t, const Dataset& d, Index o) const override { return m_->predict(t, d, o); }
@@ -366,6 +364,17 @@ class SkewedRows final : public bayesid::Model {
 
  private:
   std::shared_ptr<const Model> m_;
+};
+
+// rff with rows_at's ∂Φ/∂τ 1% off: check_model must name it.
+class SkewedRows final : public Forwarding {
+ public:
+  using Forwarding::Forwarding;
+  bool rows_at(const Dataset& d, Index o, const VectorXd& e, Stats& s, bayesid::RowDirections& rows) const override {
+    if (!Forwarding::rows_at(d, o, e, s, rows)) return false;
+    rows.dphi[1] *= 1.01;  // τ
+    return true;
+  }
 };
 }  // namespace
 
@@ -444,36 +453,20 @@ TEST_CASE("rff(scale=…): a bad scale is a spec error, one per input or a data 
 
 namespace {
 // rff, counting the calls that build statistics (statistics_at, rows_at).
-class CountingModel final : public bayesid::Model {
+class CountingModel final : public Forwarding {
  public:
-  explicit CountingModel(std::shared_ptr<const Model> m) : m_(std::move(m)) {}
-  Index dim(const Dataset& d) const override { return m_->dim(d); }
-  Index min_samples(const Dataset& d) const override { return m_->min_samples(d); }
-  bool shares_outputs(const Dataset& d) const override { return m_->shares_outputs(d); }
-  bool regressors_depend_on_hyperparameters() const override { return true; }
-  bayesid::Regression regression(const Dataset& d, Index o) const override { return m_->regression(d, o); }
-  bayesid::Regression regression_at(const Dataset& d, Index o, const VectorXd& e) const override {
-    return m_->regression_at(d, o, e);
-  }
-  Stats statistics(const Dataset& d, Index o) const override { return m_->statistics(d, o); }
+  using Forwarding::Forwarding;
   Stats statistics_at(const Dataset& d, Index o, const VectorXd& e, std::vector<Stats>* s) const override {
     ++built;
-    return m_->statistics_at(d, o, e, s);
+    return Forwarding::statistics_at(d, o, e, s);
   }
   bool rows_at(const Dataset& d, Index o, const VectorXd& e, Stats& s, bayesid::RowDirections& rows) const override {
     if (!offer_rows) return false;
     ++built;
-    return m_->rows_at(d, o, e, s, rows);
+    return Forwarding::rows_at(d, o, e, s, rows);
   }
-  bayesid::Prior prior(const Dataset& d) const override { return m_->prior(d); }
-  VectorXd predict(const VectorXd& t, const Dataset& d, Index o) const override { return m_->predict(t, d, o); }
-  VectorXd simulate(const VectorXd& t, const Dataset& d, Index o) const override { return m_->simulate(t, d, o); }
-  Index impulse_length() const override { return m_->impulse_length(); }
   mutable int built = 0;
   bool offer_rows = true;  // false: ml takes ∂Stats from statistics_at
-
- private:
-  std::shared_ptr<const Model> m_;
 };
 }  // namespace
 
