@@ -86,6 +86,14 @@ class MlStage final : public bayesid::Stage {
     try {
       ls = bayesid::least_squares(stats);
     } catch (const bayesid::NumericalError& e) {
+      // No more rows than regressors: the record is too short for sigma2=ls (a data error,
+      // like a record shorter than a model's min_samples), not a numerical failure.
+      if (!sigma2_hyper_ && stats.n <= static_cast<double>(stats.dim()))
+        throw bayesid::DataError(fmt::format("ml(sigma2=ls): {} rows for {} regressors: too few samples for the "
+                                             "least-squares noise variance ({}; give more samples, or sigma2=hyper "
+                                             "to estimate it as a hyperparameter)",
+                                             stats.n, stats.dim(), e.what()),
+                                 record.source);
       if (!sigma2_hyper_)
         throw bayesid::NumericalError(fmt::format("{} (with sigma2=hyper the noise variance is estimated as a "
                                                   "hyperparameter instead)",

@@ -260,6 +260,25 @@ TEST_CASE("NP-ML from one spec string through the CLI: ml tunes ρ², τ on the 
   CHECK(sigma2 < 4 * 0.05 * 0.05);
 }
 
+TEST_CASE("rff | ml on no more rows than features: a data error naming the record (exit 3), not a numerical one; sigma2=hyper fits") {
+  const fs::path dir = bayesid::test::temp_dir("rff-short");
+  write_csv(dir / "short.csv", static_map(12, 8));
+  const auto fit = [&](const std::string& spec) {
+    return bayesid::test::run_cli({"fit", "--spec", spec, "--data", (dir / "short.csv").string(), "--input", "u1,u2",
+                                   "--output", "y1,y2"});
+  };
+  const auto ls = fit("rff(d=10, seed=1) | ml | eb");  // c = 20 regressors for 12 rows
+  CAPTURE(ls.err);
+  CHECK(ls.code == 3);
+  CHECK(ls.err.find("short.csv") != std::string::npos);
+  CHECK(ls.err.find("12 rows for 20 regressors") != std::string::npos);
+  CHECK(ls.err.find("sigma2=hyper") != std::string::npos);
+  CHECK(std::count(ls.err.begin(), ls.err.end(), '\n') == 1);
+  const auto hyper = fit("rff(d=10, seed=1) | ml(sigma2=hyper) | eb");
+  CAPTURE(hyper.err);
+  CHECK(hyper.code == 0);
+}
+
 TEST_CASE("ml says when τ ends on its bound: a linear map's evidence grows toward the flat kernel, a curved one's does not") {
   // y = 0.7 u1 − 0.4 u2 + noise: the features' linear limit (τ → ∞ with ρ²/τ² fixed: cos ≈ 1,
   // sin(ωᵀx/τ) ≈ ωᵀx/τ) explains it best, so the evidence still improves at τ's upper bound.
