@@ -93,8 +93,16 @@ int robot_list() {
 }
 
 int robot_describe(const po::variables_map& vm) {
+  for (const char* option : {"state", "out", "gravity"})
+    if (vm.count(option))
+      throw UsageError(fmt::format("--{} applies to robot torques, not robot describe", option));
   if (!vm.count("json")) {
     if (vm.count("urdf") || !vm.count("name")) throw UsageError("robot describe NAME prints a bundled robot's URDF");
+    for (const char* option : {"sensor", "base", "tip", "fix"})
+      if (vm.count(option))
+        throw UsageError(fmt::format("--{} applies to robot describe --json (the chain summary): robot describe NAME "
+                                     "prints the URDF as it is",
+                                     option));
     std::cout << read_input_file(rbd::robot_file(vm["name"].as<std::string>()));
     return 0;
   }

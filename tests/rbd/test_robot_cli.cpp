@@ -141,6 +141,20 @@ TEST_CASE("robot describe prints the bundled URDF, and --json the chain summary"
   CHECK(j["base_parameters"].get<int>() > 0);
   CHECK(j["base_parameters"].get<int>() < 110);
   CHECK(j["sensor"]["base_parameters"] == 17);
+  // Options the URDF print would ignore, or torques' options: usage errors, not ignored.
+  for (const std::vector<std::string>& extra : std::vector<std::vector<std::string>>{
+           {"--sensor", "r_upper_arm"}, {"--tip", "r_hand"}, {"--base", "root_link"}, {"--fix", "r_elbow=0"}}) {
+    std::vector<std::string> args = {"robot", "describe", "icub-right-arm"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const CliResult bad = run_cli(args);
+    CAPTURE(bad.err);
+    CHECK(bad.code == 2);
+    CHECK(bad.err.find(extra.front() + " applies to robot describe --json") != std::string::npos);
+    CHECK(bad.out.empty());
+  }
+  const CliResult gravity = run_cli({"robot", "describe", "icub-right-arm", "--json", "--gravity", "0,0,-9.81"});
+  CHECK(gravity.code == 2);
+  CHECK(gravity.err.find("--gravity applies to robot torques") != std::string::npos);
 }
 
 TEST_CASE("robot describe: a '%' in a mesh filename is read (only numbers are refused a '%')") {
