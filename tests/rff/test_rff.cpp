@@ -260,7 +260,7 @@ TEST_CASE("NP-ML from one spec string through the CLI: ml tunes ρ², τ on the 
   CHECK(sigma2 < 4 * 0.05 * 0.05);
 }
 
-TEST_CASE("rff | ml on no more rows than features: a data error naming the record (exit 3), not a numerical one; sigma2=hyper fits") {
+TEST_CASE("rff | ml on no more rows than features: a data error naming the record (exit 3), not a numerical one, and sigma2=hyper fits") {
   const fs::path dir = bayesid::test::temp_dir("rff-short");
   write_csv(dir / "short.csv", static_map(12, 8));
   const auto fit = [&](const std::string& spec) {
