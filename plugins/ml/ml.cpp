@@ -25,6 +25,7 @@
 #include <bayesid/testing.hpp>
 #include <cctype>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <optional>
 
@@ -90,8 +91,8 @@ class MlStage final : public bayesid::Stage {
       // like a record shorter than a model's min_samples), not a numerical failure.
       if (!sigma2_hyper_ && stats.n <= static_cast<double>(stats.dim()))
         throw bayesid::DataError(fmt::format("ml(sigma2=ls): {} rows for {} regressors: too few samples for the "
-                                             "least-squares noise variance ({}; give more samples, or sigma2=hyper "
-                                             "to estimate it as a hyperparameter)",
+                                             "least-squares noise variance ({}), or sigma2=hyper to estimate it as a "
+                                             "hyperparameter",
                                              stats.n, stats.dim(), e.what()),
                                  record.source);
       if (!sigma2_hyper_)
@@ -147,42 +148,26 @@ class MlStage final : public bayesid::Stage {
     // Which ones move is learnt from the first rows or directions (0 × 0 where Φ does not
     // move with η_j); until then every entry counts.
     struct Held {
-      Index h = 0;
       std::vector<bool> moves;  // empty: not known yet (every entry counts)
-      bool live = false, rows = false, directions = false;
-      VectorXd live_eta, rows_eta, directions_eta;
-      [[nodiscard]] bool same(const VectorXd& at, const VectorXd& x) const {
-        for (Index j = 0; j < h; ++j)
-          if ((moves.empty() || moves[static_cast<std::size_t>(j)]) && at(j) != x(j)) return false;
+      std::optional<VectorXd> at;  // where `live` was built
+      bool rows = false, directions = false;  // `rows` / `directions` were built with it
+      [[nodiscard]] bool holds(const VectorXd& x) const {
+        if (!at) return false;
+        for (Index j = 0; j < at->size(); ++j)
+          if ((moves.empty() || moves[static_cast<std::size_t>(j)]) && (*at)(j) != x(j)) return false;
         return true;
       }
-      void computed_live(const VectorXd& eta) {
-        live = true;
-        live_eta = eta;
-        rows = directions = false;  // they went with the statistics before
-      }
-      void computed_rows(const VectorXd& eta, const bayesid::RowDirections& r) {
-        if (moves.empty())
-          for (Index j = 0; j < h; ++j) {
-            const auto k = static_cast<std::size_t>(j);
-            moves.push_back(r.dphi.size() > k && r.dphi[k].size() > 0);
-          }
-        computed_live(eta);
-        rows = true;
-        rows_eta = eta;
-      }
-      void computed_directions(const VectorXd& eta, const std::vector<bayesid::Stats>& dirs) {
-        if (moves.empty())
-          for (Index j = 0; j < h; ++j) {
-            const auto k = static_cast<std::size_t>(j);
-            moves.push_back(dirs.size() > k && dirs[k].dim() > 0);
-          }
-        computed_live(eta);
-        directions = true;
-        directions_eta = eta;
+      // `live` rebuilt at eta, with the rows or the directions or neither; `moving(j)`: whether
+      // they say Φ moves with η_j (learnt once).
+      void built(const VectorXd& eta, bool with_rows, bool with_directions,
+                 const std::function<bool(std::size_t)>& moving) {
+        if (moves.empty() && (with_rows || with_directions))
+          for (Index j = 0; j < eta.size(); ++j) moves.push_back(moving(static_cast<std::size_t>(j)));
+        at = eta;
+        rows = with_rows;
+        directions = with_directions;
       }
     } held;
-    held.h = h;
     const auto evaluate_at = [&](VectorXd& x, VectorXd* gradient, bool profile) {
       ++evaluations;
       const double sigma2 = sigma2_hyper_ ? x(h) : ls.sigma2;
@@ -191,28 +176,22 @@ class MlStage final : public bayesid::Stage {
       // gives them (Model::rows_at, API 13: one N × c × c product for τ and every filter
       // coefficient together), else from ∂Stats/∂η_j.
       // (The first evaluation asks for rows even without a gradient: they say which η_j move Φ.)
-      bool by_rows = false, fetched = false;
-      if (moving && rows_offered && (gradient || held.moves.empty())) {
-        if (!(held.rows && held.same(held.rows_eta, x) && held.same(held.live_eta, x))) {
-          by_rows = rows_offered = model.rows_at(data, ws.output(), x.head(h), live, rows);
-          if (by_rows) held.computed_rows(x.head(h), rows);
-        } else {
-          by_rows = true;
+      bool by_rows = false;
+      if (moving) {
+        if (rows_offered && (gradient || held.moves.empty()) && !(held.rows && held.holds(x))) {
+          rows_offered = model.rows_at(data, ws.output(), x.head(h), live, rows);
+          if (rows_offered)
+            held.built(x.head(h), true, false,
+                       [&](std::size_t j) { return rows.dphi.size() > j && rows.dphi[j].size() > 0; });
         }
-        if (!gradient && by_rows) {  // the statistics are what a value needs
-          fetched = true;
-          by_rows = false;
-        }
-      }
-      if (moving && !by_rows && !fetched) {
-        if (gradient) {
-          if (!(held.directions && held.same(held.directions_eta, x) && held.same(held.live_eta, x))) {
-            live = model.statistics_at(data, ws.output(), x.head(h), &directions);
-            held.computed_directions(x.head(h), directions);
-          }
-        } else if (!(held.live && held.same(held.live_eta, x))) {
+        by_rows = gradient && rows_offered && held.rows && held.holds(x);
+        if (gradient && !by_rows && !(held.directions && held.holds(x))) {
+          live = model.statistics_at(data, ws.output(), x.head(h), &directions);
+          held.built(x.head(h), false, true,
+                     [&](std::size_t j) { return directions.size() > j && directions[j].dim() > 0; });
+        } else if (!gradient && !held.holds(x)) {
           live = model.statistics_at(data, ws.output(), x.head(h), nullptr);
-          held.computed_live(x.head(h));
+          held.built(x.head(h), false, false, [](std::size_t) { return true; });
         }
       }
       if (profile) {
@@ -419,7 +398,7 @@ class MlStage final : public bayesid::Stage {
     // The full optimum, re-evaluated: the reported evidence belongs to the reported η. The
     // profiled block is β̂ at the others (one more profile, on the statistics at the optimum).
     VectorXd best_x = expand(best->x);
-    if (moving && !(held.live && held.same(held.live_eta, best_x)))
+    if (moving && !held.holds(best_x))
       live = model.statistics_at(data, ws.output(), best_x.head(h), nullptr);
     if (profiled) {
       ml.profile_mean(best_x.head(h), sigma2_hyper_ ? best_x(h) : ls.sigma2, beta_hat);
