@@ -417,17 +417,24 @@ class OnlineStream final : public bayesid::StageStream {
   double bb_alpha(Eigen::Ref<const VectorXd> r, Eigen::Ref<const VectorXd> w, Eigen::Ref<const VectorXd> dvec) {
     const auto dinv_r = r.cwiseQuotient(dvec);
     const auto d_w = w.cwiseProduct(dvec);
-    const double rw = dinv_r.dot(w);  // rᵀD⁻¹w
-    // No positive curvature along r (online, w mixes the gradients of two objectives, so
-    // this happens): not α_max, which would throw the step across the box, but the last
-    // accepted α·s.
-    if (!(rw > 0)) return alpha0_;
-    double a1 = dinv_r.squaredNorm() / rw;  // rᵀD⁻¹D⁻¹r / rᵀD⁻¹w
-    double a2 = a1;
-    const double dw2 = d_w.squaredNorm();
-    if (dw2 > 0) a2 = r.dot(d_w) / dw2;  // rᵀDw / wᵀDDw
-    a1 = clamp(a1, kAlphaMin, kAlphaMax);
-    a2 = clamp(a2, kAlphaMin, kAlphaMax);
+    const double rw = dinv_r.dot(w);                            // rᵀD⁻¹w: curvature seen by rule 1
+    const double dw2 = d_w.squaredNorm(), rdw = r.dot(d_w);     // rᵀDw: by rule 2
+    const bool one = rw > 0, two = rdw > 0 && dw2 > 0;
+    // Neither rule sees positive curvature along r (online, w mixes the gradients of two
+    // objectives, so this happens): not α_max, which would throw the step across the box,
+    // but the last accepted α·s.
+    if (!one && !two) return alpha0_;
+    // One rule only: that one. With a scaling D the two differ in sign more often than not
+    // near an optimum — D⁻¹H is not symmetric, so rᵀD⁻¹Hr < 0 < rᵀDHr happens for a positive
+    // definite H when one coordinate (β) is converged and another (λ) is not. Taking α_max
+    // for the blind rule is what Bonettini, Zanella & Zanni (2009) do, and leads here too; the
+    // alternative of the last α·s, or of the negative ratio clamped to α_min, froze the
+    // iteration: that α became the remembered α·s, every later pair was too short to show
+    // curvature, and OPT crept along at α = 1e-5 for its 500 iterations.
+    if (!one) return clamp(rdw / dw2, kAlphaMin, kAlphaMax);
+    if (!two) return clamp(dinv_r.squaredNorm() / rw, kAlphaMin, kAlphaMax);
+    const double a1 = clamp(dinv_r.squaredNorm() / rw, kAlphaMin, kAlphaMax);  // rᵀD⁻¹D⁻¹r / rᵀD⁻¹w
+    const double a2 = clamp(rdw / dw2, kAlphaMin, kAlphaMax);                   // rᵀDw / wᵀDDw
     if (a2 / a1 <= tau_) {
       tau_ *= 0.9;
       return a2;
@@ -928,14 +935,14 @@ class OnlineStream final : public bayesid::StageStream {
     last_sigma2_ = sigma2_;
     const double seconds = bayesid::seconds_since(start);
     cumulative_ += seconds;
-    nlohmann::json u = record(ws, end, seconds, partial);
+    nlohmann::json& u = record(ws, end, seconds, partial);  // the result's entry: the printed line is the same
     u["step"] = step;
     u["evaluations"] = evaluations_ - evaluations_before;
     if (!accepted) u["rejected"] = true;
     return u;
   }
 
-  nlohmann::json record(bayesid::Workspace& ws, Index k, double seconds, bool partial) {
+  nlohmann::json& record(bayesid::Workspace& ws, Index k, double seconds, bool partial) {
     nlohmann::json eta = nlohmann::json::object();
     for (Index j = 0; j < h_; ++j) eta[hypers_[static_cast<std::size_t>(j)].name] = eta_(j) * ws.hyper_factor(j);
     const double out_scale = ws.scaling.output;
@@ -955,8 +962,8 @@ class OnlineStream final : public bayesid::StageStream {
         u["fit"] = fit / static_cast<double>(g->cols());
       }
     }
-    updates_.push_back(u);
-    return u;
+    updates_.push_back(std::move(u));
+    return updates_.back();
   }
 
   Options o_;  // a copy: the initial fit switches `forget` while it runs

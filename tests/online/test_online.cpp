@@ -330,6 +330,34 @@ TEST_CASE("online: one SGP step per chunk stays within about one fit point of OP
   CHECK(opt["online"]["cumulative_seconds"].get<double>() > sgp["online"]["cumulative_seconds"].get<double>());
 }
 
+
+// The record of bench online (a §4.2.3 system, SNR 5), on which the scaled Barzilai–Borwein α
+// froze: a negative second ratio clamped to α_min became the remembered α, the pairs after it
+// were too short to show curvature, and SGP crept on at α = 1e-5 — the initial fit stopped
+// 8e-4 (relative) short of ml's λ after 205 iterations and OPT ran its 500 iterations on
+// updates from k = 350 on.
+TEST_CASE("online: the initial fit reaches ml's optimum and OPT converges before its iteration limit") {
+  auto& registry = bayesid::Registry::instance();
+  const auto bank = registry.create<bayesid::DatasetGenerator>(*registry.bind_text(
+      "bank(systems=1, N=1500, method=dt, order=10, min_order=5, snr=5, truth_length=80, seed=7)", bayesid::Kind::dataset));
+  const bayesid::GeneratedData record = bank->generate(0);
+  const std::string model = "fir(n=80, kernel=tc)";
+  const nlohmann::json opt = run(model + " | online(every=10, init=300, update=opt)", record.data);
+  const nlohmann::json ml = run(model + " | ml | eb", record.data.slice(0, 300));
+  const auto& first = opt["updates"][0];
+  REQUIRE(first["k"] == 300);
+  for (const char* name : {"lambda", "beta"}) {
+    CAPTURE(name);
+    const double batch = ml["hyperparameters"][name].get<double>();
+    CHECK(std::abs(first["eta"][name].get<double>() - batch) <= 1e-4 * std::abs(batch));
+  }
+  CHECK(opt["diagnostics"]["online_init"]["iterations"].get<int>() < 500);
+  Index longest = 0;
+  for (const auto& u : opt["updates"])
+    if (u.contains("evaluations")) longest = std::max(longest, u["evaluations"].get<Index>());
+  CHECK(longest > 2);
+  CHECK(longest < 2 * 500);  // each iteration is two evaluations: none ran to max_iterations = 500
+}
 TEST_CASE("online: after a switch of the system a forgetting factor recovers faster than a window (fig. 4.4)") {
   const VectorXd g1 = damped(30, 0.8), g2 = damped(30, 0.6, -1.5);
   bayesid::Dataset a = fir_record(g1, 2000, 0.3, 41), b = fir_record(g2, 2000, 0.3, 41);
