@@ -280,19 +280,20 @@ class OnlineStream final : public bayesid::StageStream {
     origin_ += drop;
   }
 
-  // σ² = weighted RSS / (rows − n) from S (Algorithm 2/8 step 5). RSS = yy − rᵀR⁻¹r is the
-  // square of the last pivot of the Cholesky factor of the bordered Gram matrix
-  // [R r; rᵀ yy]: one factorisation of size c + 1 and no solve. The rank-revealing least
-  // squares of the core when R is singular or that pivot is lost to rounding.
+  // σ² = weighted RSS / (rows − n) from S (Algorithm 2/8 step 5): RSS = yy − ‖L⁻¹r‖² with
+  // R = LLᵀ — the square of the last pivot of the bordered Gram matrix [R r; rᵀ yy], computed
+  // as its Cholesky factorisation would, without factorising size c + 1 (at c = 80, 81 costs
+  // OpenBLAS 9.5 µs against 7.6). The rank-revealing least squares of the core when R is
+  // singular or the RSS is lost to rounding.
   double noise_variance(const Stats& S) {
     const double dof = S.n - static_cast<double>(c_);
     if (dof > 0) {
-      G_.resize(c_ + 1, c_ + 1);
-      G_.topLeftCorner(c_, c_).triangularView<Eigen::Lower>() = S.R;
-      G_.row(c_).head(c_) = S.r.transpose();
-      G_(c_, c_) = S.yy;
+      G_.resize(c_, c_);
+      G_.triangularView<Eigen::Lower>() = S.R;
       if (bayesid::dense::cholesky_lower(G_)) {
-        const double rss = G_(c_, c_) * G_(c_, c_);
+        w_ls_ = S.r;
+        bayesid::dense::lower_solve(G_, w_ls_);
+        const double rss = S.yy - w_ls_.squaredNorm();
         if (std::isfinite(rss) && rss > 1e-14 * S.yy) return rss / dof;
       }
     }
@@ -990,7 +991,8 @@ class OnlineStream final : public bayesid::StageStream {
   Slot slots_[2];
   VectorXd e_, theta_new_;
   Evidence ev_;
-  MatrixXd G_;  // noise_variance's bordered Gram matrix, then its Cholesky factor
+  MatrixXd G_;     // noise_variance's Cholesky factor of R
+  MatrixXd w_ls_;  // and L⁻¹r
   VectorXd theta_;
   VectorXd eta_;
   double sigma2_ = 1.0, last_sigma2_ = 1.0, gamma_ = 1.0, last_value_ = 0.0;
