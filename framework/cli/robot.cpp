@@ -46,7 +46,13 @@ rbd::Chain load_chain(const po::variables_map& vm) {
   if (named == file) throw UsageError("name a bundled robot or give --urdf FILE (one of them; see 'bayesid robot list')");
   const std::filesystem::path path = file ? std::filesystem::path(vm["urdf"].as<std::string>())
                                           : rbd::robot_file(vm["name"].as<std::string>());
-  return rbd::Chain::from_file(path, chain_options(vm));
+  try {
+    return rbd::Chain::from_file(path, chain_options(vm));
+  } catch (const rbd::ChainOptionError& e) {
+    // --base, --tip or --fix that the URDF does not have: the option's mistake (exit 2), as
+    // --sensor's, not the file's.
+    throw UsageError(fmt::format("--base/--tip/--fix: {} ({})", e.message(), e.file()));
+  }
 }
 
 Eigen::Vector3d gravity_option(const po::variables_map& vm) {

@@ -251,6 +251,8 @@ Chain Chain::from_file(const std::filesystem::path& file, const ChainOptions& op
   return from_urdf(read_input_file(file, std::uintmax_t{64} << 20), file.string(), options);
 }
 
+ChainOptionError::~ChainOptionError() = default;  // the key function: one typeinfo, in this library
+
 Chain Chain::from_urdf(const std::string& text, const std::string& source, const ChainOptions& options) {
   refuse_format_text(text, source);
   urdf::ModelInterfaceSharedPtr model;
@@ -281,7 +283,7 @@ Chain Chain::from_urdf(const std::string& text, const std::string& source, const
   if (!root) throw DataError("the URDF has no root link", source);
   chain.base_ = options.base.empty() ? root->name : options.base;
   const auto base = model->getLink(chain.base_);
-  if (!base) throw DataError(fmt::format("base link '{}' is not a link of the URDF", chain.base_), source);
+  if (!base) throw ChainOptionError(fmt::format("base link '{}' is not a link of the URDF", chain.base_), source);
   if (options.tip.empty()) {
     std::vector<std::string> leaves;
     std::vector<urdf::LinkConstSharedPtr> stack{base};
@@ -295,7 +297,7 @@ Chain Chain::from_urdf(const std::string& text, const std::string& source, const
     }
     std::sort(leaves.begin(), leaves.end());
     if (leaves.size() != 1 || leaves.front() == chain.base_)
-      throw DataError(fmt::format("choose a tip link: the tree below '{}' has {} leaves ({})", chain.base_,
+      throw ChainOptionError(fmt::format("choose a tip link: the tree below '{}' has {} leaves ({})", chain.base_,
                                   leaves.size(), join(leaves)),
                       source);
     chain.tip_ = leaves.front();
@@ -303,19 +305,19 @@ Chain Chain::from_urdf(const std::string& text, const std::string& source, const
     chain.tip_ = options.tip;
   }
   auto tip = model->getLink(chain.tip_);
-  if (!tip) throw DataError(fmt::format("tip link '{}' is not a link of the URDF", chain.tip_), source);
+  if (!tip) throw ChainOptionError(fmt::format("tip link '{}' is not a link of the URDF", chain.tip_), source);
   std::vector<urdf::LinkConstSharedPtr> path;
   std::set<std::string> on_path;
   for (auto l = tip; l && l->name != chain.base_; l = l->getParent()) {
     if (!on_path.insert(l->name).second) throw cycle(l->name, source);
     path.push_back(l);
     if (!l->getParent())
-      throw DataError(fmt::format("tip link '{}' is not reachable from base link '{}' (the path up from the tip "
+      throw ChainOptionError(fmt::format("tip link '{}' is not reachable from base link '{}' (the path up from the tip "
                                   "ends at the root '{}')",
                                   chain.tip_, chain.base_, l->name),
                       source);
   }
-  if (path.empty()) throw DataError(fmt::format("tip and base are the same link '{}'", chain.tip_), source);
+  if (path.empty()) throw ChainOptionError(fmt::format("tip and base are the same link '{}'", chain.tip_), source);
   std::reverse(path.begin(), path.end());
   std::map<std::string, double> unused = options.fixed;
   for (const auto& l : path) {
@@ -376,11 +378,15 @@ Chain Chain::from_urdf(const std::string& text, const std::string& source, const
     chain.links_.push_back(std::move(link));
   }
   if (!unused.empty())
-    throw DataError(fmt::format("joint '{}' (to fix) is not on the chain from '{}' to '{}'", unused.begin()->first,
+    throw ChainOptionError(fmt::format("joint '{}' (to fix) is not on the chain from '{}' to '{}'", unused.begin()->first,
                                 chain.base_, chain.tip_),
                     source);
-  if (chain.dof_ == 0)
-    throw DataError(fmt::format("the chain from '{}' to '{}' has no moving joint", chain.base_, chain.tip_), source);
+  if (chain.dof_ == 0) {
+    const std::string what = fmt::format("the chain from '{}' to '{}' has no moving joint", chain.base_, chain.tip_);
+    // The options' doing when they chose the chain or fixed its joints; the file's otherwise.
+    if (!options.base.empty() || !options.tip.empty() || !options.fixed.empty()) throw ChainOptionError(what, source);
+    throw DataError(what, source);
+  }
   return chain;
 }
 

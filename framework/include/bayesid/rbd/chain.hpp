@@ -27,6 +27,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <bayesid/error.hpp>
 #include <filesystem>
 #include <limits>
 #include <map>
@@ -72,6 +73,17 @@ struct Link {
   double lower = -std::numeric_limits<double>::infinity();  ///< joint limits (URDF <limit>; ±∞ if none)
   double upper = std::numeric_limits<double>::infinity();
   Inertia body;                    ///< the URDF's inertial (zero for a link without one)
+};
+
+/// The DataError of a URDF that the chain options (base, tip, fixed) do not fit: an unknown or
+/// unreachable base or tip link, base = tip, no tip given where the tree has several leaves, a
+/// joint to fix that is not on the chain, or no moving joint left by the options. A caller whose
+/// options come from a user (the CLI's --base, --tip, --fix) reports it as the option's mistake;
+/// any other caller can treat it as the DataError it is.
+class ChainOptionError : public DataError {
+ public:
+  using DataError::DataError;
+  ~ChainOptionError() override;
 };
 
 /// How to cut a serial chain out of a URDF tree.
