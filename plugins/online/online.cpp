@@ -208,6 +208,13 @@ class OnlineStream final : public bayesid::StageStream {
                            {"noise_model", noise_model()}};
     if (o_.forget == Forget::ff || o_.forget == Forget::estimate) info["gamma"] = gamma_;
     if (o_.forget == Forget::window) info["window"] = o_.window;
+    if (o_.update == Update::opt) {
+      info["unconverged"] = opt_unconverged_;
+      if (opt_unconverged_ > 0)
+        ws.warn(fmt::format("online(update=opt): {} of {} updates stopped at max_iterations = {} before the relative "
+                            "change of η fell below tol = {:g}",
+                            opt_unconverged_, updates_.size() - 1, o_.max_iterations, o_.tol));
+    }
     ws.result["online"] = info;
     ws.diagnostics["online"] = info;
     return out;
@@ -871,6 +878,10 @@ class OnlineStream final : public bayesid::StageStream {
     initialised_ = true;
     init_seconds_ = bayesid::seconds_since(start);  // not in cumulative_seconds: that counts the updates
     ws.diagnostics["online_init"] = {{"samples", end}, {"iterations", init_iterations_}};
+    if (init_iterations_ >= o_.max_iterations)
+      ws.warn(fmt::format("online: the initial fit stopped at max_iterations = {} before the relative change of η fell "
+                          "below tol = {:g}; the updates start from there (raise max_iterations, or tol)",
+                          o_.max_iterations, o_.tol));
   }
 
   nlohmann::json update(bayesid::Workspace& ws, Index end, bool partial) {
@@ -898,7 +909,7 @@ class OnlineStream final : public bayesid::StageStream {
           break;
         case Update::opt: {
           double f0 = 0;
-          converge(f0);
+          if (converge(f0) >= o_.max_iterations) ++opt_unconverged_;
           last_value_ = f0;
           step = 1.0;
           break;
@@ -1010,6 +1021,7 @@ class OnlineStream final : public bayesid::StageStream {
   bool initialised_ = false;
   int init_iterations_ = 0;
   long rejected_ = 0;
+  long opt_unconverged_ = 0;  // update=opt: updates whose SGP stopped at max_iterations
   long evaluations_ = 0;  // evidence evaluations (with or without gradient) in all
   double cumulative_ = 0, init_seconds_ = 0;
   nlohmann::json updates_;
@@ -1066,8 +1078,9 @@ void register_components(bayesid::Registry& registry) {
       "hyper=scale moves only the scale hyperparameters (λ). forget: none; ff (fixed factor `gamma`, weighted rows, "
       "eq. 4.42–4.45, Algorithm 8); estimate (γ a hyperparameter from `gamma`, noise variance σ²/γ^{k−t}, "
       "eq. 4.50–4.53, Algorithm 9); window (the last `window` rows, Algorithm 10). The result has 'updates' (k, "
-      "eta, sigma2, fit against the truth in force at k, seconds, cumulative_seconds; gamma with ff/estimate) and "
-      "'online'. Streams from `bayesid online`; over a file (`bayesid fit`) the record is one stream.");
+      "eta, sigma2, fit against the truth in force at k, seconds, cumulative_seconds, step, evaluations; gamma with "
+      "ff/estimate) and 'online' (the run's settings and counts: updates, rejected, with opt unconverged — the "
+      "updates whose SGP stopped at max_iterations, also said in a warning). Streams from `bayesid online`; over a file (`bayesid fit`) the record is one stream.");
   schema.add(param::integer("every", "chunk length T: samples between updates").def(10).in(Range::closed(1, 1000000)));
   schema.add(param::integer("init", "samples of the initial fit to convergence").def(300).in(Range::closed(1, 100000000)));
   schema.add(param::enumeration("update", {"sgp", "bb", "bfgs", "em", "em1", "em2", "opt"},

@@ -357,6 +357,13 @@ TEST_CASE("online: the initial fit reaches ml's optimum and OPT converges before
     if (u.contains("evaluations")) longest = std::max(longest, u["evaluations"].get<Index>());
   CHECK(longest > 2);
   CHECK(longest < 2 * 500);  // each iteration is two evaluations: none ran to max_iterations = 500
+  CHECK(opt["online"]["unconverged"] == 0);
+  // Where the limit is reached, the result says so (a warning and the count), not silently.
+  const nlohmann::json capped = run(model + " | online(every=10, init=300, update=opt, max_iterations=3)", record.data);
+  CHECK(capped["online"]["unconverged"].get<long>() > 0);
+  const std::string warnings = capped["diagnostics"].value("warnings", nlohmann::json::array()).dump();
+  CHECK(warnings.find("the initial fit stopped at max_iterations = 3") != std::string::npos);
+  CHECK(warnings.find("updates stopped at max_iterations = 3") != std::string::npos);
 }
 TEST_CASE("online: after a switch of the system a forgetting factor recovers faster than a window (fig. 4.4)") {
   const VectorXd g1 = damped(30, 0.8), g2 = damped(30, 0.6, -1.5);
