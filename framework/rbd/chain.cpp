@@ -298,8 +298,8 @@ Chain Chain::from_urdf(const std::string& text, const std::string& source, const
     std::sort(leaves.begin(), leaves.end());
     if (leaves.size() != 1 || leaves.front() == chain.base_)
       throw ChainOptionError(fmt::format("choose a tip link: the tree below '{}' has {} leaves ({})", chain.base_,
-                                  leaves.size(), join(leaves)),
-                      source);
+                                         leaves.size(), join(leaves)),
+                             source);
     chain.tip_ = leaves.front();
   } else {
     chain.tip_ = options.tip;
@@ -312,10 +312,10 @@ Chain Chain::from_urdf(const std::string& text, const std::string& source, const
     if (!on_path.insert(l->name).second) throw cycle(l->name, source);
     path.push_back(l);
     if (!l->getParent())
-      throw ChainOptionError(fmt::format("tip link '{}' is not reachable from base link '{}' (the path up from the tip "
-                                  "ends at the root '{}')",
-                                  chain.tip_, chain.base_, l->name),
-                      source);
+      throw ChainOptionError(fmt::format("tip link '{}' is not reachable from base link '{}' (the path up from the "
+                                         "tip ends at the root '{}')",
+                                         chain.tip_, chain.base_, l->name),
+                             source);
   }
   if (path.empty()) throw ChainOptionError(fmt::format("tip and base are the same link '{}'", chain.tip_), source);
   std::reverse(path.begin(), path.end());
@@ -378,9 +378,9 @@ Chain Chain::from_urdf(const std::string& text, const std::string& source, const
     chain.links_.push_back(std::move(link));
   }
   if (!unused.empty())
-    throw ChainOptionError(fmt::format("joint '{}' (to fix) is not on the chain from '{}' to '{}'", unused.begin()->first,
-                                chain.base_, chain.tip_),
-                    source);
+    throw ChainOptionError(fmt::format("joint '{}' (to fix) is not on the chain from '{}' to '{}'",
+                                       unused.begin()->first, chain.base_, chain.tip_),
+                           source);
   if (chain.dof_ == 0) {
     const std::string what = fmt::format("the chain from '{}' to '{}' has no moving joint", chain.base_, chain.tip_);
     // The options' doing when they chose the chain or fixed its joints; the file's otherwise.

@@ -425,24 +425,22 @@ class OnlineStream final : public bayesid::StageStream {
   double bb_alpha(Eigen::Ref<const VectorXd> r, Eigen::Ref<const VectorXd> w, Eigen::Ref<const VectorXd> dvec) {
     const auto dinv_r = r.cwiseQuotient(dvec);
     const auto d_w = w.cwiseProduct(dvec);
-    const double rw = dinv_r.dot(w);                            // rᵀD⁻¹w: curvature seen by rule 1
-    const double dw2 = d_w.squaredNorm(), rdw = r.dot(d_w);     // rᵀDw: by rule 2
-    const bool one = rw > 0, two = rdw > 0 && dw2 > 0;
-    // Neither rule sees positive curvature along r (online, w mixes the gradients of two
-    // objectives, so this happens): not α_max, which would throw the step across the box,
-    // but the last accepted α·s.
+    const double rw = dinv_r.dot(w), rdw = r.dot(d_w), dw2 = d_w.squaredNorm();
+    const bool one = rw > 0, two = rdw > 0 && dw2 > 0;  // the curvature each rule sees along r
+    // Neither rule sees positive curvature (online, w mixes the gradients of two objectives, so
+    // this happens): not α_max, which would throw the step across the box, but the last
+    // accepted α·s.
     if (!one && !two) return alpha0_;
-    // One rule only: that one. With a scaling D the two differ in sign more often than not
-    // near an optimum — D⁻¹H is not symmetric, so rᵀD⁻¹Hr < 0 < rᵀDHr happens for a positive
-    // definite H when one coordinate (β) is converged and another (λ) is not. Taking α_max
-    // for the blind rule is what Bonettini, Zanella & Zanni (2009) do, and leads here too; the
-    // alternative of the last α·s, or of the negative ratio clamped to α_min, froze the
-    // iteration: that α became the remembered α·s, every later pair was too short to show
-    // curvature, and OPT crept along at α = 1e-5 for its 500 iterations.
-    if (!one) return clamp(rdw / dw2, kAlphaMin, kAlphaMax);
-    if (!two) return clamp(dinv_r.squaredNorm() / rw, kAlphaMin, kAlphaMax);
-    const double a1 = clamp(dinv_r.squaredNorm() / rw, kAlphaMin, kAlphaMax);  // rᵀD⁻¹D⁻¹r / rᵀD⁻¹w
-    const double a2 = clamp(rdw / dw2, kAlphaMin, kAlphaMax);                   // rᵀDw / wᵀDDw
+    const double a1 = one ? clamp(dinv_r.squaredNorm() / rw, kAlphaMin, kAlphaMax) : kAlphaMax;  // rᵀD⁻¹D⁻¹r / rᵀD⁻¹w
+    const double a2 = two ? clamp(rdw / dw2, kAlphaMin, kAlphaMax) : kAlphaMax;                   // rᵀDw / wᵀDDw
+    // One rule blind: the other one (Bonettini, Zanella & Zanni 2009 set the blind one to
+    // α_max, which the alternation then passes over). With a scaling D they differ in sign
+    // near an optimum: D⁻¹H is not symmetric, so rᵀD⁻¹Hr < 0 < rᵀDHr for a positive definite H
+    // when β has converged and λ has not. Clamping the negative ratio to α_min instead froze
+    // SGP: that α became the remembered α·s, the later pairs were too short to show curvature,
+    // and OPT crept on at α = 1e-5 for its 500 iterations.
+    if (!one) return a2;
+    if (!two) return a1;
     if (a2 / a1 <= tau_) {
       tau_ *= 0.9;
       return a2;
@@ -1080,7 +1078,8 @@ void register_components(bayesid::Registry& registry) {
       "eq. 4.50–4.53, Algorithm 9); window (the last `window` rows, Algorithm 10). The result has 'updates' (k, "
       "eta, sigma2, fit against the truth in force at k, seconds, cumulative_seconds, step, evaluations; gamma with "
       "ff/estimate) and 'online' (the run's settings and counts: updates, rejected, with opt unconverged — the "
-      "updates whose SGP stopped at max_iterations, also said in a warning). Streams from `bayesid online`; over a file (`bayesid fit`) the record is one stream.");
+      "updates whose SGP stopped at max_iterations, also said in a warning). Streams from `bayesid online`; over a "
+      "file (`bayesid fit`) the record is one stream.");
   schema.add(param::integer("every", "chunk length T: samples between updates").def(10).in(Range::closed(1, 1000000)));
   schema.add(param::integer("init", "samples of the initial fit to convergence").def(300).in(Range::closed(1, 100000000)));
   schema.add(param::enumeration("update", {"sgp", "bb", "bfgs", "em", "em1", "em2", "opt"},

@@ -330,8 +330,7 @@ TEST_CASE("online: one SGP step per chunk stays within about one fit point of OP
   CHECK(opt["online"]["cumulative_seconds"].get<double>() > sgp["online"]["cumulative_seconds"].get<double>());
 }
 
-
-// The record of bench online (a §4.2.3 system, SNR 5), on which the scaled Barzilai–Borwein α
+// A record of bench online's generator (a §4.2.3 system, SNR 5), on which the scaled Barzilai–Borwein α
 // froze: a negative second ratio clamped to α_min became the remembered α, the pairs after it
 // were too short to show curvature, and SGP crept on at α = 1e-5 — the initial fit stopped
 // 8e-4 (relative) short of ml's λ after 205 iterations and OPT ran its 500 iterations on
@@ -365,6 +364,7 @@ TEST_CASE("online: the initial fit reaches ml's optimum and OPT converges before
   CHECK(warnings.find("the initial fit stopped at max_iterations = 3") != std::string::npos);
   CHECK(warnings.find("updates stopped at max_iterations = 3") != std::string::npos);
 }
+
 TEST_CASE("online: after a switch of the system a forgetting factor recovers faster than a window (fig. 4.4)") {
   const VectorXd g1 = damped(30, 0.8), g2 = damped(30, 0.6, -1.5);
   bayesid::Dataset a = fir_record(g1, 2000, 0.3, 41), b = fir_record(g2, 2000, 0.3, 41);
